@@ -1,0 +1,58 @@
+"""tactile_core: engine-independent core of the visuo-tactile grasp library.
+
+Importing it never imports a physics engine: backends load on first use by name.
+"""
+
+from .backend import (
+    BACKENDS,
+    BackendState,
+    GripperCommand,
+    PhysicsBackend,
+    VisualMesh,
+    backend_names,
+    make_backend,
+    register_backend,
+)
+from .catalogue import OBJECTS, ROBOTS, TRAIN_OBJECTS, UNSEEN_OBJECTS, get_object, get_robot
+from .meshing import TetMesh, tetrahedralize
+from .registry import Registry
+from .specs import (
+    ArmSpec,
+    CameraSpec,
+    GripperSpec,
+    MaterialSpec,
+    ObjectSpec,
+    RobotSpec,
+    SceneSpec,
+    SimulationSpec,
+    TactileSensorSpec,
+)
+
+__all__ = [
+    "BACKENDS",
+    "OBJECTS",
+    "ROBOTS",
+    "TRAIN_OBJECTS",
+    "UNSEEN_OBJECTS",
+    "ArmSpec",
+    "BackendState",
+    "CameraSpec",
+    "GripperCommand",
+    "GripperSpec",
+    "MaterialSpec",
+    "ObjectSpec",
+    "PhysicsBackend",
+    "Registry",
+    "RobotSpec",
+    "SceneSpec",
+    "SimulationSpec",
+    "TactileSensorSpec",
+    "TetMesh",
+    "VisualMesh",
+    "backend_names",
+    "get_object",
+    "get_robot",
+    "make_backend",
+    "register_backend",
+    "tetrahedralize",
+]

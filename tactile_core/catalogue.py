@@ -1,0 +1,92 @@
+"""The objects and robots of the paper's benchmark, registered by name.
+
+Objects: two shapes (cylinder, box) at three sizes. The base size weighs 0.5 kg (the two
+training objects), 0.8x size 0.25 kg, 1.2x size 2 kg (the paper's figures); each has its own
+colour. Burst forces grow with the weight that the grip has to carry. Register your own with
+``OBJECTS.add(name, spec)`` or ``@register_object``-style calls on the registries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from .registry import Registry
+from .specs import GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
+
+ASSETS_DIR = Path(__file__).resolve().parent / "assets"
+ROBOTS_DIR = ASSETS_DIR / "robots"
+
+OBJECTS: Registry[ObjectSpec] = Registry("object")
+ROBOTS: Registry[RobotSpec] = Registry("robot")
+
+# Neo-Hookean mu ~3e4 Pa, lambda ~4.5e4 Pa: the soft material that PyBullet's FEM holds stably.
+SOFT_SHELL = MaterialSpec(
+    youngs_modulus_pa=7.8e4,
+    poisson_ratio=0.3,
+    friction=1.0,
+    damping=0.01,
+    burst_force_n=15.0,
+    compression_limit=0.3,
+)
+
+_BASE_CYLINDER = (0.06, 0.06, 0.08)
+_BASE_BOX = (0.055, 0.055, 0.08)
+# (suffix, scale, mass kg, burst force N)
+_SIZES = (("", 1.0, 0.5, 15.0), ("_small", 0.8, 0.25, 10.0), ("_large", 1.2, 2.0, 40.0))
+_COLOURS = {
+    "cylinder": (0.85, 0.25, 0.25, 1.0),
+    "cylinder_small": (0.95, 0.6, 0.2, 1.0),
+    "cylinder_large": (0.6, 0.15, 0.5, 1.0),
+    "box": (0.2, 0.45, 0.85, 1.0),
+    "box_small": (0.25, 0.75, 0.35, 1.0),
+    "box_large": (0.85, 0.8, 0.2, 1.0),
+}
+
+for _shape, _base in (("cylinder", _BASE_CYLINDER), ("box", _BASE_BOX)):
+    for _suffix, _scale, _mass, _burst in _SIZES:
+        _name = f"{_shape}{_suffix}"
+        OBJECTS.add(
+            _name,
+            ObjectSpec(
+                name=_name,
+                shape=_shape,  # type: ignore[arg-type]
+                size_m=tuple(round(s * _scale, 6) for s in _base),  # type: ignore[arg-type]
+                mass_kg=_mass,
+                material=replace(SOFT_SHELL, burst_force_n=_burst),
+                color_rgba=_COLOURS[_name],
+            ),
+        )
+
+TRAIN_OBJECTS: tuple[str, ...] = ("cylinder", "box")
+"""The two objects used in training (and in the ``basic`` scenario)."""
+UNSEEN_OBJECTS: tuple[str, ...] = ("cylinder_small", "box_small", "cylinder_large", "box_large")
+"""The four objects seen only in the ``more_objects`` test scenario."""
+
+GRIPPER_2F85 = GripperSpec(
+    urdf="gripper_2f85/gripper_2f85.urdf",
+    finger_joints=("left_finger_joint", "right_finger_joint"),
+    pad_links=("left_pad", "right_pad"),
+    base_link="palm",
+    stroke_m=0.085,
+    max_closing_speed_mps=0.05,
+    force_limit_n=60.0,
+)
+
+ROBOTS.add("floating_2f85", RobotSpec(name="floating_2f85", gripper=GRIPPER_2F85))
+
+
+def get_object(name: str) -> ObjectSpec:
+    """The registered object spec ``name`` (ValueError listing valid names otherwise)."""
+    return OBJECTS.get(name)
+
+
+def get_robot(name: str) -> RobotSpec:
+    """The registered robot spec ``name`` (ValueError listing valid names otherwise)."""
+    return ROBOTS.get(name)
+
+
+def resolve_robot_file(path: str) -> Path:
+    """A robot file path, relative to the robots asset folder unless absolute."""
+    p = Path(path)
+    return p if p.is_absolute() else ROBOTS_DIR / p

@@ -1,0 +1,64 @@
+"""Name -> factory registries: adding a backend, object, robot, sensor or scenario is a
+registration, never an edit of the core.
+
+>>> from tactile_core.registry import Registry
+>>> shapes = Registry("shape")
+>>> @shapes.register("square")
+... def make_square():
+...     return "square"
+>>> shapes.get("square")()
+'square'
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Generic, TypeVar
+
+T = TypeVar("T")
+
+
+class Registry(Generic[T]):
+    """A mapping from names to entries that refuses silent overwrites."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self._entries: dict[str, T] = {}
+
+    def register(self, name: str, *, overwrite: bool = False) -> Callable[[T], T]:
+        """Decorator form: ``@registry.register("name")``."""
+
+        def decorator(entry: T) -> T:
+            self.add(name, entry, overwrite=overwrite)
+            return entry
+
+        return decorator
+
+    def add(self, name: str, entry: T, *, overwrite: bool = False) -> None:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{self.kind} name must be a non-empty string, got {name!r}")
+        if name in self._entries and not overwrite:
+            raise ValueError(
+                f"{self.kind} {name!r} is already registered; pass overwrite=True to replace it"
+            )
+        self._entries[name] = entry
+
+    def get(self, name: str) -> T:
+        try:
+            return self._entries[name]
+        except (KeyError, TypeError):
+            raise ValueError(
+                f"unknown {self.kind} {name!r}; valid names: {', '.join(self.names())}"
+            ) from None
+
+    def names(self) -> list[str]:
+        return sorted(self._entries)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def __len__(self) -> int:
+        return len(self._entries)

@@ -1,0 +1,310 @@
+"""Frozen, validated specifications of everything a backend builds.
+
+Units are SI throughout: metres, kilograms, pascals, newtons, seconds, radians. Each spec checks
+itself at construction and raises ``ValueError`` naming the field and the allowed range, so a bad
+number never reaches a physics engine. Specs are immutable: derive variants with
+``dataclasses.replace``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from .validation import (
+    require_choice,
+    require_int_range,
+    require_non_negative,
+    require_positive,
+    require_range,
+    require_vector,
+)
+
+ObjectShape = Literal["cylinder", "box", "mesh"]
+OBJECT_SHAPES: tuple[str, ...] = ("cylinder", "box", "mesh")
+
+
+@dataclass(frozen=True)
+class MaterialSpec:
+    """Bulk material of a deformable object."""
+
+    youngs_modulus_pa: float
+    """Young's modulus E (Pa), > 0. Backends derive their stiffness from it."""
+    poisson_ratio: float
+    """Poisson ratio nu, in [0, 0.5)."""
+    friction: float
+    """Coulomb friction coefficient against the gripper pads and the floor, >= 0."""
+    damping: float
+    """Stiffness-proportional (Rayleigh beta) damping coefficient (s), >= 0."""
+    burst_force_n: float
+    """Pad normal force (N) above which the object counts as broken, > 0."""
+    compression_limit: float
+    """Largest allowed squeeze, 1 - finger gap / rest width, in (0, 1); beyond it: broken."""
+
+    def __post_init__(self) -> None:
+        require_positive("youngs_modulus_pa", self.youngs_modulus_pa)
+        require_range("poisson_ratio", self.poisson_ratio, 0.0, 0.5, high_inclusive=False)
+        require_non_negative("friction", self.friction)
+        require_non_negative("damping", self.damping)
+        require_positive("burst_force_n", self.burst_force_n)
+        require_range(
+            "compression_limit",
+            self.compression_limit,
+            0.0,
+            1.0,
+            low_inclusive=False,
+            high_inclusive=False,
+        )
+
+    @property
+    def lame_mu_pa(self) -> float:
+        """Shear modulus mu = E / (2 (1 + nu)) (Pa)."""
+        return self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio))
+
+    @property
+    def lame_lambda_pa(self) -> float:
+        """First Lame parameter lambda = E nu / ((1 + nu)(1 - 2 nu)) (Pa)."""
+        nu = self.poisson_ratio
+        return self.youngs_modulus_pa * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """A deformable object.
+
+    The object's frame has its origin at the centre of its bounding box's bottom face, z up, so
+    an object at the identity pose rests on the floor. ``size_m`` is the bounding box (x, y, z);
+    the gripper closes along x.
+    """
+
+    name: str
+    shape: ObjectShape
+    size_m: tuple[float, float, float]
+    """Bounding-box extents (x, y, z) in metres, each > 0. A cylinder's axis is z and needs
+    x == y (its diameter)."""
+    mass_kg: float
+    """Total mass (kg), > 0."""
+    material: MaterialSpec
+    color_rgba: tuple[float, float, float, float] = (0.8, 0.3, 0.3, 1.0)
+    """Display colour, each channel in [0, 1]."""
+    mesh_file: str | None = None
+    """Watertight triangle mesh (any trimesh format) for ``shape="mesh"``; scaled to size_m."""
+    mesh_resolution_m: float = 0.02
+    """Target tetrahedral edge length (m), > 0: smaller is more accurate and slower."""
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ValueError("name must be a non-empty string")
+        require_choice("shape", self.shape, OBJECT_SHAPES)
+        size = require_vector("size_m", self.size_m, 3)
+        for axis, extent in zip("xyz", size, strict=True):
+            require_positive(f"size_m.{axis}", extent)
+        object.__setattr__(self, "size_m", size)
+        if self.shape == "cylinder" and abs(size[0] - size[1]) > 1e-9:
+            raise ValueError(f"size_m of a cylinder needs x == y (its diameter), got {size}")
+        require_positive("mass_kg", self.mass_kg)
+        rgba = require_vector("color_rgba", self.color_rgba, 4)
+        for i, c in enumerate(rgba):
+            require_range(f"color_rgba[{i}]", c, 0.0, 1.0)
+        object.__setattr__(self, "color_rgba", rgba)
+        if self.shape == "mesh":
+            if self.mesh_file is None:
+                raise ValueError('mesh_file is required when shape == "mesh"')
+            if not Path(self.mesh_file).is_file():
+                raise ValueError(f"mesh_file {self.mesh_file!r} does not exist")
+        require_range("mesh_resolution_m", self.mesh_resolution_m, 1e-3, min(size))
+
+    @property
+    def rest_width_m(self) -> float:
+        """Width along the closing axis (x) before any squeeze (m)."""
+        return self.size_m[0]
+
+
+@dataclass(frozen=True)
+class TactileSensorSpec:
+    """A gel-pad tactile sensor, rendered as a penetration-depth image.
+
+    Pad frame: origin at the centre of the pad's rigid sensing surface; +z is the outward normal
+    (the gel faces +z, towards the object); +y runs along the pad's length towards the palm; +x
+    completes a right-handed frame. A virtual gel layer of thickness ``gel_depth_m`` lies on the
+    surface (0 <= z <= gel_depth_m). Pixel value = (gel_depth_m - d) / gel_depth_m clipped to
+    [0, 1], where d is the distance along +z from the surface to the nearest object surface:
+    0 = no contact, 1 = the full gel depth (object on the rigid surface). Image: row 0 is the
+    +y (palm) edge, column 0 the -x edge: the pad as seen from the object.
+    """
+
+    pad_size_m: tuple[float, float] = (0.02, 0.04)
+    """Sensing area (width along x, length along y) in metres, each > 0."""
+    resolution_px: tuple[int, int] = (128, 64)
+    """Image (rows along y, columns along x), each in [8, 1024]."""
+    gel_depth_m: float = 0.003
+    """Virtual gel thickness (m) that maps to a pixel value of 1, > 0."""
+    noise_std: float = 0.0
+    """Std of additive Gaussian noise on the normalised image, >= 0 (0 = deterministic)."""
+
+    def __post_init__(self) -> None:
+        pad = require_vector("pad_size_m", self.pad_size_m, 2)
+        for name, v in zip(("width", "length"), pad, strict=True):
+            require_positive(f"pad_size_m.{name}", v)
+        object.__setattr__(self, "pad_size_m", pad)
+        if len(tuple(self.resolution_px)) != 2:
+            raise ValueError("resolution_px must be (rows, cols)")
+        rows, cols = (require_int_range(f"resolution_px[{i}]", v, 8, 1024) for i, v in
+                      enumerate(self.resolution_px))
+        object.__setattr__(self, "resolution_px", (rows, cols))
+        require_positive("gel_depth_m", self.gel_depth_m)
+        require_non_negative("noise_std", self.noise_std)
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A fixed pinhole scene camera (for the segmentation observation)."""
+
+    position_m: tuple[float, float, float] = (0.35, -0.35, 0.30)
+    target_m: tuple[float, float, float] = (0.0, 0.0, 0.12)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    fov_y_deg: float = 50.0
+    """Vertical field of view (degrees), in (1, 170)."""
+    image_size_px: int = 128
+    """Square image side (pixels), in [16, 1024]."""
+    near_m: float = 0.01
+    far_m: float = 3.0
+
+    def __post_init__(self) -> None:
+        pos = require_vector("position_m", self.position_m, 3)
+        tgt = require_vector("target_m", self.target_m, 3)
+        object.__setattr__(self, "position_m", pos)
+        object.__setattr__(self, "target_m", tgt)
+        object.__setattr__(self, "up", require_vector("up", self.up, 3))
+        if pos == tgt:
+            raise ValueError("position_m and target_m must differ")
+        require_range("fov_y_deg", self.fov_y_deg, 1.0, 170.0, low_inclusive=False,
+                      high_inclusive=False)
+        require_int_range("image_size_px", self.image_size_px, 16, 1024)
+        require_positive("near_m", self.near_m)
+        if self.far_m <= self.near_m:
+            raise ValueError(f"far_m must be > near_m ({self.near_m}), got {self.far_m}")
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """A two-jaw parallel gripper with a tactile pad in each fingertip.
+
+    The gripper (TCP) frame sits midway between the pad surfaces; the fingers point along -z
+    and close along x. Finger joint position q is each jaw's travel from fully open (0) towards
+    the centre (stroke_m / 2).
+    """
+
+    urdf: str
+    """Robot description file, relative to ``tactile_core/assets/robots`` or absolute."""
+    finger_joints: tuple[str, str]
+    """Names of the (left, right) prismatic finger joints."""
+    pad_links: tuple[str, str]
+    """Names of the (left, right) pad links; each link frame is that pad's frame."""
+    base_link: str = "palm"
+    stroke_m: float = 0.085
+    """Pad gap when fully open (m), > 0."""
+    max_closing_speed_mps: float = 0.05
+    """Speed of each jaw at action +1 (m/s), > 0."""
+    force_limit_n: float = 60.0
+    """Largest force each jaw's drive applies (N), > 0."""
+
+    def __post_init__(self) -> None:
+        if len(self.finger_joints) != 2 or len(self.pad_links) != 2:
+            raise ValueError("finger_joints and pad_links need exactly two names (left, right)")
+        require_positive("stroke_m", self.stroke_m)
+        require_positive("max_closing_speed_mps", self.max_closing_speed_mps)
+        require_positive("force_limit_n", self.force_limit_n)
+
+    @property
+    def max_finger_travel_m(self) -> float:
+        return self.stroke_m / 2.0
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """A serial arm that carries the gripper; ``None`` in a RobotSpec means a floating gripper."""
+
+    urdf: str
+    """Arm + gripper description file (relative to the robots asset folder, or absolute)."""
+    joints: tuple[str, ...]
+    """Arm joint names, base to tip."""
+    ee_link: str
+    """Link whose frame is the gripper TCP frame."""
+    home_joint_positions_rad: tuple[float, ...]
+    """Joint positions that IK starts from."""
+    base_position_m: tuple[float, float, float] = (-0.4, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if not self.joints:
+            raise ValueError("joints must name at least one joint")
+        if len(self.home_joint_positions_rad) != len(self.joints):
+            raise ValueError("home_joint_positions_rad needs one value per joint")
+        object.__setattr__(self, "base_position_m",
+                           require_vector("base_position_m", self.base_position_m, 3))
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A gripper, optionally on an arm."""
+
+    name: str
+    gripper: GripperSpec
+    arm: ArmSpec | None = None
+
+    @property
+    def floating(self) -> bool:
+        return self.arm is None
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """Time stepping shared by all backends."""
+
+    control_dt_s: float = 0.05
+    """Duration of one env step (s), in (0, 1]."""
+    physics_dt_s: float = 0.001
+    """Physics step (s), in (0, control_dt_s]; control_dt_s must be a multiple of it."""
+    gravity_mps2: float = 9.81
+
+    def __post_init__(self) -> None:
+        require_range("control_dt_s", self.control_dt_s, 0.0, 1.0, low_inclusive=False)
+        require_range("physics_dt_s", self.physics_dt_s, 0.0, self.control_dt_s,
+                      low_inclusive=False)
+        ratio = self.control_dt_s / self.physics_dt_s
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(
+                f"control_dt_s ({self.control_dt_s}) must be a multiple of physics_dt_s "
+                f"({self.physics_dt_s})"
+            )
+        require_non_negative("gravity_mps2", self.gravity_mps2)
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_dt_s / self.physics_dt_s)
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """Everything a backend loads for one episode."""
+
+    robot: RobotSpec
+    object: ObjectSpec
+    simulation: SimulationSpec = field(default_factory=SimulationSpec)
+    object_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Where the object's bottom-centre rests (m)."""
+    object_yaw_rad: float = 0.0
+    gripper_start_pose: tuple[float, ...] = (0.0, 0.0, 0.2, 0.0, 0.0, 0.0)
+    """Initial TCP pose (x, y, z, roll, pitch, yaw) in metres and radians."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "object_position_m", require_vector("object_position_m", self.object_position_m, 3)
+        )
+        object.__setattr__(
+            self, "gripper_start_pose",
+            require_vector("gripper_start_pose", self.gripper_start_pose, 6),
+        )
+        require_int_range("seed", self.seed, 0)
