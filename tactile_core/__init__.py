@@ -56,3 +56,15 @@ __all__ = [
     "register_backend",
     "tetrahedralize",
 ]
+
+import gymnasium as _gym
+
+from .policies import ConstantPolicy, ScriptedGraspPolicy
+from .task import SCENARIOS, GraspTaskConfig
+
+ENV_ID = "TactileGrasp-v0"
+if ENV_ID not in _gym.registry:
+    # Registration is gymnasium's documented plug-in mechanism; it touches only its registry.
+    _gym.register(id=ENV_ID, entry_point="tactile_core.env:TactileGraspEnv")
+
+__all__ += ["ENV_ID", "SCENARIOS", "ConstantPolicy", "GraspTaskConfig", "ScriptedGraspPolicy"]

@@ -14,6 +14,7 @@ Frames and conventions (shared by every backend):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar, Protocol, runtime_checkable
 
@@ -110,7 +111,7 @@ _LAZY_BACKENDS: dict[str, str] = {
 }
 
 
-def register_backend(name: str):  # noqa: ANN201 - decorator
+def register_backend(name: str) -> Callable[[type[PhysicsBackend]], type[PhysicsBackend]]:
     """Class decorator: ``@register_backend("myengine")`` makes ``backend="myengine"`` work."""
     return BACKENDS.register(name)
 

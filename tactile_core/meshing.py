@@ -104,10 +104,17 @@ def tetrahedralize_mesh(mesh: trimesh.Trimesh, resolution_m: float) -> TetMesh:
         dist = np.abs(trimesh.proximity.signed_distance(mesh, grid)) if inside.any() else None
         grid = grid[inside][dist[inside] > 0.3 * resolution_m] if dist is not None else grid[:0]
     points = np.vstack([mesh.vertices, grid])
+    # A micrometre-scale jitter (fixed seed) breaks the exact co-planarity of mesh vertices,
+    # which would otherwise give zero-volume tetrahedra.
+    points = points + np.random.default_rng(0).normal(scale=1e-4 * resolution_m, size=points.shape)
     tets = Delaunay(points).simplices
     centroids = points[tets].mean(axis=1)
-    tets = tets[mesh.contains(centroids)]
-    return _finish(points, tets)
+    # Flat tetrahedra on the hull have centroids on the surface itself: keep those too.
+    depth = trimesh.proximity.signed_distance(mesh, centroids)  # > 0 inside
+    tets = tets[depth > -0.02 * resolution_m]
+    # Keep the flat tetrahedra that Delaunay makes on a curved hull: dropping them would open
+    # holes in the boundary. Only exactly degenerate ones go.
+    return _finish(points, tets, min_volume_fraction=0.0)
 
 
 def _grid_triangles(nx: int, ny: int) -> NDArray[np.int64]:
@@ -127,15 +134,17 @@ def _disk_points(radius: float, h: float) -> NDArray[np.float64]:
     points = [np.zeros((1, 2))]
     for k in range(1, rings + 1):
         r = radius * k / rings
-        n = max(6, math.ceil(2 * math.pi * r / h))
-        # Offset alternate rings by half a segment: better-shaped triangles between rings.
-        theta = (np.arange(n) + 0.5 * (k % 2)) * 2 * math.pi / n
+        # A multiple of 4 puts outer vertices on the x and y axes: the width is exact.
+        n = 4 * max(2, math.ceil(2 * math.pi * r / h / 4))
+        # Offset alternate inner rings by half a segment: better-shaped triangles.
+        theta = (np.arange(n) + 0.5 * ((rings - k) % 2)) * 2 * math.pi / n
         points.append(np.stack([r * np.cos(theta), r * np.sin(theta)], -1))
     return np.vstack(points)
 
 
-def _extrude(points2d: NDArray[np.float64], tris: NDArray[np.int64], height: float,
-             layers: int) -> TetMesh:
+def _extrude(
+    points2d: NDArray[np.float64], tris: NDArray[np.int64], height: float, layers: int
+) -> TetMesh:
     n = len(points2d)
     zs = np.linspace(0.0, height, layers + 1)
     vertices = np.vstack([np.column_stack([points2d, np.full(n, z)]) for z in zs])
@@ -154,13 +163,15 @@ def _extrude(points2d: NDArray[np.float64], tris: NDArray[np.int64], height: flo
     return _finish(vertices, np.asarray(tets, dtype=np.int64))
 
 
-def _finish(vertices: NDArray[np.float64], tets: NDArray[np.int64]) -> TetMesh:
+def _finish(
+    vertices: NDArray[np.float64], tets: NDArray[np.int64], min_volume_fraction: float = 1e-3
+) -> TetMesh:
     vertices = np.asarray(vertices, dtype=np.float64)
     tets = np.asarray(tets, dtype=np.int64)
     vol = _signed_volumes(vertices, tets)
     tets[vol < 0] = tets[vol < 0][:, [0, 2, 1, 3]]
     vol = np.abs(vol)
-    tets = tets[vol > 1e-3 * vol.mean()]
+    tets = tets[vol > min_volume_fraction * vol.mean()]
     # Drop nodes that no tetrahedron uses (possible after the Delaunay filter).
     used, inverse = np.unique(tets, return_inverse=True)
     vertices, tets = vertices[used], inverse.reshape(-1, 4)
@@ -183,8 +194,13 @@ def _boundary_faces(tets: NDArray[np.int64]) -> NDArray[np.int64]:
 def write_vtk(mesh: TetMesh, path: str | Path, transform_scale: float = 1.0) -> Path:
     """Write a legacy ASCII VTK unstructured grid of tetrahedra (the format PyBullet reads)."""
     path = Path(path)
-    lines = ["# vtk DataFile Version 2.0", "tetrahedral mesh", "ASCII",
-             "DATASET UNSTRUCTURED_GRID", f"POINTS {len(mesh.vertices)} double"]
+    lines = [
+        "# vtk DataFile Version 2.0",
+        "tetrahedral mesh",
+        "ASCII",
+        "DATASET UNSTRUCTURED_GRID",
+        f"POINTS {len(mesh.vertices)} double",
+    ]
     lines += [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.vertices * transform_scale]
     lines.append(f"CELLS {len(mesh.tets)} {5 * len(mesh.tets)}")
     lines += [f"4 {a} {b} {c} {d}" for a, b, c, d in mesh.tets]

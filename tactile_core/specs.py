@@ -150,8 +150,10 @@ class TactileSensorSpec:
         object.__setattr__(self, "pad_size_m", pad)
         if len(tuple(self.resolution_px)) != 2:
             raise ValueError("resolution_px must be (rows, cols)")
-        rows, cols = (require_int_range(f"resolution_px[{i}]", v, 8, 1024) for i, v in
-                      enumerate(self.resolution_px))
+        rows, cols = (
+            require_int_range(f"resolution_px[{i}]", v, 8, 1024)
+            for i, v in enumerate(self.resolution_px)
+        )
         object.__setattr__(self, "resolution_px", (rows, cols))
         require_positive("gel_depth_m", self.gel_depth_m)
         require_non_negative("noise_std", self.noise_std)
@@ -179,8 +181,9 @@ class CameraSpec:
         object.__setattr__(self, "up", require_vector("up", self.up, 3))
         if pos == tgt:
             raise ValueError("position_m and target_m must differ")
-        require_range("fov_y_deg", self.fov_y_deg, 1.0, 170.0, low_inclusive=False,
-                      high_inclusive=False)
+        require_range(
+            "fov_y_deg", self.fov_y_deg, 1.0, 170.0, low_inclusive=False, high_inclusive=False
+        )
         require_int_range("image_size_px", self.image_size_px, 16, 1024)
         require_positive("near_m", self.near_m)
         if self.far_m <= self.near_m:
@@ -241,8 +244,9 @@ class ArmSpec:
             raise ValueError("joints must name at least one joint")
         if len(self.home_joint_positions_rad) != len(self.joints):
             raise ValueError("home_joint_positions_rad needs one value per joint")
-        object.__setattr__(self, "base_position_m",
-                           require_vector("base_position_m", self.base_position_m, 3))
+        object.__setattr__(
+            self, "base_position_m", require_vector("base_position_m", self.base_position_m, 3)
+        )
 
 
 @dataclass(frozen=True)
@@ -270,8 +274,9 @@ class SimulationSpec:
 
     def __post_init__(self) -> None:
         require_range("control_dt_s", self.control_dt_s, 0.0, 1.0, low_inclusive=False)
-        require_range("physics_dt_s", self.physics_dt_s, 0.0, self.control_dt_s,
-                      low_inclusive=False)
+        require_range(
+            "physics_dt_s", self.physics_dt_s, 0.0, self.control_dt_s, low_inclusive=False
+        )
         ratio = self.control_dt_s / self.physics_dt_s
         if abs(ratio - round(ratio)) > 1e-6:
             raise ValueError(
@@ -301,10 +306,13 @@ class SceneSpec:
 
     def __post_init__(self) -> None:
         object.__setattr__(
-            self, "object_position_m", require_vector("object_position_m", self.object_position_m, 3)
+            self,
+            "object_position_m",
+            require_vector("object_position_m", self.object_position_m, 3),
         )
         object.__setattr__(
-            self, "gripper_start_pose",
+            self,
+            "gripper_start_pose",
             require_vector("gripper_start_pose", self.gripper_start_pose, 6),
         )
         require_int_range("seed", self.seed, 0)

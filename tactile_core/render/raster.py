@@ -1,0 +1,336 @@
+"""Pure-numpy z-buffer rasteriser: the reference renderer, and the fallback when no GL exists.
+
+Everything is vectorised over triangles, then over (triangle, row) spans, then over pixels: no
+Python loop runs per triangle or per pixel. Triangles that cannot touch the image (outside it, or
+wholly nearer than the near limit or beyond the far limit) are culled before any per-pixel work.
+
+Screen convention used internally: a pixel (row r, column c) has its centre at the continuous
+coordinates (x = c, y = r). A pixel is covered by a triangle when its centre lies inside or on
+the triangle (a tiny tolerance closes cracks on shared edges), which is the pixel-centre
+sampling rule that OpenGL uses too, so both renderers agree away from edges.
+
+Depth interpolation: for the orthographic pad view the depth z is affine in screen coordinates;
+for the perspective camera 1/z is affine in screen coordinates (perspective-correct depth), so
+each renderer interpolates the quantity that is exactly linear.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+# Tolerance (in pixels) of the covered-pixel test: centres within this distance outside an edge
+# count as covered, so two triangles sharing an edge never leave an unpainted pixel between them.
+_EDGE_EPS_PX = 1e-6
+# Triangles with a projected doubled area below this (pixels^2) are edge-on: they cover no pixel
+# centre in OpenGL either, and dividing by their area would blow up.
+_MIN_AREA2_PX = 1e-12
+# Resolution of the packed depth+label key: depth is quantised to 2**44 steps of [near, far],
+# times 256 labels stays below 2**53, so the key is exact in float64.
+_DEPTH_LEVELS = float(2**44)
+
+
+@dataclass(frozen=True)
+class OrthoView:
+    """An orthographic view of a rectangle of the x-y plane, looking along +z.
+
+    The rectangle is ``width_m`` (x) by ``length_m`` (y), centred at the origin; the image has
+    ``rows`` along y and ``cols`` along x, row 0 at +y and column 0 at -x (the tactile pad image
+    convention of :class:`tactile_core.specs.TactileSensorSpec`). Pixels tile the rectangle, so
+    pixel centres sit half a pixel inside its edges. Only surface points with
+    ``z_near_m <= z`` count; triangles wholly beyond ``z_far_m`` are skipped (they can only give
+    a depth beyond the far limit).
+    """
+
+    rows: int
+    cols: int
+    width_m: float
+    length_m: float
+    z_near_m: float
+    z_far_m: float
+
+    @property
+    def pixel_size_m(self) -> tuple[float, float]:
+        """(dx, dy): pixel pitch along x and along y (m)."""
+        return self.width_m / self.cols, self.length_m / self.rows
+
+    def to_pixels(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Continuous (column, row) coordinates of (N, 2) points, pixel centres at integers."""
+        dx, dy = self.pixel_size_m
+        col = (xy[..., 0] + 0.5 * self.width_m) / dx - 0.5
+        row = (0.5 * self.length_m - xy[..., 1]) / dy - 0.5
+        return col, row
+
+    def pixel_centers_m(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(x, y) of every pixel centre, each (rows, cols), in metres."""
+        dx, dy = self.pixel_size_m
+        xs = -0.5 * self.width_m + (np.arange(self.cols) + 0.5) * dx
+        ys = 0.5 * self.length_m - (np.arange(self.rows) + 0.5) * dy
+        x, y = np.meshgrid(xs, ys)
+        return x, y
+
+
+@dataclass(frozen=True)
+class PinholeView:
+    """A pinhole camera: OpenCV-style camera frame (x right, y down, z forward).
+
+    ``world_to_camera`` maps world points into that frame; ``fx, fy, cx, cy`` are the
+    intrinsics in pixels, with pixel (row r, column c) covering u in [c, c + 1) and v in
+    [r, r + 1) (so its centre is at u = c + 0.5). Surfaces are clipped to
+    ``near_m <= z <= far_m``.
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    near_m: float
+    far_m: float
+    world_to_camera: NDArray[np.float64]
+
+    @property
+    def intrinsics(self) -> NDArray[np.float64]:
+        """The 3x3 camera matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def to_camera(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(N, 3) world points in the camera frame."""
+        m = self.world_to_camera
+        return points @ m[:3, :3].T + m[:3, 3]
+
+
+def scan_triangles(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    attr: NDArray[np.float64],
+    rows: int,
+    cols: int,
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Scan-convert triangles given in screen coordinates (pixel centres at integers).
+
+    Args:
+        px, py: (T, 3) column and row coordinates of each triangle's vertices.
+        attr: (T, 3) a per-vertex quantity that is affine in screen space; it is interpolated
+            to every covered pixel centre.
+        rows, cols: image size; pixels outside it are never produced.
+
+    Returns:
+        (flat pixel index, interpolated attribute, triangle index), one entry per covered
+        (triangle, pixel) pair.
+    """
+    empty = (np.empty(0, np.int64), np.empty(0, np.float64), np.empty(0, np.int64))
+    if len(px) == 0:
+        return empty
+    # Bounding boxes of the covered pixel centres, clipped to the image; drop empty and edge-on
+    # triangles before computing anything per triangle.
+    ymin = np.maximum(np.ceil(py.min(axis=1) - _EDGE_EPS_PX), 0.0)
+    ymax = np.minimum(np.floor(py.max(axis=1) + _EDGE_EPS_PX), rows - 1.0)
+    xmin = np.maximum(np.ceil(px.min(axis=1) - _EDGE_EPS_PX), 0.0)
+    xmax = np.minimum(np.floor(px.max(axis=1) + _EDGE_EPS_PX), cols - 1.0)
+    x0, x1, x2 = px[:, 0], px[:, 1], px[:, 2]
+    y0, y1, y2 = py[:, 0], py[:, 1], py[:, 2]
+    area2 = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+    keep = (ymin <= ymax) & (xmin <= xmax) & (np.abs(area2) > _MIN_AREA2_PX)
+    if not keep.any():
+        return empty
+    tri_ids = np.flatnonzero(keep)
+    px, py, attr, area2 = px[keep], py[keep], attr[keep], area2[keep]
+    ymin, ymax, xmin, xmax = ymin[keep], ymax[keep], xmin[keep], xmax[keep]
+
+    # Barycentric coordinate i is an affine function a_i x + b_i y + c_i, from the edge (j, k)
+    # opposite vertex i, divided by the signed area so that "inside" is >= 0 for either winding.
+    inv = (1.0 / area2)[:, None]
+    xj, yj = px[:, [1, 2, 0]], py[:, [1, 2, 0]]
+    xk, yk = px[:, [2, 0, 1]], py[:, [2, 0, 1]]
+    a = (yj - yk) * inv
+    b = (xk - xj) * inv
+    c = ((yk - yj) * xj - (xk - xj) * yj) * inv
+    # Attribute plane attr(x, y) = A x + B y + C.
+    pa = (a * attr).sum(axis=1)
+    pb = (b * attr).sum(axis=1)
+    pc = (c * attr).sum(axis=1)
+
+    # One span per (triangle, covered row): solve the three half-plane inequalities for x.
+    nrows = (ymax - ymin).astype(np.int64) + 1
+    span_tri = np.repeat(np.arange(len(nrows)), nrows)
+    row_start = np.cumsum(nrows) - nrows
+    y = ymin[span_tri] + (np.arange(len(span_tri)) - row_start[span_tri])
+    sa = a[span_tri]
+    rhs = -(b[span_tri] * y[:, None] + c[span_tri])
+    # a_i == 0 (edge parallel to x): a tiny positive a turns the constraint into x >= -inf when
+    # it holds for the whole row and into x >= +inf (empty span) when it fails, as it should.
+    sa = np.where(sa == 0.0, 1e-300, sa)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        t = rhs / sa
+    lo = np.where(sa > 0.0, t, -np.inf).max(axis=1)
+    hi = np.where(sa < 0.0, t, np.inf).min(axis=1)
+    # Clip in float before converting: the bounds may be +-inf.
+    xl = np.maximum(np.ceil(np.clip(lo, -1.0, cols) - _EDGE_EPS_PX), xmin[span_tri])
+    xr = np.minimum(np.floor(np.clip(hi, -1.0, cols) + _EDGE_EPS_PX), xmax[span_tri])
+    count = np.maximum(xr - xl + 1.0, 0.0).astype(np.int64)
+    total = int(count.sum())
+    if total == 0:
+        return empty
+
+    # Expand spans to pixels; the attribute steps by A per pixel along a row.
+    step = pa[span_tri]
+    base = step * xl + pb[span_tri] * y + pc[span_tri]
+    start = (y * cols + xl).astype(np.int64)
+    span = np.repeat(np.arange(len(count)), count)
+    local = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+    flat = start[span] + local
+    values = base[span] + step[span] * local
+    return flat, values, tri_ids[span_tri[span]]
+
+
+def cull_depth_range(
+    z_faces: NDArray[np.float64], near: float, far: float
+) -> NDArray[np.bool_]:
+    """Mask of triangles (rows of per-vertex depths) that reach into [near, far]."""
+    return (z_faces.max(axis=1) >= near) & (z_faces.min(axis=1) <= far)
+
+
+def ortho_depth(
+    view: OrthoView, vertices: NDArray[np.float64], faces: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """Smallest z of the surface over every pixel centre, ignoring points with z < z_near.
+
+    Returns a (rows, cols) float64 image, ``+inf`` where no surface lies over the pixel.
+    """
+    zbuf = np.full(view.rows * view.cols, np.inf)
+    if len(faces):
+        fz = vertices[:, 2][faces]
+        keep = cull_depth_range(fz, view.z_near_m, view.z_far_m)
+        if keep.any():
+            faces = faces[keep]
+            col, row = view.to_pixels(vertices[:, :2])
+            flat, z, _ = scan_triangles(col[faces], row[faces], fz[keep], view.rows, view.cols)
+            # Per-pixel near test: exactly what clipping at a near plane does for an
+            # orthographic projection, so it matches the GL renderer's near plane.
+            ok = z >= view.z_near_m
+            np.minimum.at(zbuf, flat[ok], z[ok])
+    return zbuf.reshape(view.rows, view.cols)
+
+
+def clip_near(
+    tris: NDArray[np.float64], labels: NDArray[np.int64], near: float
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Clip camera-frame triangles (T, 3, 3) against the plane z = near, keeping z >= near.
+
+    A triangle with one vertex in front becomes one smaller triangle; with two in front, two
+    triangles (the clipped quad). This is what OpenGL's near-plane clipping does, so the numpy
+    and GL images agree for geometry that crosses the near plane.
+    """
+    behind = tris[:, :, 2] < near
+    n_behind = behind.sum(axis=1)
+    out_t = [tris[n_behind == 0]]
+    out_l = [labels[n_behind == 0]]
+
+    def rotate(sel: NDArray[np.bool_], first: NDArray[np.int64]) -> NDArray[np.float64]:
+        # Reorder each selected triangle's vertices cyclically so that vertex `first` leads.
+        order = (first[:, None] + np.arange(3)) % 3
+        return np.take_along_axis(tris[sel], order[:, :, None], axis=1)
+
+    def cut(p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+        # Point on segment p-q at z = near (p and q are on opposite sides).
+        s = (near - p[:, 2]) / (q[:, 2] - p[:, 2])
+        out = p + (q - p) * s[:, None]
+        out[:, 2] = near
+        return out
+
+    one = n_behind == 1
+    if one.any():
+        t = rotate(one, np.argmax(behind[one], axis=1))  # vertex 0 is behind
+        pa, pb, pc = t[:, 0], t[:, 1], t[:, 2]
+        pab, pac = cut(pa, pb), cut(pa, pc)
+        out_t += [np.stack([pb, pc, pac], 1), np.stack([pb, pac, pab], 1)]
+        out_l += [labels[one], labels[one]]
+    two = n_behind == 2
+    if two.any():
+        t = rotate(two, np.argmin(behind[two], axis=1))  # vertex 0 is in front
+        pa, pb, pc = t[:, 0], t[:, 1], t[:, 2]
+        out_t.append(np.stack([pa, cut(pa, pb), cut(pa, pc)], 1))
+        out_l.append(labels[two])
+    return np.concatenate(out_t), np.concatenate(out_l)
+
+
+def perspective_labels(
+    view: PinholeView,
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    face_labels: NDArray[np.int64],
+) -> NDArray[np.uint8]:
+    """Label of the nearest surface at every pixel centre (0 where none), (height, width)."""
+    h, w = view.height, view.width
+    if len(faces) == 0:
+        return np.zeros((h, w), np.uint8)
+    cam = view.to_camera(vertices)
+    tris = cam[faces]
+    keep = cull_depth_range(tris[:, :, 2], view.near_m, view.far_m)
+    tris, labels = clip_near(tris[keep], face_labels[keep], view.near_m)
+    if len(tris) == 0:
+        return np.zeros((h, w), np.uint8)
+    inv_z = 1.0 / tris[:, :, 2]
+    # Screen coordinates with pixel centres at integers (u = c + 0.5 is the centre of column c).
+    px = view.fx * tris[:, :, 0] * inv_z + (view.cx - 0.5)
+    py = view.fy * tris[:, :, 1] * inv_z + (view.cy - 0.5)
+    flat, inv_depth, tri = scan_triangles(px, py, inv_z, h, w)
+    z = 1.0 / inv_depth
+    # Far plane per pixel (the surface beyond it is not drawn); the tolerance keeps points on
+    # the near plane that rounding put a hair in front of it.
+    ok = (z <= view.far_m) & (z >= view.near_m * (1.0 - 1e-9))
+    flat, z, tri = flat[ok], z[ok], tri[ok]
+    # One z-buffer pass for depth and label together: the packed key orders by depth first.
+    q = np.floor(np.clip((z - view.near_m) / (view.far_m - view.near_m), 0.0, 1.0) * _DEPTH_LEVELS)
+    key = q * 256.0 + labels[tri]
+    kbuf = np.full(h * w, np.inf)
+    np.minimum.at(kbuf, flat, key)
+    hit = np.isfinite(kbuf)
+    out = np.zeros(h * w, np.uint8)
+    out[hit] = np.mod(kbuf[hit], 256.0).astype(np.uint8)
+    return out.reshape(h, w)
+
+
+class NumpyTactileRenderer:
+    """Orthographic pad depth with the numpy rasteriser (no GL, no state)."""
+
+    name = "numpy"
+
+    def __init__(self, view: OrthoView) -> None:
+        self.view = view
+
+    def depth(self, vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Nearest surface z per pixel (+inf where none); see :func:`ortho_depth`."""
+        return ortho_depth(self.view, vertices, faces)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class NumpyCameraRenderer:
+    """Perspective label image with the numpy rasteriser (no GL, no state)."""
+
+    name = "numpy"
+
+    def __init__(self, view: PinholeView) -> None:
+        self.view = view
+
+    def labels(
+        self, layers: list[tuple[int, NDArray[np.float64], NDArray[np.int64]]]
+    ) -> NDArray[np.uint8]:
+        """Nearest-wins label image of validated (label, vertices_world, faces) layers."""
+        if not layers:
+            return np.zeros((self.view.height, self.view.width), np.uint8)
+        # Merge the layers into one triangle soup so that a single z-buffer pass resolves them.
+        offsets = np.cumsum([0] + [len(v) for _, v, _ in layers[:-1]])
+        vertices = np.concatenate([v for _, v, _ in layers])
+        faces = np.concatenate([f + o for (_, _, f), o in zip(layers, offsets, strict=True)])
+        face_labels = np.concatenate([np.full(len(f), lab, np.int64) for lab, _, f in layers])
+        return perspective_labels(self.view, vertices, faces, face_labels)
+
+    def close(self) -> None:
+        """Nothing to release."""

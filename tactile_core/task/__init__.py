@@ -1,0 +1,20 @@
+"""The grasp task: phases, reward, outcomes and scenarios."""
+
+from .grasp import EpisodeMonitor, GraspTaskConfig, Outcome
+from .paths import polyline_path, straight_lift, zigzag_lift
+from .reward import RewardSpec, contact_fraction, step_reward
+from .scenarios import SCENARIOS, Scenario
+
+__all__ = [
+    "SCENARIOS",
+    "EpisodeMonitor",
+    "GraspTaskConfig",
+    "Outcome",
+    "RewardSpec",
+    "Scenario",
+    "contact_fraction",
+    "polyline_path",
+    "step_reward",
+    "straight_lift",
+    "zigzag_lift",
+]

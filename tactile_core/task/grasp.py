@@ -1,0 +1,158 @@
+"""The grasp task: phases, outcome judgement and the per-episode bookkeeping.
+
+Phases of an episode (one env step = one control period):
+1. reset: the world is (re)loaded with the fingers open above the object, the gripper descends
+   ``descent_m`` to the aligned pose around it while the object settles (scripted, inside reset);
+2. grasp: ``grasp_steps`` steps with the arm still; the agent drives the fingers;
+3. lift: ``lift_steps`` steps along the scenario's path to the goal (no feedback from the object);
+4. hold: ``hold_steps`` steps at the goal. The last step judges success.
+
+Outcomes, judged on the backend's report by the same code for every engine:
+- broken: a pad force above the object's burst force, or, while both pads touch it, a
+  compression 1 - gap / rest width above its limit, or the volume collapsing below
+  ``collapse_volume_fraction`` of rest (a backstop);
+- dropped: during lift or hold, the object drifts more than ``drop_distance_m`` from where it sat
+  relative to the TCP when the lift began, or neither pad touches it for ``contact_loss_steps``;
+- success: the final step is reached without either;
+- sim_error: non-finite or exploding state; the episode ends with no reward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..backend import BackendState
+from ..meshing import TetMesh
+from ..specs import ObjectSpec
+from ..validation import require_int_range, require_positive, require_range
+from .reward import RewardSpec
+
+
+@dataclass(frozen=True)
+class GraspTaskConfig:
+    """Timing and thresholds of the grasp task (steps are env steps of control_dt_s)."""
+
+    grasp_steps: int = 20
+    """Steps with the arm still before the lift (~1 s at 20 Hz), >= 1."""
+    lift_steps: int = 40
+    """Steps from the aligned pose to the goal, >= 1."""
+    hold_steps: int = 4
+    """Steps held at the goal before success is judged, >= 0."""
+    lift_height_m: float = 0.3
+    """Goal height above the start (m), > 0."""
+    descent_m: float = 0.05
+    """Scripted descent inside reset (m), >= 0."""
+    descent_steps: int = 6
+    """Control steps of the scripted descent and settling inside reset, >= 1."""
+    contact_force_n: float = 0.2
+    """Pad force (N) above which a pad counts as touching, > 0."""
+    drop_distance_m: float = 0.04
+    """Object drift relative to the TCP (m) that counts as a drop, > 0."""
+    contact_loss_steps: int = 3
+    """Consecutive no-contact steps during lift that count as a drop, >= 1."""
+    collapse_volume_fraction: float = 0.5
+    """Volume fraction of rest below which the object has collapsed (broken), in (0, 1)."""
+    blowup_distance_m: float = 1.0
+    """A node this far from the TCP means the simulation blew up (m), > 0."""
+    reward: RewardSpec = field(default_factory=RewardSpec)
+
+    def __post_init__(self) -> None:
+        require_int_range("grasp_steps", self.grasp_steps, 1)
+        require_int_range("lift_steps", self.lift_steps, 1)
+        require_int_range("hold_steps", self.hold_steps, 0)
+        require_positive("lift_height_m", self.lift_height_m)
+        require_range("descent_m", self.descent_m, 0.0, 1.0)
+        require_int_range("descent_steps", self.descent_steps, 1)
+        require_positive("contact_force_n", self.contact_force_n)
+        require_positive("drop_distance_m", self.drop_distance_m)
+        require_int_range("contact_loss_steps", self.contact_loss_steps, 1)
+        require_range(
+            "collapse_volume_fraction",
+            self.collapse_volume_fraction,
+            0.0,
+            1.0,
+            low_inclusive=False,
+            high_inclusive=False,
+        )
+        require_positive("blowup_distance_m", self.blowup_distance_m)
+
+    @property
+    def max_steps(self) -> int:
+        """T: the episode step limit."""
+        return self.grasp_steps + self.lift_steps + self.hold_steps
+
+
+@dataclass
+class Outcome:
+    success: bool = False
+    dropped: bool = False
+    broken: bool = False
+    sim_error: bool = False
+
+    @property
+    def terminal(self) -> bool:
+        return self.success or self.dropped or self.broken or self.sim_error
+
+
+class EpisodeMonitor:
+    """Judges each step of one episode and keeps its peaks."""
+
+    def __init__(self, config: GraspTaskConfig, obj: ObjectSpec, mesh: TetMesh) -> None:
+        self.config = config
+        self.object = obj
+        self.mesh = mesh
+        self.rest_volume_m3 = mesh.volume()
+        self.peak_pad_force_n = 0.0
+        self.peak_compression = 0.0
+        self._offset_at_lift: np.ndarray | None = None
+        self._no_contact_steps = 0
+
+    def compression(self, state: BackendState) -> float:
+        return 1.0 - state.pad_gap_m / self.object.rest_width_m
+
+    def judge(self, state: BackendState, step: int) -> Outcome:
+        """Outcome after env step ``step`` (1-based: the first agent step is 1)."""
+        cfg = self.config
+        if not _finite(state) or self._blown_up(state):
+            return Outcome(sim_error=True)
+        forces = state.pad_forces_n
+        touching = forces > cfg.contact_force_n
+        compression = self.compression(state) if touching.all() else 0.0
+        self.peak_pad_force_n = max(self.peak_pad_force_n, float(forces.max()))
+        self.peak_compression = max(self.peak_compression, compression)
+        material = self.object.material
+        volume = self.mesh.volume(state.object_vertices)
+        if (
+            forces.max() > material.burst_force_n
+            or compression > material.compression_limit
+            or volume < cfg.collapse_volume_fraction * self.rest_volume_m3
+        ):
+            return Outcome(broken=True)
+        offset = state.object_com - state.tcp_pose[:3, 3]
+        if step <= cfg.grasp_steps:
+            # The last grasp-phase state is the reference the lift must preserve.
+            self._offset_at_lift = offset
+        else:
+            assert self._offset_at_lift is not None
+            self._no_contact_steps = 0 if touching.any() else self._no_contact_steps + 1
+            drift = float(np.linalg.norm(offset - self._offset_at_lift))
+            if drift > cfg.drop_distance_m or self._no_contact_steps >= cfg.contact_loss_steps:
+                return Outcome(dropped=True)
+        if step >= cfg.max_steps:
+            return Outcome(success=True)
+        return Outcome()
+
+    def _blown_up(self, state: BackendState) -> bool:
+        dist = np.linalg.norm(state.object_vertices - state.tcp_pose[:3, 3], axis=1)
+        return bool(dist.max() > self.config.blowup_distance_m)
+
+
+def _finite(state: BackendState) -> bool:
+    return bool(
+        np.isfinite(state.object_vertices).all()
+        and np.isfinite(state.tcp_pose).all()
+        and np.isfinite(state.pad_forces_n).all()
+        and np.isfinite(state.pad_gap_m)
+    )

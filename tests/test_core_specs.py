@@ -1,0 +1,281 @@
+"""Spec, registry, meshing, task and reward tests: no physics engine involved."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import trimesh
+
+import tactile_core as tc
+from tactile_core.meshing import tetrahedralize, write_vtk
+from tactile_core.task import (
+    SCENARIOS,
+    EpisodeMonitor,
+    GraspTaskConfig,
+    RewardSpec,
+    contact_fraction,
+    step_reward,
+    straight_lift,
+    zigzag_lift,
+)
+
+
+def test_import_tactile_core_imports_no_engine() -> None:
+    code = (
+        "import sys, tactile_core, encoders, agents\n"
+        "bad = [m for m in ('pybullet', 'sapien') if m in sys.modules]\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_catalogue_has_the_papers_six_objects() -> None:
+    assert set(tc.OBJECTS.names()) == {
+        "cylinder",
+        "box",
+        "cylinder_small",
+        "box_small",
+        "cylinder_large",
+        "box_large",
+    }
+    assert set(tc.TRAIN_OBJECTS) == {"cylinder", "box"}
+    assert set(tc.TRAIN_OBJECTS).isdisjoint(tc.UNSEEN_OBJECTS)
+    masses = {name: tc.get_object(name).mass_kg for name in tc.OBJECTS}
+    assert masses["cylinder"] == masses["box"] == 0.5
+    assert masses["cylinder_small"] == masses["box_small"] == 0.25
+    assert masses["cylinder_large"] == masses["box_large"] == 2.0
+    base, large = tc.get_object("box").size_m, tc.get_object("box_large").size_m
+    np.testing.assert_allclose(np.array(large) / np.array(base), 1.2)
+    colours = {tc.get_object(n).color_rgba for n in tc.OBJECTS}
+    assert len(colours) == 6
+    stroke = tc.get_robot("floating_2f85").gripper.stroke_m
+    assert all(tc.get_object(n).rest_width_m < stroke for n in tc.OBJECTS)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("mass_kg", 0.0), ("mass_kg", -1.0), ("size_m", (0.05, 0.05, 0.0)), ("size_m", (-1, 1, 1))],
+)
+def test_non_positive_mass_or_size_names_the_field(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=field.split("_")[0]):
+        replace(tc.get_object("box"), **{field: value})
+
+
+def test_material_validation_names_field_and_range() -> None:
+    material = tc.get_object("box").material
+    with pytest.raises(ValueError, match=r"poisson_ratio must be in \[0.0, 0.5\)"):
+        replace(material, poisson_ratio=0.5)
+    with pytest.raises(ValueError, match="burst_force_n must be > 0"):
+        replace(material, burst_force_n=0)
+    with pytest.raises(ValueError, match="youngs_modulus_pa must be a finite"):
+        replace(material, youngs_modulus_pa=float("nan"))
+    assert material.lame_mu_pa == pytest.approx(3.0e4)
+    assert material.lame_lambda_pa == pytest.approx(4.5e4)
+
+
+def test_other_specs_validate() -> None:
+    with pytest.raises(ValueError, match="x == y"):
+        tc.ObjectSpec("c", "cylinder", (0.05, 0.06, 0.1), 0.5, tc.get_object("box").material)
+    with pytest.raises(ValueError, match="unknown shape"):
+        tc.ObjectSpec("c", "sphere", (0.05, 0.05, 0.1), 0.5, tc.get_object("box").material)
+    with pytest.raises(ValueError, match="gel_depth_m"):
+        tc.TactileSensorSpec(gel_depth_m=0.0)
+    with pytest.raises(ValueError, match="resolution_px"):
+        tc.TactileSensorSpec(resolution_px=(4, 64))
+    with pytest.raises(ValueError, match="multiple of physics_dt_s"):
+        tc.SimulationSpec(control_dt_s=0.05, physics_dt_s=0.003)
+    with pytest.raises(ValueError, match="force_limit_n"):
+        replace(tc.get_robot("floating_2f85").gripper, force_limit_n=-1)
+    with pytest.raises(ValueError, match="fov_y_deg"):
+        tc.CameraSpec(fov_y_deg=180)
+    with pytest.raises(ValueError, match="grasp_steps"):
+        GraspTaskConfig(grasp_steps=0)
+
+
+def test_specs_are_frozen() -> None:
+    spec = tc.get_object("box")
+    with pytest.raises(AttributeError):
+        spec.mass_kg = 2.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("kind", ["object", "robot", "scenario", "backend"])
+def test_unknown_names_list_the_valid_ones(kind: str) -> None:
+    lookups = {
+        "object": tc.get_object,
+        "robot": tc.get_robot,
+        "scenario": SCENARIOS.get,
+        "backend": tc.make_backend,
+    }
+    with pytest.raises(ValueError, match=f"unknown {kind} 'nope'; valid names: ") as err:
+        lookups[kind]("nope")
+    assert "," in str(err.value) or kind == "robot"
+
+
+def test_registry_refuses_silent_overwrite_and_accepts_new_entries() -> None:
+    registry: tc.Registry[int] = tc.Registry("thing")
+    registry.add("a", 1)
+    with pytest.raises(ValueError, match="already registered"):
+        registry.add("a", 2)
+    registry.add("a", 3, overwrite=True)
+    assert registry.get("a") == 3 and "a" in registry and len(registry) == 1
+
+
+@pytest.mark.parametrize("name", ["cylinder", "box", "cylinder_large", "box_small"])
+def test_tetrahedral_meshes_are_valid(name: str) -> None:
+    spec = tc.get_object(name)
+    mesh = tetrahedralize(spec)
+    assert (mesh.tet_volumes() > 0).all()
+    surface = mesh.surface_mesh()
+    assert surface.is_watertight and surface.is_winding_consistent
+    assert surface.volume == pytest.approx(mesh.volume(), rel=1e-6)  # outward oriented
+    sx, sy, sz = spec.size_m
+    expected = np.pi * (sx / 2) ** 2 * sz if spec.shape == "cylinder" else sx * sy * sz
+    assert mesh.volume() == pytest.approx(expected, rel=0.12)  # polygonal cylinder is smaller
+    lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
+    np.testing.assert_allclose(hi - lo, spec.size_m, rtol=0.02)
+    assert lo[2] == pytest.approx(0.0) and len(mesh.vertices) < 200  # cheap enough for FEM
+    edges = mesh.edges()
+    assert (edges[:, 0] < edges[:, 1]).all() and len(np.unique(edges, axis=0)) == len(edges)
+
+
+def test_watertight_mesh_file_is_meshed(tmp_path) -> None:
+    path = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(subdivisions=2, radius=1.0).export(path)
+    spec = replace(
+        tc.get_object("box"),
+        name="ball",
+        shape="mesh",
+        mesh_file=str(path),
+        size_m=(0.06, 0.06, 0.06),
+        mesh_resolution_m=0.015,
+    )
+    mesh = tetrahedralize(spec)
+    assert (mesh.tet_volumes() > 0).all()
+    assert mesh.volume() == pytest.approx(4 / 3 * np.pi * 0.03**3, rel=0.1)
+    assert mesh.surface_mesh().is_watertight
+    vtk = write_vtk(mesh, tmp_path / "ball.vtk").read_text()
+    assert f"POINTS {len(mesh.vertices)} double" in vtk and f"CELLS {len(mesh.tets)}" in vtk
+
+
+def test_mesh_file_must_exist_and_be_watertight(tmp_path) -> None:
+    with pytest.raises(ValueError, match="mesh_file"):
+        replace(tc.get_object("box"), shape="mesh", mesh_file=str(tmp_path / "missing.obj"))
+    box = trimesh.creation.box()
+    open_mesh = trimesh.Trimesh(box.vertices, box.faces[:-2])  # one side missing
+    path = tmp_path / "open.stl"
+    open_mesh.export(path)
+    spec = replace(tc.get_object("box"), shape="mesh", mesh_file=str(path))
+    with pytest.raises(ValueError, match="not watertight"):
+        tetrahedralize(spec)
+
+
+def test_reward_terms_match_the_paper() -> None:
+    spec, T = RewardSpec(), 64
+    tactile = np.zeros((128, 128), np.float32)
+    tactile[:, :32] = 0.3  # exactly at the threshold counts
+    tactile[:, 32:40] = 0.29
+    p = contact_fraction(tactile)
+    assert p == pytest.approx(0.25)
+    assert contact_fraction(np.round(tactile * 255).astype(np.uint8)) == pytest.approx(0.25)
+    kw = dict(contact_frac=p, max_steps=T)
+    assert step_reward(
+        spec, success=False, broken=False, dropped=False, terminated=False, **kw
+    ) == pytest.approx(p / T)
+    assert step_reward(
+        spec, success=True, broken=False, dropped=False, terminated=True, **kw
+    ) == pytest.approx(1.0)
+    assert step_reward(
+        spec, success=False, broken=True, dropped=False, terminated=True, **kw
+    ) == pytest.approx(-0.3)
+    assert step_reward(
+        spec, success=False, broken=False, dropped=True, terminated=True, **kw
+    ) == pytest.approx(-0.7)
+    # Full contact on every non-terminal step, then success: the best return approaches 2.
+    best = (T - 1) * step_reward(
+        spec,
+        success=False,
+        broken=False,
+        dropped=False,
+        terminated=False,
+        contact_frac=1.0,
+        max_steps=T,
+    ) + 1.0
+    assert best == pytest.approx(2 - 1 / T)
+
+
+def test_lift_paths() -> None:
+    start = np.array([0.0, 0.0, 0.04])
+    path = straight_lift(start, 0.3, 40)
+    assert path.shape == (40, 3)
+    np.testing.assert_allclose(path[-1], start + [0, 0, 0.3])
+    np.testing.assert_allclose(path[:, :2], 0.0)
+    assert (np.diff(path[:, 2]) >= 0).all()
+    rng = np.random.default_rng(0)
+    zig = zigzag_lift(start, 0.3, 40, rng)
+    assert zig[-1, 2] == pytest.approx(0.34)
+    assert np.abs(zig[:, :2]).max() > 0.01  # it does leave the vertical
+    again = zigzag_lift(start, 0.3, 40, np.random.default_rng(0))
+    np.testing.assert_array_equal(zig, again)
+
+
+def _state(forces, gap, com, tcp_z=0.04, vertices=None):
+    mesh = tetrahedralize(tc.get_object("box"))
+    tcp = np.eye(4)
+    tcp[2, 3] = tcp_z
+    return tc.BackendState(
+        time_s=0.0,
+        tcp_pose=tcp,
+        finger_positions_m=np.zeros(2),
+        finger_velocities_mps=np.zeros(2),
+        pad_gap_m=gap,
+        pad_forces_n=np.asarray(forces, float),
+        pad_poses=np.stack([np.eye(4)] * 2),
+        link_poses=np.stack([np.eye(4)]),
+        object_vertices=mesh.vertices if vertices is None else vertices,
+        object_com=np.asarray(com, float),
+    )
+
+
+def test_episode_monitor_outcomes() -> None:
+    obj = tc.get_object("box")
+    mesh = tetrahedralize(obj)
+    cfg = GraspTaskConfig(grasp_steps=2, lift_steps=2, hold_steps=0)
+    monitor = EpisodeMonitor(cfg, obj, mesh)
+    com = [0, 0, 0.04]
+    assert not monitor.judge(_state([5, 5], 0.05, com), 1).terminal
+    assert monitor.judge(_state([16, 5], 0.05, com), 1).broken  # burst force 15 N
+    assert monitor.judge(_state([5, 5], 0.03, com), 1).broken  # compression 0.45 > 0.3
+    assert not monitor.judge(_state([0, 0], 0.0, com), 1).terminal  # closed on nothing: no squeeze
+    monitor = EpisodeMonitor(cfg, obj, mesh)
+    monitor.judge(_state([5, 5], 0.05, com), 2)
+    assert monitor.judge(_state([5, 5], 0.05, [0, 0, 0.09], tcp_z=0.14), 3).dropped  # slipped 5 cm
+    monitor = EpisodeMonitor(cfg, obj, mesh)
+    monitor.judge(_state([5, 5], 0.05, com), 2)
+    assert not monitor.judge(_state([5, 5], 0.05, [0, 0, 0.1], tcp_z=0.1), 3).terminal
+    assert monitor.judge(_state([5, 5], 0.05, [0, 0, 0.2], tcp_z=0.2), 4).success
+    assert monitor.peak_pad_force_n == 5.0
+    bad = mesh.vertices.copy()
+    bad[0] = np.nan
+    assert (
+        EpisodeMonitor(cfg, obj, mesh).judge(_state([0, 0], 0.05, com, vertices=bad), 1).sim_error
+    )
+    flat = mesh.vertices * [1, 1, 0.2]
+    assert (
+        EpisodeMonitor(cfg, obj, mesh).judge(_state([1, 1], 0.05, com, vertices=flat), 1).broken
+    )  # collapsed volume
+
+
+def test_scripted_policy_closes_then_holds() -> None:
+    policy = tc.ScriptedGraspPolicy(target_contact_fraction=0.3)
+    obs = {"tactile": np.zeros((1, 64, 64), np.float32)}
+    assert policy(obs)[0] > 0
+    obs["tactile"][:, :, :24] = 1.0  # P = 0.375
+    assert policy(obs)[0] == 0.0
+    obs["tactile"][:] = 1.0
+    assert policy(obs)[0] < 0
+    with pytest.raises(ValueError, match="target_contact_fraction"):
+        tc.ScriptedGraspPolicy(target_contact_fraction=0)
