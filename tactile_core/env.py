@@ -9,6 +9,11 @@ action raises ``ValueError``. Observation: see :mod:`tactile_core.observation`. 
 the outcome flags ``success``, ``dropped``, ``broken``, ``sim_error`` (and ``is_success``), the
 episode's ``peak_pad_force_n`` and ``peak_compression`` so far, the step's ``contact_fraction``,
 ``object`` and ``phase``.
+
+Rendering defaults to the numpy rasteriser: on a CPU it was measured 3-4x faster than pyrender
+through EGL for these small images (``benchmarks/bench_render.py``), and gives the same images.
+``renderer="auto"`` prefers pyrender and falls back to numpy, with a one-line warning, where no
+GL context can be made.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         robot: str = "floating_2f85",
         image_size: int = 128,
         seed: int | None = None,
-        renderer: str = "auto",
+        renderer: str = "numpy",
         tactile_dtype: Literal["float32", "uint8"] = "float32",
         task: GraspTaskConfig | None = None,
         simulation: SimulationSpec | None = None,
@@ -89,7 +94,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             {
                 "segmentation": gym.spaces.Box(0, 2, (1, image_size, image_size), np.uint8),
                 "tactile": tactile_space,
-                "proprio": gym.spaces.Box(-np.inf, np.inf, (7,), np.float32),
+                "proprio": self.renderer.proprio_space(self.robot.gripper.max_finger_travel_m),
             }
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
@@ -146,7 +151,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         for k in range(1, cfg.descent_steps + 1):
             target = start + (grasp - start) * min(1.0, k / max(1, cfg.descent_steps - 1))
             self._backend.step(GripperCommand(pose_from_rpy(target, (0, 0, 0)), 0.0))
-        self.renderer.bind(self._backend.robot_visuals(), mesh)
+        self.renderer.bind(
+            self._backend.robot_visuals(), mesh, self.robot.gripper.max_finger_travel_m
+        )
         self._object = obj
         self._monitor = EpisodeMonitor(cfg, obj, mesh)
         self._step_count = 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
@@ -76,11 +77,14 @@ class ObservationRenderer:
         self.tactile_sensor = TactileSensor(sensor, renderer=renderer, seed=seed)
         self.camera = SegmentationCamera(camera, renderer=renderer)
         self.tactile_dtype = tactile_dtype
+        self._proprio_low = self._proprio_high = None
         self._robot: RobotGeometry | None = None
         self._object_faces: NDArray[np.int64] | None = None
 
-    def bind(self, visuals: list[VisualMesh], mesh: TetMesh) -> None:
+    def bind(self, visuals: list[VisualMesh], mesh: TetMesh, max_travel_m: float) -> None:
         """Attach the geometry of a freshly loaded scene."""
+        space = self.proprio_space(max_travel_m)
+        self._proprio_low, self._proprio_high = space.low, space.high
         self._robot = RobotGeometry(visuals)
         self._object_faces = mesh.surface_faces
 
@@ -104,10 +108,18 @@ class ObservationRenderer:
         return self.camera.render(self.layers(state))
 
     @staticmethod
-    def proprio(state: BackendState) -> NDArray[np.float32]:
+    def proprio_space(max_travel_m: float) -> gym.spaces.Box:
+        """Bounds of ``proprio``: a 20 m cube, angles in [-pi, pi], travel within the stroke."""
+        low = np.array([-10, -10, -10, -np.pi, -np.pi, -np.pi, 0.0], dtype=np.float32)
+        high = np.array([10, 10, 10, np.pi, np.pi, np.pi, max_travel_m], dtype=np.float32)
+        return gym.spaces.Box(low, high, dtype=np.float32)
+
+    def proprio(self, state: BackendState) -> NDArray[np.float32]:
         pose = state.tcp_pose
         travel = float(np.mean(state.finger_positions_m))
-        return np.concatenate([pose[:3, 3], matrix_to_rpy(pose), [travel]]).astype(np.float32)
+        raw = np.concatenate([pose[:3, 3], matrix_to_rpy(pose), [travel]]).astype(np.float32)
+        # Engines overshoot joint limits by fractions of a millimetre: keep obs in its space.
+        return np.clip(raw, self._proprio_low, self._proprio_high)
 
     def observe(self, state: BackendState) -> tuple[dict[str, NDArray], NDArray[np.float32]]:
         """The observation dict, and the float tactile image (for the reward)."""

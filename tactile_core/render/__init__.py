@@ -111,7 +111,7 @@ def _make(name: str, kind: str, view: Any) -> Any:
         try:
             return getattr(RENDERERS.get("pyrender"), kind)(view)
         except RendererUnavailableError as exc:
-            _gl_failure = str(exc)
+            _gl_failure = " ".join(str(exc).split())  # one line: GL errors print multi-line
             warnings.warn(
                 f"pyrender/OpenGL unavailable, rendering with numpy instead ({_gl_failure})",
                 RuntimeWarning,

@@ -57,13 +57,44 @@ def _offscreen(pyrender: Any, width: int, height: int) -> Any:
         ) from exc
 
 
+def _release(gl: Any) -> None:
+    """Free one OffscreenRenderer without touching the others in this process.
+
+    ``OffscreenRenderer.delete`` ends with ``eglTerminate`` on the EGL display, which every
+    context on that device shares: it would break all other live renderers (EGL_BAD_DISPLAY).
+    So free the GL objects and destroy only this context, and leave the display initialised.
+    """
+    if gl is None or getattr(gl, "_platform", None) is None:
+        return
+    platform = gl._platform
+    display = getattr(platform, "_egl_display", None)
+    context = getattr(platform, "_egl_context", None)
+    if display is None or context is None:  # not EGL (e.g. a desktop GL window): plain delete
+        gl.delete()
+        return
+    from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglDestroyContext, eglMakeCurrent
+
+    platform.make_current()
+    gl._renderer.delete()
+    eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+    eglDestroyContext(display, context)
+    platform._egl_context = None
+    platform._egl_display = None
+    # The OffscreenRenderer's own __del__ would otherwise call delete() again, terminating EGL.
+    gl._renderer = None
+    gl._platform = None
+
+
 def _primitive(pyrender: Any, vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> Any:
-    # Double-sided: a tactile pad or camera must see a surface whichever way it is wound.
-    material = pyrender.MetallicRoughnessMaterial(doubleSided=True)
+    # Surfaces must be seen whichever way they are wound (as by the numpy rasteriser): open or
+    # locally inverted meshes are common in deformed FEM surfaces. pyrender's SEG and depth
+    # passes always cull back faces, ignoring the material's doubleSided, so every triangle is
+    # uploaded with both windings.
+    indices = np.concatenate([faces, faces[:, ::-1]]).astype(np.uint32)
     prim = pyrender.Primitive(
         positions=np.ascontiguousarray(vertices, dtype=np.float32),
-        indices=np.ascontiguousarray(faces, dtype=np.uint32),
-        material=material,
+        indices=indices,
+        material=pyrender.MetallicRoughnessMaterial(doubleSided=True),
     )
     return pyrender.Mesh([prim])
 
@@ -130,10 +161,9 @@ class PyrenderTactileRenderer:
         return out
 
     def close(self) -> None:
-        """Release the GL context."""
-        gl, self._gl = getattr(self, "_gl", None), None
-        if gl is not None:
-            gl.delete()
+        """Release the GL context (idempotent)."""
+        _release(getattr(self, "_gl", None))
+        self._gl = None
 
     def __del__(self) -> None:
         try:
@@ -187,10 +217,9 @@ class PyrenderCameraRenderer:
         return np.ascontiguousarray(color[:, :, 0], dtype=np.uint8)
 
     def close(self) -> None:
-        """Release the GL context."""
-        gl, self._gl = getattr(self, "_gl", None), None
-        if gl is not None:
-            gl.delete()
+        """Release the GL context (idempotent)."""
+        _release(getattr(self, "_gl", None))
+        self._gl = None
 
     def __del__(self) -> None:
         try:

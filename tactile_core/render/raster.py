@@ -187,9 +187,7 @@ def scan_triangles(
     return flat, values, tri_ids[span_tri[span]]
 
 
-def cull_depth_range(
-    z_faces: NDArray[np.float64], near: float, far: float
-) -> NDArray[np.bool_]:
+def cull_depth_range(z_faces: NDArray[np.float64], near: float, far: float) -> NDArray[np.bool_]:
     """Mask of triangles (rows of per-vertex depths) that reach into [near, far]."""
     return (z_faces.max(axis=1) >= near) & (z_faces.min(axis=1) <= far)
 

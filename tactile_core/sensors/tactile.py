@@ -39,8 +39,7 @@ def check_faces(name: str, value: ArrayLike, n_vertices: int) -> NDArray[np.int6
     f = f.astype(np.int64, copy=False)
     if f.size and (f.min() < 0 or f.max() >= n_vertices):
         raise ValueError(
-            f"{name} must index vertices in [0, {n_vertices - 1}], got range "
-            f"[{f.min()}, {f.max()}]"
+            f"{name} must index vertices in [0, {n_vertices - 1}], got range [{f.min()}, {f.max()}]"
         )
     return f
 
@@ -48,7 +47,9 @@ def check_faces(name: str, value: ArrayLike, n_vertices: int) -> NDArray[np.int6
 def check_rng(name: str, rng: object) -> np.random.Generator | None:
     """None or a numpy Generator, or ValueError naming ``name``."""
     if rng is not None and not isinstance(rng, np.random.Generator):
-        raise ValueError(f"{name} must be a numpy.random.Generator or None, got {type(rng).__name__}")
+        raise ValueError(
+            f"{name} must be a numpy.random.Generator or None, got {type(rng).__name__}"
+        )
     return rng
 
 
@@ -136,14 +137,16 @@ class TactileSensor:
         vertices, faces, offset = [], [], 0
         for i, mesh in enumerate(meshes):
             if not isinstance(mesh, trimesh.Trimesh):
-                raise ValueError(f"meshes[{i}] must be a trimesh.Trimesh, got {type(mesh).__name__}")
+                raise ValueError(
+                    f"meshes[{i}] must be a trimesh.Trimesh, got {type(mesh).__name__}"
+                )
             v = check_vertices(f"meshes[{i}].vertices", mesh.vertices)
             f = check_faces(f"meshes[{i}].faces", mesh.faces, len(v))
             vertices.append(v)
             faces.append(f + offset)
             offset += len(v)
         if not vertices:
-            return self._finish(np.full(self.shape, np.inf), rng)
+            vertices, faces = [np.empty((0, 3))], [np.empty((0, 3), np.int64)]
         return self._render_checked(np.concatenate(vertices), np.concatenate(faces), rng)
 
     def render_arrays(
@@ -188,7 +191,9 @@ class TactileSensor:
         self._renderer.close()
 
     def _render_checked(
-        self, vertices: NDArray[np.float64], faces: NDArray[np.int64],
+        self,
+        vertices: NDArray[np.float64],
+        faces: NDArray[np.int64],
         rng: np.random.Generator | None,
     ) -> NDArray[np.float32]:
         return self._finish(self._renderer.depth(vertices, faces), rng)

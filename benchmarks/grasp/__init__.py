@@ -1,0 +1,1 @@
+"""The deformable-object grasp benchmark of the paper (see ``python -m benchmarks.grasp``)."""

@@ -1,0 +1,113 @@
+"""Cross-engine report: policies on every backend and scenario, side by side.
+
+For each (backend, scenario, policy): success / dropped / broken rates, mean return, mean peak
+pad force and env steps per second over seeded episodes. ``--policy`` takes the built-in
+``scripted`` baseline, ``close`` (always +1), ``open`` (always -1), or ``checkpoint:PATH`` for a
+policy saved by ``python -m agents.train``.
+
+    python -m benchmarks.policy_report --backends pybullet sapien --episodes 20
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from tqdm import tqdm
+
+import tactile_core as tc
+from tactile_core.env import TactileGraspEnv
+from tactile_core.evaluation import Policy, evaluate, summarise
+
+from .common import markdown_table, write_outputs
+
+
+def load_policy(name: str, image_size: int) -> Policy:
+    if name == "scripted":
+        return tc.ScriptedGraspPolicy()
+    if name == "close":
+        return tc.ConstantPolicy(1.0)
+    if name == "open":
+        return tc.ConstantPolicy(-1.0)
+    if name.startswith("checkpoint:"):
+        from agents import load_policy as load_agent_policy  # torch only when asked for
+
+        return load_agent_policy(name.split(":", 1)[1])
+    raise ValueError(f"unknown policy {name!r}; valid: scripted, close, open, checkpoint:PATH")
+
+
+def run(args: argparse.Namespace) -> list[dict[str, Any]]:
+    rows = []
+    combos = [(b, s, p) for b in args.backends for s in args.scenarios for p in args.policies]
+    bar = tqdm(total=len(combos) * args.episodes, desc="episodes", unit="ep")
+    for backend, scenario, policy_name in combos:
+        env = TactileGraspEnv(
+            backend=backend, scenario=scenario, image_size=args.image_size, renderer=args.renderer
+        )
+        policy = load_policy(policy_name, args.image_size)
+        records = evaluate(
+            env, policy, args.episodes, seed=args.seed, progress=lambda _r: bar.update()
+        )
+        env.close()
+        rows.append(
+            {
+                "backend": backend,
+                "scenario": scenario,
+                "policy": policy_name,
+                **summarise(records),
+                "records": [r.to_dict() for r in records],
+            }
+        )
+    bar.close()
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backends", nargs="+", default=tc.backend_names())
+    parser.add_argument("--scenarios", nargs="+", default=tc.SCENARIOS.names())
+    parser.add_argument("--policies", nargs="+", default=["scripted"])
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--renderer", default="auto")
+    parser.add_argument("--out", default="benchmarks/out")
+    parser.add_argument("--name", default="policy_report")
+    args = parser.parse_args(argv)
+    rows = run(args)
+    headers = [
+        "backend",
+        "scenario",
+        "policy",
+        "success",
+        "dropped",
+        "broken",
+        "sim error",
+        "mean return",
+        "peak pad force N",
+        "env steps/s",
+    ]
+    table = markdown_table(
+        headers,
+        [
+            [
+                r["backend"],
+                r["scenario"],
+                r["policy"],
+                r["success_rate"],
+                r["dropped_rate"],
+                r["broken_rate"],
+                r["sim_error_rate"],
+                r["mean_return"],
+                r["mean_peak_pad_force_n"],
+                r["env_steps_per_s"],
+            ]
+            for r in rows
+        ],
+    )
+    print(table)
+    write_outputs(args.out, args.name, rows, table)
+
+
+if __name__ == "__main__":
+    main()

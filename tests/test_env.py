@@ -1,0 +1,106 @@
+"""TactileGrasp-v0 on every backend: gymnasium's checker, bad input, reward bookkeeping."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import tactile_core as tc
+
+BACKENDS = tc.backend_names()
+
+
+def make(backend: str, **kwargs) -> gym.Env:
+    kwargs.setdefault("image_size", 64)
+    return gym.make(tc.ENV_ID, backend=backend, **kwargs)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gymnasium_env_checker_passes_without_warnings(backend: str) -> None:
+    env = make(backend, image_size=128, seed=3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    env.close()
+    assert not [str(w.message) for w in caught]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "pattern"),
+    [
+        ({"backend": "mujoco"}, "unknown backend 'mujoco'; valid names: pybullet, sapien"),
+        ({"scenario": "zigzag"}, "unknown scenario 'zigzag'; valid names: basic, more_objects"),
+        ({"object": "sphere"}, "unknown object 'sphere'; valid names: box, box_large"),
+        ({"robot": "ur5"}, "unknown robot 'ur5'; valid names: "),
+        ({"image_size": 63}, "image_size must be even"),
+        ({"image_size": 8}, r"image_size must be an integer in \[16, 512\]"),
+    ],
+)
+def test_bad_configuration_is_refused_with_the_valid_choices(kwargs: dict, pattern: str) -> None:
+    kwargs = {"backend": "pybullet", **kwargs}
+    with pytest.raises(ValueError, match=pattern):
+        tc.env.TactileGraspEnv(**kwargs)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_actions_nan_rejected_out_of_range_clipped(backend: str) -> None:
+    env = make(backend, seed=0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.step(np.array([np.nan], np.float32))
+    with pytest.raises(ValueError, match=r"action must have shape \(1,\)"):
+        env.step(np.zeros(2, np.float32))
+    clipped = [env.step(np.array([5.0], np.float32))[0] for _ in range(3)]
+    env.reset(seed=0)
+    full = [env.step(np.array([1.0], np.float32))[0] for _ in range(3)]
+    env.close()
+    for a, b in zip(clipped, full, strict=True):
+        np.testing.assert_array_equal(a["tactile"], b["tactile"])
+        np.testing.assert_array_equal(a["proprio"], b["proprio"])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_scripted_episode_reward_and_outcome_bookkeeping(backend: str) -> None:
+    env = make(backend, scenario="basic", seed=1)
+    obs, info = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    assert info["object"] in tc.TRAIN_OBJECTS and info["phase"] == "grasp"
+    policy = tc.ScriptedGraspPolicy()
+    T = env.unwrapped.max_steps
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        steps += 1
+        total += reward
+        assert env.observation_space.contains(obs)
+        if terminated or truncated:
+            break
+        assert reward == pytest.approx(info["contact_fraction"] / T)
+    env.close()
+    outcome = [info[k] for k in ("success", "dropped", "broken", "sim_error")]
+    assert sum(outcome) == 1 and steps <= T
+    assert total <= 2.0
+    assert info["peak_pad_force_n"] > 0.0
+    proprio = obs["proprio"]
+    if info["success"]:
+        assert proprio[2] == pytest.approx(env.unwrapped._targets[-1][2], abs=0.01)
+
+
+def test_observation_layout() -> None:
+    env = make("pybullet", seed=0, tactile_dtype="uint8")
+    obs, _ = env.reset(seed=0)
+    for _ in range(15):
+        obs, *_ = env.step(np.array([0.6], np.float32))
+    env.close()
+    seg, tactile, proprio = obs["segmentation"], obs["tactile"], obs["proprio"]
+    assert seg.dtype == np.uint8 and seg.shape == (1, 64, 64)
+    assert set(np.unique(seg)) == {0, 1, 2}  # background, robot and object all visible
+    assert tactile.dtype == np.uint8 and tactile.shape == (1, 64, 64)
+    left, right = tactile[0, :, :32], tactile[0, :, 32:]
+    assert left.max() > 0 and right.max() > 0  # both pads touch after closing
+    assert proprio.shape == (7,) and proprio[6] > 0.005  # jaws travelled
+    np.testing.assert_allclose(proprio[3:6], 0.0, atol=0.02)  # pointing down
