@@ -68,8 +68,9 @@ class BackendState:
     link_poses: NDArray[np.float64]
     """(L, 4, 4) world poses of the robot links that :meth:`PhysicsBackend.robot_visuals` uses."""
     object_vertices: NDArray[np.float64]
-    """(N, 3) deformed surface vertices of the object (world), in the order of the surface
-    faces of the object's :class:`tactile_core.meshing.TetMesh`."""
+    """(N, 3) deformed positions (world) of all the nodes of the object's
+    :class:`tactile_core.meshing.TetMesh`, in its node order; ``TetMesh.surface_faces`` index
+    them."""
     object_com: NDArray[np.float64]
     """(3,) object centre of mass (world)."""
 

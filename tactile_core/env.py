@@ -107,6 +107,12 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     def max_steps(self) -> int:
         return self.task.max_steps
 
+    def grasp_height_m(self, obj: ObjectSpec) -> float:
+        """TCP height of the aligned pose: the object's mid-height, raised where needed so
+        that the palm's underside stays 5 mm above the object's top."""
+        palm_clear = obj.size_m[2] + 0.005 - self.robot.gripper.palm_height_m
+        return max(obj.size_m[2] / 2.0, palm_clear)
+
     def _mesh(self, obj: ObjectSpec) -> TetMesh:
         if obj.name not in self._meshes:
             self._meshes[obj.name] = tetrahedralize(obj)
@@ -127,7 +133,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         mesh = self._mesh(obj)
         cfg = self.task
 
-        grasp = np.array([0.0, 0.0, obj.size_m[2] / 2.0])
+        grasp = np.array([0.0, 0.0, self.grasp_height_m(obj)])
         start = grasp + [0.0, 0.0, cfg.descent_m]
         path = self.scenario.lift_path(grasp, cfg.lift_height_m, cfg.lift_steps, self.np_random)
         self._targets = np.vstack(

@@ -36,6 +36,9 @@ class EpisodeRecord:
 
 
 def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeRecord:
+    """One episode; a policy with a ``reset()`` method (per-episode state) is reset first."""
+    if hasattr(policy, "reset"):
+        policy.reset()
     obs, info = env.reset(seed=seed)
     start = time.perf_counter()
     total, steps = 0.0, 0

@@ -163,10 +163,11 @@ class TactileSensorSpec:
 class CameraSpec:
     """A fixed pinhole scene camera (for the segmentation observation)."""
 
-    position_m: tuple[float, float, float] = (0.35, -0.35, 0.30)
-    target_m: tuple[float, float, float] = (0.0, 0.0, 0.12)
+    # Framed to hold the object on the floor and the gripper at the goal, 30 cm up.
+    position_m: tuple[float, float, float] = (0.26, -0.26, 0.24)
+    target_m: tuple[float, float, float] = (0.0, 0.0, 0.21)
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    fov_y_deg: float = 50.0
+    fov_y_deg: float = 65.0
     """Vertical field of view (degrees), in (1, 170)."""
     image_size_px: int = 128
     """Square image side (pixels), in [16, 1024]."""
@@ -212,11 +213,15 @@ class GripperSpec:
     """Speed of each jaw at action +1 (m/s), > 0."""
     force_limit_n: float = 60.0
     """Largest force each jaw's drive applies (N), > 0."""
+    palm_height_m: float = 0.045
+    """Height of the palm's underside above the TCP (m), > 0: the task keeps the object's top
+    below it."""
 
     def __post_init__(self) -> None:
         if len(self.finger_joints) != 2 or len(self.pad_links) != 2:
             raise ValueError("finger_joints and pad_links need exactly two names (left, right)")
         require_positive("stroke_m", self.stroke_m)
+        require_positive("palm_height_m", self.palm_height_m)
         require_positive("max_closing_speed_mps", self.max_closing_speed_mps)
         require_positive("force_limit_n", self.force_limit_n)
 
@@ -269,7 +274,9 @@ class SimulationSpec:
     control_dt_s: float = 0.05
     """Duration of one env step (s), in (0, 1]."""
     physics_dt_s: float = 0.001
-    """Physics step (s), in (0, control_dt_s]; control_dt_s must be a multiple of it."""
+    """Largest physics step (s), in (0, control_dt_s]; control_dt_s must be a multiple of it.
+    A backend may step finer or, where its solver is calibrated at another rate, use its own
+    (SAPIEN runs at 240 Hz); every backend advances exactly control_dt_s per env step."""
     gravity_mps2: float = 9.81
 
     def __post_init__(self) -> None:

@@ -269,13 +269,20 @@ def test_episode_monitor_outcomes() -> None:
     )  # collapsed volume
 
 
-def test_scripted_policy_closes_then_holds() -> None:
-    policy = tc.ScriptedGraspPolicy(target_contact_fraction=0.3)
-    obs = {"tactile": np.zeros((1, 64, 64), np.float32)}
+def test_scripted_policy_closes_squeezes_then_holds() -> None:
+    policy = tc.ScriptedGraspPolicy(target_contact_fraction=0.3, squeeze_steps=2)
+    obs = {"tactile": np.zeros((1, 64, 64), np.float32), "proprio": np.full(7, 0.01, np.float32)}
+    assert policy(obs)[0] > 0  # no contact: close
+    obs["tactile"][:, :, :24] = 1.0  # P = 0.375: contact reached
+    assert policy(obs)[0] > 0 and policy(obs)[0] > 0  # two squeeze steps
+    assert policy(obs)[0] == 0.0 and policy(obs)[0] == 0.0  # then hold
+    obs["tactile"][:] = 0.0
+    assert policy(obs)[0] == 0.0  # losing contact later does not restart the close
+    policy.reset()
     assert policy(obs)[0] > 0
-    obs["tactile"][:, :, :24] = 1.0  # P = 0.375
-    assert policy(obs)[0] == 0.0
-    obs["tactile"][:] = 1.0
-    assert policy(obs)[0] < 0
+    obs["proprio"][-1] = 0.0  # open jaws also mean a fresh episode
+    policy(obs)
     with pytest.raises(ValueError, match="target_contact_fraction"):
         tc.ScriptedGraspPolicy(target_contact_fraction=0)
+    with pytest.raises(ValueError, match="squeeze_steps"):
+        tc.ScriptedGraspPolicy(squeeze_steps=-1)

@@ -1,0 +1,355 @@
+"""The SAPIEN 3 physics backend (CPU PhysX, no rendering device needed).
+
+One :meth:`SapienBackend.step` advances exactly ``scene.simulation.control_dt_s``, in equal
+PhysX substeps of at most :attr:`SapienBackend.max_physics_dt_s` (1/240 s: 12 substeps per
+0.05 s). ``scene.simulation.physics_dt_s`` is not used: its 1 ms default is what PyBullet's FEM
+needs; this model is calibrated at its own substep (a 1 kHz run costs ~4x as much and, with
+the same spring gain, comes out ~1.3x stiffer). The deformable is a particle-spring network
+(:mod:`.particles`), the gripper a floating articulation (:mod:`.gripper`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import sapien
+import sapien.physx as physx
+from numpy.typing import NDArray
+
+from tactile_core.backend import BackendState, GripperCommand, VisualMesh, register_backend
+from tactile_core.catalogue import resolve_robot_file
+from tactile_core.geometry import pose_from_rpy
+from tactile_core.meshing import TetMesh, tetrahedralize
+from tactile_core.specs import ObjectSpec, SceneSpec
+
+from .gripper import FloatingGripper, urdf_visuals
+from .particles import ParticleBodies, ParticleModel, build_particle_model, spawn_particles
+
+# Collision groups: word 0 = what a shape is, word 1 = what it collides with. Particles do
+# not list themselves, so particles never collide with each other (the springs hold them);
+# gripper links do not list themselves either (jaws may meet when closed on nothing).
+_OBJECT, _ROBOT, _GROUND = 1, 2, 4
+_OBJECT_GROUPS = [_OBJECT, _ROBOT | _GROUND, 0, 0]
+_ROBOT_GROUPS = [_ROBOT, _OBJECT | _GROUND, 0, 0]
+_GROUND_GROUPS = [_GROUND, _OBJECT | _ROBOT, 0, 0]
+
+# A position beyond this (m) from the origin means the simulation has exploded.
+_BLOW_UP_DISTANCE_M = 100.0
+
+_ModelKey = tuple[ObjectSpec, tuple[float, float], float]
+_MODEL_CACHE: dict[_ModelKey, tuple[TetMesh, ParticleModel]] = {}
+
+
+def _particle_model(
+    spec: ObjectSpec, pad_size: tuple[float, float], solver_gain: float
+) -> tuple[TetMesh, ParticleModel]:
+    """Mesh + particle model of a spec, cached: the calibration solve costs ~0.1 s and
+    every reset reloads the same object."""
+    key = (spec, pad_size, solver_gain)
+    if key not in _MODEL_CACHE:
+        mesh = tetrahedralize(spec)
+        _MODEL_CACHE[key] = (
+            mesh,
+            build_particle_model(spec, mesh, pad_size, solver_gain=solver_gain),
+        )
+    return _MODEL_CACHE[key]
+
+
+@register_backend("sapien")
+class SapienBackend:
+    """SAPIEN 3 backend: particle-spring deformables, a floating velocity-driven gripper."""
+
+    name: ClassVar[str] = "sapien"
+
+    max_physics_dt_s: ClassVar[float] = 1.0 / 240.0
+    """Largest PhysX substep (s); the control period is split into the fewest equal substeps
+    no longer than this."""
+    force_window_s: ClassVar[float] = 0.01
+    """Pad forces are the mean contact force over the last substeps of a control period
+    spanning this long (s): one particle contact flickers from substep to substep."""
+    settle_time_s: ClassVar[float] = 0.3
+    """Simulated inside :meth:`load` (gripper held open) so the object starts at rest under
+    gravity rather than undeformed; the clock starts at 0 after it."""
+    solver_iterations: ClassVar[tuple[int, int]] = (20, 1)
+    """PhysX position / velocity iterations for particles and gripper: at the default 10 the
+    spring network gives way under a 15 N squeeze (the cylinder collapses to a 24 mm gap)."""
+    solver_stiffness_gain: ClassVar[float] = 1.5
+    """Spring gain that makes up for the solver's incomplete convergence at the substep and
+    iterations above (see :mod:`.particles`); refit it with ``benchmarks/compliance.py``
+    when changing either."""
+
+    def __init__(self) -> None:
+        self._scene: sapien.Scene | None = None
+        self._spec: SceneSpec | None = None
+        self._visuals: list[VisualMesh] = []
+
+    # -- Protocol -----------------------------------------------------------------------------
+
+    def load(self, scene: SceneSpec) -> None:
+        """Build floor, gripper (open, at its start pose) and object from scratch."""
+        self.close()
+        sim = scene.simulation
+        self._substeps = math.ceil(sim.control_dt_s / self.max_physics_dt_s - 1e-9)
+        self._dt = sim.control_dt_s / self._substeps
+        self._force_substeps = min(self._substeps, max(1, round(self.force_window_s / self._dt)))
+
+        old = physx.get_scene_config()
+        # Single-threaded, enhanced-determinism PhysX: the same scene gives the same states.
+        physx.set_scene_config(
+            gravity=np.array([0.0, 0.0, -sim.gravity_mps2], dtype=np.float32),
+            bounce_threshold=old.bounce_threshold,
+            enable_pcm=True,
+            enable_tgs=True,
+            enable_ccd=False,
+            enable_enhanced_determinism=True,
+            enable_friction_every_iteration=True,
+            cpu_workers=0,
+        )
+        try:
+            system = physx.PhysxCpuSystem()
+        finally:
+            physx.set_scene_config(old)
+        world = sapien.Scene([system])
+        world.set_timestep(self._dt)
+
+        obj, gripper_spec = scene.object, scene.robot.gripper
+        if not scene.robot.floating:
+            raise ValueError(
+                f"robot {scene.robot.name!r} has an arm; the sapien backend drives floating "
+                "grippers only (RobotSpec.arm = None)"
+            )
+        mu = obj.material.friction
+        material = physx.PhysxMaterial(mu, mu, 0.0)
+        self._add_ground(world, material)
+
+        urdf = resolve_robot_file(gripper_spec.urdf)
+        if not urdf.is_file():
+            raise ValueError(f"robot.gripper.urdf {str(urdf)!r} does not exist")
+        start = pose_from_rpy(scene.gripper_start_pose[:3], scene.gripper_start_pose[3:])
+        self._gripper = FloatingGripper(
+            world,
+            urdf,
+            gripper_spec,
+            material,
+            _ROBOT_GROUPS,
+            start,
+            solver_iterations=self.solver_iterations,
+        )
+        pad_size = self._pad_size()
+        self._mesh, self._model = _particle_model(obj, pad_size, self.solver_stiffness_gain)
+        object_pose = pose_from_rpy(scene.object_position_m, (0.0, 0.0, scene.object_yaw_rad))
+        self._particles: ParticleBodies = spawn_particles(
+            world,
+            self._model,
+            object_pose,
+            material,
+            _OBJECT_GROUPS,
+            solver_iterations=self.solver_iterations,
+        )
+
+        self._scene, self._spec = world, scene
+        self._pad_of = {}
+        for side in (0, 1):
+            self._pad_of[id(self._gripper.pads[side])] = side
+            self._pad_of[id(self._gripper.fingers[side])] = side
+        self._particle_ids = {id(b) for b in self._particles.bodies}
+        self._forces = np.zeros(2)
+        self._finger_speed = np.zeros(2)
+        self._blown = False
+        self._visuals = self._make_visuals(urdf)
+
+        for _ in range(round(self.settle_time_s / self._dt)):
+            self._gripper.update_fingers(self._dt)
+            world.step()
+        self._time = 0.0
+        self._check_blow_up()
+
+    def step(self, command: GripperCommand) -> None:
+        """Advance one control period: the base moves along a straight line to the commanded
+        TCP pose, the jaws follow the commanded speed."""
+        world, spec = self._require_loaded()
+        target = np.asarray(command.tcp_target, dtype=np.float64)
+        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
+            raise ValueError(f"tcp_target must be a finite 4x4 matrix, got shape {target.shape}")
+        speed = float(command.finger_speed_mps)
+        if not math.isfinite(speed):
+            raise ValueError(f"finger_speed_mps must be finite, got {speed!r}")
+        period = spec.simulation.control_dt_s
+        self._time += period
+        if self._blown:
+            return
+        gripper = self._gripper
+        gripper.command_fingers(speed)
+        start = gripper.base_target()
+        end = gripper.plan_base(target)
+        forces = np.zeros(2)
+        first_measured = self._substeps - self._force_substeps
+        try:
+            for k in range(self._substeps):
+                gripper.track_base(start, end, (k + 1) / self._substeps, period)
+                gripper.update_fingers(self._dt)
+                if k == self._substeps - 1:
+                    q_before = gripper.finger_q()
+                world.step()
+                if k >= first_measured:
+                    forces += self._contact_forces()
+        except RuntimeError:
+            self._blown = True
+            return
+        self._forces = forces / self._force_substeps
+        # Jaw speed from the last substep's travel: PhysX's joint velocity after a TGS step
+        # lags the stiff jaw servo (it reads ~half the commanded speed while closing).
+        self._finger_speed = (gripper.finger_q() - q_before) / self._dt
+        self._check_blow_up()
+
+    def state(self) -> BackendState:
+        """The snapshot after the last step (NaN everywhere once the simulation blew up)."""
+        self._require_loaded()
+        g = self._gripper
+        tcp = g.palm_pose()
+        pads = g.pad_poses()
+        vertices = self._particles.positions()
+        masses = self._model.masses
+        gap = float((pads[1, :3, 3] - pads[0, :3, 3]) @ tcp[:3, 0])
+        state = BackendState(
+            time_s=self._time,
+            tcp_pose=tcp,
+            finger_positions_m=g.finger_q(),
+            finger_velocities_mps=self._finger_speed.copy(),
+            pad_gap_m=gap,
+            pad_forces_n=self._forces.copy(),
+            pad_poses=pads,
+            link_poses=g.link_poses(),
+            object_vertices=vertices,
+            object_com=masses @ vertices / masses.sum(),
+        )
+        if self._blown:
+            state = _nan_state(state)
+        return state
+
+    def robot_visuals(self) -> list[VisualMesh]:
+        """Boxes of the URDF visuals, one entry per shape, in its link's frame."""
+        self._require_loaded()
+        return list(self._visuals)
+
+    def close(self) -> None:
+        """Drop the scene (PhysX frees it with the last reference)."""
+        self._scene = None
+        self._spec = None
+        self._particles = None  # type: ignore[assignment]
+        self._gripper = None  # type: ignore[assignment]
+
+    # -- helpers ------------------------------------------------------------------------------
+
+    @property
+    def particle_model(self) -> ParticleModel:
+        """The particle model of the loaded object (for diagnostics and benchmarks)."""
+        self._require_loaded()
+        return self._model
+
+    @property
+    def physics_dt_s(self) -> float:
+        """The PhysX substep in use (s)."""
+        self._require_loaded()
+        return self._dt
+
+    @property
+    def sapien_scene(self) -> sapien.Scene:
+        """The underlying SAPIEN scene (for benchmarks that time bare ``scene.step()``)."""
+        world, _ = self._require_loaded()
+        return world
+
+    def _require_loaded(self) -> tuple[sapien.Scene, SceneSpec]:
+        if self._scene is None or self._spec is None:
+            raise RuntimeError("SapienBackend: call load(scene) first")
+        return self._scene, self._spec
+
+    @staticmethod
+    def _add_ground(world: sapien.Scene, material: physx.PhysxMaterial) -> None:
+        entity = sapien.Entity()
+        entity.name = "ground"
+        body = physx.PhysxRigidStaticComponent()
+        plane = physx.PhysxCollisionShapePlane(material)
+        plane.set_collision_groups(_GROUND_GROUPS)
+        body.attach(plane)
+        entity.add_component(body)
+        # A PhysX plane's normal is its local +x: turn it to +z.
+        entity.set_pose(sapien.Pose(q=[0.7071068, 0.0, -0.7071068, 0.0]))
+        world.add_entity(entity)
+
+    def _pad_size(self) -> tuple[float, float]:
+        """Pad (width, length) from the pad link's largest collision box (m)."""
+        shapes = [
+            s
+            for s in self._gripper.pads[0].collision_shapes
+            if isinstance(s, physx.PhysxCollisionShapeBox)
+        ]
+        if not shapes:
+            return (0.02, 0.04)
+        half = max((s.half_size for s in shapes), key=lambda h: float(np.prod(h)))
+        return (round(2.0 * float(half[0]), 6), round(2.0 * float(half[1]), 6))
+
+    def _contact_forces(self) -> NDArray[np.float64]:
+        """Normal force (N) that the object exerts on each pad (finger contacts included)
+        during the last substep: contact impulses / dt projected on the pad normal."""
+        out = np.zeros(2)
+        pad_of, particles = self._pad_of, self._particle_ids
+        normals = None
+        for contact in self._scene.get_contacts():  # type: ignore[union-attr]
+            b0, b1 = contact.bodies
+            side, sign, other = pad_of.get(id(b0)), 1.0, b1
+            if side is None:
+                side, sign, other = pad_of.get(id(b1)), -1.0, b0
+            # Only object contacts count: a finger touching the floor is not a grip force.
+            if side is None or id(other) not in particles:
+                continue
+            if normals is None:
+                normals = [
+                    p.entity_pose.to_transformation_matrix()[:3, 2] for p in self._gripper.pads
+                ]
+            # The impulse acts on bodies[0]; the object pushes a pad against its outward
+            # normal (+z of the pad frame).
+            impulse = sum(np.asarray(p.impulse, dtype=np.float64) for p in contact.points)
+            out[side] -= sign * float(np.dot(impulse, normals[side]))
+        return np.maximum(out, 0.0) / self._dt
+
+    def _check_blow_up(self) -> None:
+        p = self._particles.positions()
+        q = self._gripper.articulation.get_qpos()
+        if not (
+            np.all(np.isfinite(p))
+            and np.all(np.isfinite(q))
+            and np.abs(p).max() < _BLOW_UP_DISTANCE_M
+        ):
+            self._blown = True
+
+    def _make_visuals(self, urdf: Path) -> list[VisualMesh]:
+        meshes = urdf_visuals(urdf)
+        out = []
+        for index, link in enumerate(self._gripper.visual_links):
+            for mesh in meshes.get(link.name, []):
+                out.append(VisualMesh(link_index=index, mesh=mesh))
+        return out
+
+
+def _nan_state(state: BackendState) -> BackendState:
+    """The same snapshot with every physical quantity NaN (time kept)."""
+
+    def nan(a: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.full_like(np.asarray(a, dtype=np.float64), np.nan)
+
+    return BackendState(
+        time_s=state.time_s,
+        tcp_pose=nan(state.tcp_pose),
+        finger_positions_m=nan(state.finger_positions_m),
+        finger_velocities_mps=nan(state.finger_velocities_mps),
+        pad_gap_m=float("nan"),
+        pad_forces_n=nan(state.pad_forces_n),
+        pad_poses=nan(state.pad_poses),
+        link_poses=nan(state.link_poses),
+        object_vertices=nan(state.object_vertices),
+        object_com=nan(state.object_com),
+    )

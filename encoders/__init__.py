@@ -1,0 +1,63 @@
+"""Visuo-tactile fusion encoders (no simulator needed).
+
+Encoders map a segmentation image and a tactile image to a ``(B, embed_dim)`` embedding
+(``forward``) or to their flattened conv features (``features``). Built-ins, by registry name:
+
+* ``"csca"`` :class:`CSCAEncoder`: one CNN per image with cross-modal attention blocks.
+* ``"ef"`` :class:`EarlyFusionEncoder`: images stacked on the channel axis, one CNN.
+* ``"lf"`` :class:`LateFusionEncoder`: one CNN per image, features concatenated.
+* ``"so"`` :class:`SegmentationOnlyEncoder`: segmentation only.
+
+Inputs are ``(B, C, H, W)`` with any channel count (frame stacks), uint8 or float, and are
+normalised inside the encoder:
+
+* segmentation holds integer labels (0 background, 1 robot, 2 object) and is divided by
+  ``seg_max_label`` (default 2) so that it lies in [0, 1], for uint8 and float alike;
+* tactile uint8 (any integer dtype) is divided by 255; float tactile is assumed in [0, 1].
+
+Example:
+    >>> import torch
+    >>> import encoders
+    >>> encoder = encoders.make_encoder("csca", image_size=128)
+    >>> seg = torch.randint(0, 3, (2, 1, 128, 128), dtype=torch.uint8)
+    >>> tactile = torch.randint(0, 256, (2, 1, 128, 128), dtype=torch.uint8)
+    >>> embedding = encoder(seg, tactile)
+    >>> embedding.shape, encoder.out_dim, encoder.repr_dim
+    (torch.Size([2, 50]), 50, 103968)
+    >>> weights = encoder.modality_weights[-1]  # last CSCA block: [W_seg, W_tactile]
+    >>> weights.shape
+    torch.Size([2, 2, 57, 57])
+    >>> bool(((weights >= 0) & (weights <= 1)).all())
+    True
+
+The Stable-Baselines3 adapter lives in :mod:`encoders.sb3` (needs the ``sb3`` extra).
+"""
+
+from encoders.base import IMAGE_SIZE_RANGE, VisuoTactileEncoder
+from encoders.cnn import ConvBackbone, conv_output_size
+from encoders.csca import CrossFusionAggregation, CSCABlock, CSCAOutput, SpatialCrossAttention
+from encoders.fusion import (
+    CSCAEncoder,
+    EarlyFusionEncoder,
+    LateFusionEncoder,
+    SegmentationOnlyEncoder,
+)
+from encoders.registry import available_encoders, make_encoder, register_encoder
+
+__all__ = [
+    "IMAGE_SIZE_RANGE",
+    "CSCABlock",
+    "CSCAEncoder",
+    "CSCAOutput",
+    "ConvBackbone",
+    "CrossFusionAggregation",
+    "EarlyFusionEncoder",
+    "LateFusionEncoder",
+    "SegmentationOnlyEncoder",
+    "SpatialCrossAttention",
+    "VisuoTactileEncoder",
+    "available_encoders",
+    "conv_output_size",
+    "make_encoder",
+    "register_encoder",
+]
