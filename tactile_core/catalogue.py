@@ -12,7 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .registry import Registry
-from .specs import GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
+from .specs import ArmSpec, GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
 
 ASSETS_DIR = Path(__file__).resolve().parent / "assets"
 ROBOTS_DIR = ASSETS_DIR / "robots"
@@ -26,14 +26,16 @@ SOFT_SHELL = MaterialSpec(
     poisson_ratio=0.3,
     friction=1.0,
     damping=0.01,
-    burst_force_n=15.0,
+    burst_force_n=20.0,
     compression_limit=0.3,
 )
 
 _BASE_CYLINDER = (0.06, 0.06, 0.08)
 _BASE_BOX = (0.055, 0.055, 0.08)
-# (suffix, scale, mass kg, burst force N)
-_SIZES = (("", 1.0, 0.5, 15.0), ("_small", 0.8, 0.25, 10.0), ("_large", 1.2, 2.0, 40.0))
+# (suffix, scale, mass kg, burst force N). The mesh resolution scales with the size so every
+# object keeps about 80-110 FEM nodes (the cost of a PyBullet step grows with the node count).
+_SIZES = (("", 1.0, 0.5, 20.0), ("_small", 0.8, 0.25, 12.0), ("_large", 1.2, 2.0, 40.0))
+_BASE_RESOLUTION_M = 0.02
 _COLOURS = {
     "cylinder": (0.85, 0.25, 0.25, 1.0),
     "cylinder_small": (0.95, 0.6, 0.2, 1.0),
@@ -55,6 +57,7 @@ for _shape, _base in (("cylinder", _BASE_CYLINDER), ("box", _BASE_BOX)):
                 mass_kg=_mass,
                 material=replace(SOFT_SHELL, burst_force_n=_burst),
                 color_rgba=_COLOURS[_name],
+                mesh_resolution_m=max(_BASE_RESOLUTION_M, _BASE_RESOLUTION_M * _scale),
             ),
         )
 
@@ -74,6 +77,21 @@ GRIPPER_2F85 = GripperSpec(
 )
 
 ROBOTS.add("floating_2f85", RobotSpec(name="floating_2f85", gripper=GRIPPER_2F85))
+ROBOTS.add(
+    "arm6_2f85",
+    RobotSpec(
+        name="arm6_2f85",
+        gripper=GRIPPER_2F85,
+        arm=ArmSpec(
+            urdf="arm6_2f85/arm6_2f85.urdf",
+            joints=("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                    "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"),
+            ee_link="palm",
+            home_joint_positions_rad=(0.0, 0.26, 1.79, 0.0, 1.09, 0.0),
+            base_position_m=(-0.4, 0.0, 0.0),
+        ),
+    ),
+)
 
 
 def get_object(name: str) -> ObjectSpec:

@@ -1,7 +1,8 @@
 """Scripted policies over the env's observations (no privileged state).
 
-The baseline uses tactile feedback only: close until the contact fraction P of the tactile image
-reaches a target, squeeze a fixed small amount more, then hold.
+The baseline closes on tactile feedback: until the contact fraction P of the tactile image reaches
+a target; then it squeezes by an amount that grows with the object's width (read from the jaw
+travel in ``proprio``), and holds.
 """
 
 from __future__ import annotations
@@ -13,24 +14,29 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .task.reward import contact_fraction
-from .validation import require_int_range, require_range
+from .validation import require_range
 
 
 class ScriptedGraspPolicy:
     """Close until the tactile contact fraction P reaches a target, squeeze a little, hold.
 
-    Contact alone says little about force (a flat face covers the pad at first touch), so after
-    P first reaches ``target_contact_fraction`` the jaws keep closing at ``closing_action`` for
-    ``squeeze_steps`` more steps, then hold (action 0) for the rest of the episode. The policy
-    keeps that little state per episode: call :meth:`reset` at every episode start (the
-    library's evaluation loop does); a step whose proprio shows open jaws also resets it.
+    Contact alone says little about force (a flat face covers the pad at first touch), and a
+    heavier object needs a firmer grip. So when P first reaches ``target_contact_fraction`` the
+    policy reads the jaw travel from ``proprio`` (hence the object's width, since the stroke is
+    known), keeps closing for ``squeeze_gain * (width - reference_width_m)`` more travel per jaw
+    (bigger objects are the heavy ones in the catalogue), then holds (action 0).
+
+    It keeps that little state per episode: call :meth:`reset` at every episode start (the
+    library's evaluation loop does); an observation with fully open jaws also resets it.
     """
 
     def __init__(
         self,
         target_contact_fraction: float = 0.3,
         closing_action: float = 0.4,
-        squeeze_steps: int = 2,
+        squeeze_gain: float = 0.125,
+        reference_width_m: float = 0.04,
+        stroke_m: float = 0.085,
         threshold: float = 0.3,
     ) -> None:
         self.target_contact_fraction = require_range(
@@ -39,23 +45,26 @@ class ScriptedGraspPolicy:
         self.closing_action = require_range(
             "closing_action", closing_action, 0.0, 1.0, low_inclusive=False
         )
-        self.squeeze_steps = require_int_range("squeeze_steps", squeeze_steps, 0)
+        self.squeeze_gain = require_range("squeeze_gain", squeeze_gain, 0.0, 1.0)
+        self.reference_width_m = require_range("reference_width_m", reference_width_m, 0.0, 1.0)
+        self.stroke_m = require_range("stroke_m", stroke_m, 0.0, 1.0, low_inclusive=False)
         self.threshold = require_range("threshold", threshold, 0.0, 1.0, low_inclusive=False)
-        self._squeezed: int | None = None
+        self._target_travel_m: float | None = None
 
     def reset(self) -> None:
-        self._squeezed = None
+        self._target_travel_m = None
 
     def __call__(self, obs: Mapping[str, NDArray]) -> NDArray[np.float32]:
-        proprio = obs.get("proprio")
-        if proprio is not None and float(proprio[-1]) < 1e-4:
-            self._squeezed = None  # jaws fully open: a new episode
-        if self._squeezed is None:
+        travel = float(obs["proprio"][-1])
+        if travel < 1e-4:
+            self._target_travel_m = None  # jaws fully open: a new episode
+        if self._target_travel_m is None:
             if contact_fraction(obs["tactile"], self.threshold) < self.target_contact_fraction:
                 return np.array([self.closing_action], dtype=np.float32)
-            self._squeezed = 0
-        if self._squeezed < self.squeeze_steps:
-            self._squeezed += 1
+            width = self.stroke_m - 2.0 * travel
+            squeeze = max(0.0, self.squeeze_gain * (width - self.reference_width_m))
+            self._target_travel_m = travel + squeeze
+        if travel < self._target_travel_m:
             return np.array([self.closing_action], dtype=np.float32)
         return np.array([0.0], dtype=np.float32)
 

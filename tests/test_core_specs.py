@@ -247,7 +247,7 @@ def test_episode_monitor_outcomes() -> None:
     monitor = EpisodeMonitor(cfg, obj, mesh)
     com = [0, 0, 0.04]
     assert not monitor.judge(_state([5, 5], 0.05, com), 1).terminal
-    assert monitor.judge(_state([16, 5], 0.05, com), 1).broken  # burst force 15 N
+    assert monitor.judge(_state([21, 5], 0.05, com), 1).broken  # burst force 20 N
     assert monitor.judge(_state([5, 5], 0.03, com), 1).broken  # compression 0.45 > 0.3
     assert not monitor.judge(_state([0, 0], 0.0, com), 1).terminal  # closed on nothing: no squeeze
     monitor = EpisodeMonitor(cfg, obj, mesh)
@@ -270,19 +270,21 @@ def test_episode_monitor_outcomes() -> None:
 
 
 def test_scripted_policy_closes_squeezes_then_holds() -> None:
-    policy = tc.ScriptedGraspPolicy(target_contact_fraction=0.3, squeeze_steps=2)
-    obs = {"tactile": np.zeros((1, 64, 64), np.float32), "proprio": np.full(7, 0.01, np.float32)}
+    policy = tc.ScriptedGraspPolicy(target_contact_fraction=0.3, squeeze_gain=0.125)
+    obs = {"tactile": np.zeros((1, 64, 64), np.float32), "proprio": np.zeros(7, np.float32)}
+    obs["proprio"][-1] = 0.0125  # jaws 60 mm apart
     assert policy(obs)[0] > 0  # no contact: close
-    obs["tactile"][:, :, :24] = 1.0  # P = 0.375: contact reached
-    assert policy(obs)[0] > 0 and policy(obs)[0] > 0  # two squeeze steps
-    assert policy(obs)[0] == 0.0 and policy(obs)[0] == 0.0  # then hold
+    obs["tactile"][:, :, :24] = 1.0  # P = 0.375: contact reached at width 60 mm
+    assert policy(obs)[0] > 0  # squeeze 0.125 * (60 - 40) mm = 2.5 mm more per jaw
+    obs["proprio"][-1] = 0.0125 + 0.002
+    assert policy(obs)[0] > 0
+    obs["proprio"][-1] = 0.0125 + 0.0026
+    assert policy(obs)[0] == 0.0  # then hold
     obs["tactile"][:] = 0.0
     assert policy(obs)[0] == 0.0  # losing contact later does not restart the close
     policy.reset()
     assert policy(obs)[0] > 0
-    obs["proprio"][-1] = 0.0  # open jaws also mean a fresh episode
-    policy(obs)
     with pytest.raises(ValueError, match="target_contact_fraction"):
         tc.ScriptedGraspPolicy(target_contact_fraction=0)
-    with pytest.raises(ValueError, match="squeeze_steps"):
-        tc.ScriptedGraspPolicy(squeeze_steps=-1)
+    with pytest.raises(ValueError, match="squeeze_gain"):
+        tc.ScriptedGraspPolicy(squeeze_gain=-1)
