@@ -1,0 +1,335 @@
+"""Typed, validated training configuration, named presets and the argparse CLI built from them.
+
+Every :class:`TrainConfig` field carries its documentation in ``metadata["help"]``; the same
+text is the ``--help`` of the command line, so the docs and the CLI cannot drift apart. Numeric
+fields also carry their allowed range, checked by :meth:`TrainConfig.validate` (called on
+construction and by :func:`dataclasses.replace`), which raises ``ValueError`` naming the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, get_args, get_origin, get_type_hints
+
+__all__ = [
+    "ENCODER_NAMES",
+    "PRESETS",
+    "TrainConfig",
+    "add_config_arguments",
+    "config_from_args",
+    "get_preset",
+    "resolve_device",
+]
+
+#: Encoder registry names accepted by ``TrainConfig.encoder``.
+ENCODER_NAMES: tuple[str, ...] = ("csca", "ef", "lf", "so")
+
+
+def _f(default: Any, help: str, **limits: Any) -> Any:
+    """A dataclass field with its CLI help and optional limits.
+
+    Limits: ``low``/``high`` (inclusive), ``low_open``/``high_open`` (exclusive), ``choices``.
+    (Dict fields use ``field(default_factory=dict, ...)`` directly.)
+    """
+    return field(default=default, metadata={"help": help, **limits})
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a DrQ-SAC training run (defaults = the ``paper`` preset).
+
+    Sizes are in pixels, durations in environment steps unless stated otherwise.
+    """
+
+    # --- environment -------------------------------------------------------------------------
+    env_id: str = _f("TactileGrasp-v0", "gymnasium id of the training environment.")
+    env_module: str = _f(
+        "tactile_core",
+        "Module imported before gymnasium.make so that env_id is registered ('' imports nothing).",
+    )
+    backend: str = _f("pybullet", "Physics backend passed to the environment as backend=.")
+    scenario: str = _f("basic", "Task scenario passed to the environment as scenario=.")
+    image_size: int = _f(
+        128, "Square size of the segmentation and tactile images (pixels).", low=64, high=128
+    )
+    env_kwargs: dict[str, Any] = field(
+        default_factory=dict,
+        metadata={
+            "help": "Extra keyword arguments for gymnasium.make, as JSON. They override backend, "
+            "scenario, image_size and seed; a null value removes that key (for envs that do not "
+            "take it)."
+        },
+    )
+    # --- agent -------------------------------------------------------------------------------
+    encoder: str = _f("csca", "Visuo-tactile encoder (registry name).", choices=ENCODER_NAMES)
+    encoder_kwargs: dict[str, Any] = field(
+        default_factory=dict,
+        metadata={
+            "help": "Extra encoder constructor arguments as JSON (e.g. CSCA attention_grid, "
+            "num_blocks)."
+        },
+    )
+    embed_dim: int = _f(50, "Size of the image embedding fed to actor and critic.", low=1)
+    hidden_dim: int = _f(1024, "Width of the actor and critic MLP layers.", low=1)
+    hidden_depth: int = _f(2, "Number of hidden layers in the actor and critic MLPs.", low=1)
+    pad: int = _f(
+        6, "DrQ random-shift padding (pixels, replicate) per image; 0 disables it.", low=0, high=32
+    )
+    next_action_from_target: bool = _f(
+        True,
+        "Sample the target's next action from the target encoder's embedding of s' (one "
+        "encoder pass fewer per update); false uses the online encoder (as DrQ-v1).",
+    )
+    channels_last: bool = _f(
+        True, "Run the encoder convolutions in channels-last memory format (faster on CPU/GPU)."
+    )
+    gamma: float = _f(0.99, "Discount factor.", low=0.0, high_open=1.0)
+    tau: float = _f(
+        0.01, "EMA rate of the target critic and target encoder.", low_open=0.0, high=1.0
+    )
+    n_step: int = _f(1, "Steps of the n-step return used as critic target.", low=1, high=100)
+    batch_size: int = _f(216, "Transitions per gradient update.", low=1)
+    lr: float = _f(1e-4, "AdamW learning rate of the actor, critic and encoder.", low_open=0.0)
+    alpha_lr: float = _f(1e-4, "Learning rate of the temperature (no weight decay).", low_open=0.0)
+    weight_decay: float = _f(0.01, "AdamW decoupled weight decay of the networks.", low=0.0)
+    init_temperature: float = _f(0.1, "Initial entropy temperature alpha.", low_open=0.0)
+    target_entropy: float | None = _f(
+        None, "Target policy entropy; none means -|A| (minus the action dimension)."
+    )
+    log_std_min: float = _f(-10.0, "Lower bound of the actor's log standard deviation.")
+    log_std_max: float = _f(2.0, "Upper bound of the actor's log standard deviation.")
+    actor_update_every: int = _f(1, "Update the actor and alpha every k critic updates.", low=1)
+    target_update_every: int = _f(1, "Move the target networks every k critic updates.", low=1)
+    # --- training loop -----------------------------------------------------------------------
+    total_steps: int = _f(500_000, "Environment steps to train for.", low=1)
+    random_steps: int = _f(
+        20_000, "Initial steps with uniform random actions and no updates.", low=0
+    )
+    update_every: int = _f(1, "Run a round of updates every k environment steps.", low=1)
+    updates_per_step: int = _f(1, "Gradient updates per environment step in a round.", low=1)
+    replay_capacity: int = _f(
+        100_000, "Replay size in stored frames (= transitions + one per episode).", low=2
+    )
+    save_replay: bool = _f(True, "Write the replay buffer next to each checkpoint (npz).")
+    eval_every: int = _f(10_000, "Evaluate every k environment steps (0 disables).", low=0)
+    eval_episodes: int = _f(10, "Episodes per evaluation.", low=1)
+    log_every: int = _f(1_000, "Write averaged update metrics every k environment steps.", low=1)
+    checkpoint_every: int = _f(
+        10_000, "Checkpoint at the first episode end after every k environment steps.", low=1
+    )
+    seed: int = _f(0, "Seed of networks, replay sampling, augmentation and env resets.", low=0)
+    device: str = _f("auto", "Torch device: auto (cuda if available, else cpu), cpu or cuda[:i].")
+    deterministic: bool = _f(True, "Use torch deterministic algorithms (bitwise resumable runs).")
+    num_threads: int = _f(0, "torch.set_num_threads value; 0 keeps the torch default.", low=0)
+    out: str = _f("runs/default", "Output directory for logs and checkpoints.")
+    tensorboard: bool = _f(True, "Also log to TensorBoard (out/tb).")
+    progress: bool = _f(True, "Show a tqdm progress bar.")
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first field whose value is not allowed."""
+        hints = get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            _check_type(f.name, value, hints[f.name])
+            meta = f.metadata
+            where = f"TrainConfig.{f.name}"
+            if "choices" in meta and value not in meta["choices"]:
+                raise ValueError(f"{where}={value!r} is not one of {list(meta['choices'])}")
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(f"{where}={value!r} must be a finite number")
+                _check_range(where, value, meta)
+        if self.log_std_min >= self.log_std_max:
+            raise ValueError(
+                f"TrainConfig.log_std_min={self.log_std_min} must be < "
+                f"log_std_max={self.log_std_max}"
+            )
+        if self.target_entropy is not None and not math.isfinite(self.target_entropy):
+            raise ValueError(f"TrainConfig.target_entropy={self.target_entropy} must be finite")
+        if 2 * self.pad >= self.image_size:
+            raise ValueError(
+                f"TrainConfig.pad={self.pad} must be < image_size/2 = {self.image_size / 2}"
+            )
+        for name in ("env_kwargs", "encoder_kwargs"):
+            if not all(isinstance(k, str) for k in getattr(self, name)):
+                raise ValueError(f"TrainConfig.{name} keys must be strings")
+        if not self.device or not (
+            self.device in ("auto", "cpu") or self.device.startswith("cuda")
+        ):
+            raise ValueError(f"TrainConfig.device={self.device!r}: use auto, cpu, cuda or cuda:i")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-python copy (JSON- and ``torch.load(weights_only=True)``-safe)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown TrainConfig fields: {unknown}")
+        return cls(**data)
+
+    def env_make_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for ``gymnasium.make(self.env_id, **kwargs)``."""
+        kwargs: dict[str, Any] = {
+            "backend": self.backend,
+            "scenario": self.scenario,
+            "image_size": self.image_size,
+            "seed": self.seed,
+        }
+        kwargs.update(self.env_kwargs)
+        return {k: v for k, v in kwargs.items() if v is not None}
+
+
+def _check_type(name: str, value: Any, hint: Any) -> None:
+    """Reject values of the wrong type early (e.g. a float batch size from a JSON file)."""
+    allowed = get_args(hint) if get_origin(hint) is not None else (hint,)
+    if get_origin(hint) is dict:
+        allowed = (dict,)
+    allowed = tuple(get_origin(a) or a for a in allowed)
+    if type(None) in allowed and value is None:
+        return
+    if float in allowed and isinstance(value, int) and not isinstance(value, bool):
+        return  # an int is a fine float
+    if bool not in allowed and isinstance(value, bool):
+        raise ValueError(f"TrainConfig.{name}={value!r} must be {_type_name(hint)}, not a bool")
+    if not isinstance(value, tuple(a for a in allowed if a is not type(None))):
+        raise ValueError(f"TrainConfig.{name}={value!r} must be {_type_name(hint)}")
+
+
+def _type_name(hint: Any) -> str:
+    return getattr(hint, "__name__", str(hint))
+
+
+def _check_range(where: str, value: float, meta: Any) -> None:
+    low, high = meta.get("low"), meta.get("high")
+    low_open, high_open = meta.get("low_open"), meta.get("high_open")
+    ok = (
+        (low is None or value >= low)
+        and (high is None or value <= high)
+        and (low_open is None or value > low_open)
+        and (high_open is None or value < high_open)
+    )
+    if not ok:
+        lo = f"[{low}" if low is not None else (f"({low_open}" if low_open is not None else "(-inf")
+        hi = (
+            f"{high}]"
+            if high is not None
+            else (f"{high_open})" if high_open is not None else "inf)")
+        )
+        raise ValueError(f"{where}={value!r} is out of range; allowed {lo}, {hi}")
+
+
+# Presets are overrides of the defaults, which are the paper's settings. The CPU presets shrink
+# images, networks and durations so that learning is visible on a laptop-class CPU.
+PRESETS: dict[str, dict[str, Any]] = {
+    # The paper: 128x128 images, batch 216, AdamW 1e-4, 20k random steps. Meant for a GPU.
+    "paper": {},
+    # A few thousand env steps at 64x64: a first learning curve on a CPU in well under an hour.
+    "cpu-small": {
+        "image_size": 64,
+        "pad": 4,
+        "hidden_dim": 256,
+        "batch_size": 64,
+        "random_steps": 1_000,
+        "total_steps": 5_000,
+        "replay_capacity": 20_000,
+        "eval_every": 1_000,
+        "eval_episodes": 5,
+        "log_every": 250,
+        "checkpoint_every": 1_000,
+        "out": "runs/cpu-small",
+    },
+    # Seconds-long smoke run (CLI checks, debugging); it does not learn anything useful.
+    "cpu-tiny": {
+        "image_size": 64,
+        "pad": 4,
+        "hidden_dim": 64,
+        "batch_size": 16,
+        "random_steps": 50,
+        "total_steps": 200,
+        "replay_capacity": 1_000,
+        "eval_every": 100,
+        "eval_episodes": 2,
+        "log_every": 50,
+        "checkpoint_every": 100,
+        "tensorboard": False,
+        "out": "runs/cpu-tiny",
+    },
+}
+
+
+def get_preset(name: str, **overrides: Any) -> TrainConfig:
+    """The named preset, with ``overrides`` applied (validated)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return TrainConfig(**{**PRESETS[name], **overrides})
+
+
+def resolve_device(device: str) -> str:
+    """Map ``"auto"`` to ``"cuda"`` when a GPU is visible, else ``"cpu"``."""
+    if device != "auto":
+        return device
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+# --- CLI ---------------------------------------------------------------------------------------
+
+
+def _parse_optional_float(text: str) -> float | None:
+    return None if text.lower() in ("none", "auto", "null") else float(text)
+
+
+def _parse_json_dict(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not valid JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("must be a JSON object")
+    return value
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add one ``--field-name`` option per :class:`TrainConfig` field.
+
+    Options default to ``argparse.SUPPRESS`` so that :func:`config_from_args` can tell which
+    fields the user set explicitly (those override the preset or the resumed checkpoint).
+    """
+    hints = get_type_hints(TrainConfig)
+    group = parser.add_argument_group("TrainConfig fields (override the preset)")
+    for f in dataclasses.fields(TrainConfig):
+        flag = "--" + f.name.replace("_", "-")
+        hint = hints[f.name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        help_text = f"{f.metadata['help']} (paper default: {default!r})"
+        kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": help_text}
+        if hint is bool:
+            kwargs["action"] = argparse.BooleanOptionalAction
+        elif get_origin(hint) is dict:
+            kwargs.update(type=_parse_json_dict, metavar="JSON")
+        elif hint == (float | None):
+            kwargs.update(type=_parse_optional_float, metavar="FLOAT|none")
+        else:
+            kwargs["type"] = hint
+            if "choices" in f.metadata:
+                kwargs["choices"] = f.metadata["choices"]
+        group.add_argument(flag, **kwargs)
+
+
+def config_from_args(args: argparse.Namespace, base: TrainConfig) -> TrainConfig:
+    """``base`` with every field the user set on the command line replaced (validated)."""
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    given = {k: v for k, v in vars(args).items() if k in names}
+    return dataclasses.replace(base, **given)

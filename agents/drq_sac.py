@@ -1,0 +1,403 @@
+"""DrQ-SAC: soft actor-critic on visuo-tactile images with random-shift augmentation.
+
+One update (:meth:`DrQSACAgent.update`):
+
+1. both images of ``obs`` and ``next_obs`` are randomly shifted (independent offsets per image
+   key and per sample, integer shifts on the uint8 pixels);
+2. critic target ``y = R + discount * (min(Q'_1, Q'_2)(s', a') - alpha log pi(a'|s'))`` with
+   ``a' ~ pi(.|s')``; the state is ``[embedding, proprio]`` and ``s'`` comes from the target
+   encoder (for the actor too, unless ``next_action_from_target`` is off: then the actor sees
+   the online encoder's ``s'``, one more encoder pass);
+3. critic loss ``0.5 * sum_i (Q_i(s, a) - y)^2`` trains the twin Q heads *and* the encoder;
+4. actor loss ``alpha log pi(a|s) - min Q(s, a)`` on the *detached* embedding of step 3 (the
+   encoder is trained by the critic only, so its forward is reused instead of recomputed);
+5. temperature loss ``alpha * (-log pi - target_entropy)``; then the target encoder and target
+   Q heads move towards the online ones by EMA with rate ``tau``.
+
+All randomness inside the agent (augmentation, action sampling) comes from its own
+``torch.Generator``, so a checkpoint that stores it resumes the same run.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from gymnasium import spaces
+from torch import Tensor, nn
+
+from agents.augment import random_shift
+from agents.config import TrainConfig, resolve_device
+from agents.replay import Batch, to_uint8_image
+
+__all__ = ["Actor", "DrQSACAgent", "TwinQ", "mlp"]
+
+#: Observation keys the agent reads (the environment's Dict layout).
+SEG_KEY, TACTILE_KEY, PROPRIO_KEY = "segmentation", "tactile", "proprio"
+IMAGE_KEYS = (SEG_KEY, TACTILE_KEY)
+
+
+def mlp(in_dim: int, hidden_dim: int, out_dim: int, depth: int) -> nn.Sequential:
+    """``depth`` hidden ReLU layers of width ``hidden_dim``, then a linear output."""
+    layers: list[nn.Module] = []
+    dim = in_dim
+    for _ in range(depth):
+        layers += [nn.Linear(dim, hidden_dim), nn.ReLU(inplace=True)]
+        dim = hidden_dim
+    layers.append(nn.Linear(dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+def _orthogonal_init(module: nn.Module) -> None:
+    # Orthogonal weights and zero biases: the usual SAC/DrQ initialisation of the MLP heads.
+    if isinstance(module, nn.Linear):
+        nn.init.orthogonal_(module.weight)
+        nn.init.zeros_(module.bias)
+
+
+class TwinQ(nn.Module):
+    """Two independent Q heads on ``[state, action]``."""
+
+    def __init__(self, state_dim: int, action_dim: int, hidden_dim: int, depth: int) -> None:
+        super().__init__()
+        self.q1 = mlp(state_dim + action_dim, hidden_dim, 1, depth)
+        self.q2 = mlp(state_dim + action_dim, hidden_dim, 1, depth)
+        self.apply(_orthogonal_init)
+
+    def forward(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat((state, action), dim=1)
+        return self.q1(x).squeeze(1), self.q2(x).squeeze(1)
+
+
+class Actor(nn.Module):
+    """Tanh-squashed Gaussian policy; log-std is squashed into ``[log_std_min, log_std_max]``."""
+
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        hidden_dim: int,
+        depth: int,
+        log_std_min: float = -10.0,
+        log_std_max: float = 2.0,
+    ) -> None:
+        super().__init__()
+        self.net = mlp(state_dim, hidden_dim, 2 * action_dim, depth)
+        self.log_std_min, self.log_std_max = log_std_min, log_std_max
+        self.apply(_orthogonal_init)
+
+    def forward(self, state: Tensor) -> tuple[Tensor, Tensor]:
+        """Mean and log-std of the pre-tanh Gaussian."""
+        mu, raw = self.net(state).chunk(2, dim=1)
+        # A smooth bound (tanh) rather than a clamp keeps gradients alive at the limits.
+        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (
+            torch.tanh(raw) + 1.0
+        )
+        return mu, log_std
+
+    def sample(self, state: Tensor, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:
+        """Reparameterised action in (-1, 1) and its log-probability (B,)."""
+        mu, log_std = self(state)
+        eps = torch.randn(mu.shape, device=mu.device, dtype=mu.dtype, generator=generator)
+        u = mu + eps * log_std.exp()
+        # log N(u; mu, std) minus the tanh Jacobian log(1 - tanh(u)^2), written stably.
+        log_prob = -0.5 * eps.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
+        log_prob = log_prob - 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+        return torch.tanh(u), log_prob.sum(dim=1)
+
+
+class DrQSACAgent:
+    """DrQ-SAC on a Dict observation with ``segmentation``, ``tactile`` and ``proprio``.
+
+    ``update`` returns the keys of :attr:`METRICS` (actor/alpha/entropy only on updates that
+    step the actor, see ``TrainConfig.actor_update_every``).
+
+    Args:
+        obs_space: the environment's observation space (checked against ``config``).
+        action_space: a bounded Box; the policy acts in [-1, 1] and is rescaled to its bounds.
+        config: the training configuration (network, optimiser and SAC fields are used).
+        device: torch device; defaults to ``config.device`` (``"auto"`` picks cuda if present).
+    """
+
+    METRICS: tuple[str, ...] = (
+        "critic_loss",
+        "actor_loss",
+        "alpha",
+        "alpha_loss",
+        "entropy",
+        "q_mean",
+        "target_q_mean",
+        "batch_reward",
+    )
+
+    def __init__(
+        self,
+        obs_space: spaces.Dict,
+        action_space: spaces.Box,
+        config: TrainConfig,
+        device: str | torch.device | None = None,
+    ) -> None:
+        from encoders import make_encoder  # deferred: keeps `import agents` light
+
+        self.config = config
+        self.device = torch.device(resolve_device(device or config.device))
+        seg_shape, tac_shape, proprio_dim = _check_spaces(obs_space, action_space, config)
+        self.action_dim = int(np.prod(action_space.shape))
+        self._action_low = np.asarray(action_space.low, dtype=np.float32).reshape(-1)
+        self._action_high = np.asarray(action_space.high, dtype=np.float32).reshape(-1)
+        self._action_shape = action_space.shape
+
+        torch.manual_seed(config.seed)  # network initialisation
+        self.encoder = make_encoder(
+            config.encoder,
+            seg_channels=seg_shape[0],
+            tactile_channels=tac_shape[0],
+            image_size=config.image_size,
+            embed_dim=config.embed_dim,
+            **config.encoder_kwargs,
+        ).to(self.device)
+        if config.channels_last:
+            # Conv weights in NHWC make oneDNN/cuDNN pick their faster NHWC kernels (measured
+            # 10-25 % per update on CPU); values and checkpoints are unaffected.
+            self.encoder.to(memory_format=torch.channels_last)
+        state_dim = self.encoder.out_dim + proprio_dim
+        self.critic = TwinQ(state_dim, self.action_dim, config.hidden_dim, config.hidden_depth)
+        self.actor = Actor(
+            state_dim,
+            self.action_dim,
+            config.hidden_dim,
+            config.hidden_depth,
+            config.log_std_min,
+            config.log_std_max,
+        )
+        self.critic.to(self.device)
+        self.actor.to(self.device)
+        self.encoder_target = copy.deepcopy(self.encoder).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = torch.tensor(
+            math.log(config.init_temperature), device=self.device, requires_grad=True
+        )
+        self.target_entropy = (
+            float(config.target_entropy)
+            if config.target_entropy is not None
+            else -float(self.action_dim)
+        )
+        # Fused AdamW: one kernel per step instead of ~10 small ops per tensor (a large share
+        # of a CPU update at small batch sizes); same maths, deterministic.
+        adamw = dict(lr=config.lr, weight_decay=config.weight_decay, fused=True)
+        self.critic_opt = torch.optim.AdamW(
+            [*self.encoder.parameters(), *self.critic.parameters()], **adamw
+        )
+        self.actor_opt = torch.optim.AdamW(self.actor.parameters(), **adamw)
+        # No decay on the temperature: decay would drag log(alpha) towards 0, i.e. alpha to 1.
+        self.alpha_opt = torch.optim.AdamW(
+            [self.log_alpha], lr=config.alpha_lr, weight_decay=0.0, fused=True
+        )
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(config.seed)
+        self.num_updates = 0
+        # EMA pairs (parameters and float buffers such as norm statistics, if any).
+        self._online = _float_tensors(self.encoder, self.critic)
+        self._target = _float_tensors(self.encoder_target, self.critic_target)
+
+    # --- acting --------------------------------------------------------------------------------
+
+    @property
+    def alpha(self) -> float:
+        """Current entropy temperature."""
+        return float(self.log_alpha.exp())
+
+    @torch.inference_mode()
+    def act(self, obs: Mapping[str, Any], eval: bool = False) -> np.ndarray:
+        """Action for one observation (or a batch with a leading axis), scaled to the space.
+
+        ``eval=True`` returns the deterministic ``tanh(mean)``; otherwise a policy sample.
+        """
+        batched = np.ndim(obs[SEG_KEY]) == 4
+        seg = _as_batch(to_uint8_image(obs[SEG_KEY]), 4)
+        tac = _as_batch(to_uint8_image(obs[TACTILE_KEY]), 4)
+        proprio = np.asarray(obs[PROPRIO_KEY], dtype=np.float32)
+        proprio = proprio.reshape(len(seg), -1)
+        state = self._state(
+            self.encoder,
+            torch.from_numpy(seg).to(self.device),
+            torch.from_numpy(tac).to(self.device),
+            torch.from_numpy(proprio).to(self.device),
+        )
+        if eval:
+            action = torch.tanh(self.actor(state)[0])
+        else:
+            action = self.actor.sample(state, self.generator)[0]
+        a = action.cpu().numpy()
+        a = self._action_low + 0.5 * (a + 1.0) * (self._action_high - self._action_low)
+        return a if batched else a[0].reshape(self._action_shape)
+
+    # --- learning ------------------------------------------------------------------------------
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One critic, actor, temperature and target update on ``batch``; returns metrics."""
+        cfg = self.config
+        dev = self.device
+        obs = {k: torch.from_numpy(v).to(dev, non_blocking=True) for k, v in batch.obs.items()}
+        nxt = {k: torch.from_numpy(v).to(dev, non_blocking=True) for k, v in batch.next_obs.items()}
+        # Actions are stored in env units; the critic sees them in the policy's [-1, 1].
+        action = torch.from_numpy(self._to_unit(batch.action)).to(dev)
+        reward = torch.from_numpy(batch.reward).to(dev)
+        discount = torch.from_numpy(batch.discount).to(dev)
+        seg, tac = self._augment(obs[SEG_KEY]), self._augment(obs[TACTILE_KEY])
+        nseg, ntac = self._augment(nxt[SEG_KEY]), self._augment(nxt[TACTILE_KEY])
+        alpha = self.log_alpha.detach().exp()
+
+        with torch.no_grad():
+            target_state = self._state(self.encoder_target, nseg, ntac, nxt[PROPRIO_KEY])
+            if cfg.next_action_from_target:
+                next_state = target_state  # the whole target from the target networks
+            else:
+                next_state = self._state(self.encoder, nseg, ntac, nxt[PROPRIO_KEY])
+            next_action, next_logp = self.actor.sample(next_state, self.generator)
+            tq1, tq2 = self.critic_target(target_state, next_action)
+            target = reward + discount * (torch.min(tq1, tq2) - alpha * next_logp)
+
+        state = self._state(self.encoder, seg, tac, obs[PROPRIO_KEY])
+        q1, q2 = self.critic(state, action)
+        critic_loss = 0.5 * (F.mse_loss(q1, target) + F.mse_loss(q2, target))
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        metrics = {
+            "critic_loss": critic_loss.detach(),
+            "q_mean": 0.5 * (q1.detach().mean() + q2.detach().mean()),
+            "target_q_mean": target.mean(),
+        }
+        if self.num_updates % cfg.actor_update_every == 0:
+            metrics.update(self._update_actor_and_alpha(state.detach()))
+        if self.num_updates % cfg.target_update_every == 0:
+            self._update_targets()
+        self.num_updates += 1
+        metrics["alpha"] = self.log_alpha.detach().exp()
+        # One host transfer for all metrics (a sync per .item() would stall a GPU).
+        values = torch.stack([v.float() for v in metrics.values()]).cpu().tolist()
+        out = dict(zip(metrics, values, strict=True))
+        out["batch_reward"] = float(batch.step_reward.mean())  # paper's "batch reward"
+        return out
+
+    def _update_actor_and_alpha(self, state: Tensor) -> dict[str, Tensor]:
+        action, logp = self.actor.sample(state, self.generator)
+        # The critic is a fixed function here: skip its weight gradients (they'd be discarded).
+        self.critic.requires_grad_(False)
+        q1, q2 = self.critic(state, action)
+        self.critic.requires_grad_(True)
+        actor_loss = (self.log_alpha.detach().exp() * logp - torch.min(q1, q2)).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+
+        entropy = -logp.detach()
+        alpha_loss = (self.log_alpha.exp() * (entropy - self.target_entropy)).mean()
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_opt.step()
+        return {
+            "actor_loss": actor_loss.detach(),
+            "alpha_loss": alpha_loss.detach(),
+            "entropy": entropy.mean(),
+        }
+
+    @torch.no_grad()
+    def _update_targets(self) -> None:
+        torch._foreach_lerp_(self._target, self._online, self.config.tau)
+
+    def _augment(self, images: Tensor) -> Tensor:
+        return random_shift(images, self.config.pad, self.generator)
+
+    @staticmethod
+    def _state(encoder: nn.Module, seg: Tensor, tac: Tensor, proprio: Tensor) -> Tensor:
+        return torch.cat((encoder(seg, tac), proprio.flatten(1).float()), dim=1)
+
+    def _to_unit(self, action: np.ndarray) -> np.ndarray:
+        span = self._action_high - self._action_low
+        return (2.0 * (action - self._action_low) / span - 1.0).astype(np.float32)
+
+    # --- persistence ---------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Tensors and primitives only, so it loads with ``torch.load(weights_only=True)``."""
+        return {
+            "encoder": self.encoder.state_dict(),
+            "encoder_target": self.encoder_target.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor": self.actor.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+            "generator": self.generator.get_state(),
+            "num_updates": self.num_updates,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict` output (raises ``ValueError`` on a mismatching layout)."""
+        try:
+            self.encoder.load_state_dict(state["encoder"])
+            self.encoder_target.load_state_dict(state["encoder_target"])
+            self.critic.load_state_dict(state["critic"])
+            self.critic_target.load_state_dict(state["critic_target"])
+            self.actor.load_state_dict(state["actor"])
+            self.critic_opt.load_state_dict(state["critic_opt"])
+            self.actor_opt.load_state_dict(state["actor_opt"])
+            self.alpha_opt.load_state_dict(state["alpha_opt"])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise ValueError(f"agent state does not match this agent's networks: {exc}") from exc
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.generator.set_state(state["generator"])
+        self.num_updates = int(state["num_updates"])
+
+
+def _float_tensors(*modules: nn.Module) -> list[Tensor]:
+    out: list[Tensor] = []
+    for m in modules:
+        out += [t for t in (*m.parameters(), *m.buffers()) if t.is_floating_point()]
+    return out
+
+
+def _as_batch(x: np.ndarray, ndim: int) -> np.ndarray:
+    x = np.ascontiguousarray(x)
+    return x[None] if x.ndim == ndim - 1 else x
+
+
+def _check_spaces(
+    obs_space: spaces.Dict, action_space: spaces.Box, config: TrainConfig
+) -> tuple[tuple[int, ...], tuple[int, ...], int]:
+    """Validate the env layout against the config; return image shapes and proprio size."""
+    if not isinstance(obs_space, spaces.Dict):
+        raise ValueError(f"observation space must be a gymnasium Dict, got {type(obs_space)}")
+    missing = [k for k in (*IMAGE_KEYS, PROPRIO_KEY) if k not in obs_space.spaces]
+    if missing:
+        raise ValueError(
+            f"observation space lacks keys {missing}; it has {sorted(obs_space.spaces)}"
+        )
+    shapes = []
+    for key in IMAGE_KEYS:
+        shape = obs_space[key].shape
+        if len(shape) != 3 or shape[1] != shape[2]:
+            raise ValueError(f"observation {key!r} must be (C, H, H) images, got shape {shape}")
+        if shape[1] != config.image_size:
+            raise ValueError(
+                f"observation {key!r} is {shape[1]}x{shape[2]} but TrainConfig.image_size is "
+                f"{config.image_size}; set image_size to the environment's image size"
+            )
+        shapes.append(shape)
+    if not isinstance(action_space, spaces.Box) or not (
+        np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
+    ):
+        raise ValueError(f"action space must be a bounded gymnasium Box, got {action_space}")
+    proprio_dim = int(np.prod(obs_space[PROPRIO_KEY].shape))
+    return shapes[0], shapes[1], proprio_dim

@@ -1,0 +1,132 @@
+"""Evaluate a trained DrQ-SAC policy (deterministic actions) and report outcome rates.
+
+CLI::
+
+    python -m agents.evaluate --checkpoint runs/x/checkpoint.pt --episodes 20 \
+        --scenario basic --backend pybullet [--out runs/x/eval]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+__all__ = ["OUTCOME_FLAGS", "evaluate_policy", "main", "run_episode"]
+
+#: Boolean ``info`` keys reported at an episode's end; their means become ``<flag>_rate``.
+OUTCOME_FLAGS = ("success", "dropped", "broken", "sim_error")
+
+
+def run_episode(env: gym.Env, policy: Any, seed: int | None, eval: bool = True) -> dict[str, Any]:
+    """Play one episode with ``policy.act(obs, eval)``; return its return, length and flags."""
+    obs, info = env.reset(seed=seed)
+    total, length, done = 0.0, 0, False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(policy.act(obs, eval=eval))
+        total += float(reward)
+        length += 1
+        done = terminated or truncated
+    result: dict[str, Any] = {"return": total, "length": length}
+    result.update({flag: bool(info.get(flag, False)) for flag in OUTCOME_FLAGS})
+    return result
+
+
+def evaluate_policy(
+    policy: Any, env: gym.Env, episodes: int, seed: int = 0, progress: bool = False
+) -> dict[str, float]:
+    """Mean return / length and ``<flag>_rate`` over ``episodes`` seeded episodes.
+
+    Episode ``i`` resets with seed ``seed + i``, so two evaluations with the same seed see the
+    same initial states.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    runs = [
+        run_episode(env, policy, seed + i)
+        for i in tqdm(range(episodes), desc="eval", disable=not progress, leave=False)
+    ]
+    out = {
+        "episodes": float(episodes),
+        "mean_return": float(np.mean([r["return"] for r in runs])),
+        "std_return": float(np.std([r["return"] for r in runs])),
+        "mean_length": float(np.mean([r["length"] for r in runs])),
+    }
+    out.update({f"{f}_rate": float(np.mean([r[f] for r in runs])) for f in OUTCOME_FLAGS})
+    return out
+
+
+def _markdown(rows: dict[str, float], title: str) -> str:
+    lines = [f"### {title}", "", "| metric | value |", "|---|---|"]
+    lines += [f"| {k} | {v:.4g} |" for k, v in rows.items()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, float]:
+    """CLI entry point; prints a Markdown table and optionally writes JSON/MD to ``--out``."""
+    from agents.checkpoint import load_checkpoint
+    from agents.config import TrainConfig
+    from agents.drq_sac import DrQSACAgent
+    from agents.train import make_env
+
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.evaluate",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--checkpoint", required=True, help="checkpoint.pt written by training")
+    parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
+    parser.add_argument("--scenario", help="scenario (default: the training one)")
+    parser.add_argument("--backend", help="physics backend (default: the training one)")
+    parser.add_argument("--env-id", help="gymnasium id (default: the training one)")
+    parser.add_argument("--env-module", help="module that registers the env id")
+    parser.add_argument("--env-kwargs", type=json.loads, help="extra env kwargs as JSON")
+    parser.add_argument("--seed", type=int, default=10_000, help="seed of the first episode")
+    parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    parser.add_argument("--out", help="directory for eval.json / eval.md")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+
+    try:
+        ckpt = load_checkpoint(args.checkpoint)
+        overrides = {
+            "scenario": args.scenario,
+            "backend": args.backend,
+            "env_id": args.env_id,
+            "env_module": args.env_module,
+            "env_kwargs": args.env_kwargs,
+            "device": args.device,
+        }
+        data = {**ckpt["config"], **{k: v for k, v in overrides.items() if v is not None}}
+        config = TrainConfig.from_dict(data)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    env = make_env(config)
+    agent = DrQSACAgent(env.observation_space, env.action_space, config)
+    agent.load_state_dict(ckpt["agent"])
+    result = evaluate_policy(agent, env, args.episodes, args.seed, progress=not args.no_progress)
+    env.close()
+    title = f"{config.encoder} on {config.env_id} ({config.backend}/{config.scenario})"
+    table = _markdown(result, title)
+    print(table)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        meta = {"checkpoint": str(args.checkpoint), "config": config.to_dict()}
+        (out / "eval.json").write_text(json.dumps({**meta, "result": result}, indent=2))
+        (out / "eval.md").write_text(table)
+    return result
+
+
+if __name__ == "__main__":
+    main()

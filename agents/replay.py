@@ -1,0 +1,279 @@
+"""Frame-deduplicating ring replay buffer with n-step returns.
+
+Each stored *slot* holds one observation (images as uint8) plus the transition that starts at
+it: action, reward, terminated/truncated flags and whether the transition exists. An episode of
+``T`` steps fills ``T + 1`` consecutive slots; the next observation of slot ``i`` is slot
+``i + 1`` (mod capacity), so every frame is stored once. The last slot of an episode (the
+terminal or truncation observation) starts no transition.
+
+n-step targets walk forward from the sampled slot until ``n`` steps, the end of the episode or
+the newest (still pending) frame, whichever comes first:
+
+* ``reward`` = sum of ``gamma**k * r_{t+k}`` over the steps taken,
+* ``discount`` = ``gamma**m`` for ``m`` steps taken, or 0 if the episode *terminated* inside the
+  window (no bootstrap); a *truncated* episode still bootstraps from its last observation.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+__all__ = ["Batch", "ReplayBuffer", "image_keys_of", "to_uint8_image"]
+
+
+def image_keys_of(obs_space: spaces.Dict) -> list[str]:
+    """Keys whose Box has 3 dims (C, H, W): these are stored as uint8 images."""
+    return [
+        k for k, s in obs_space.spaces.items() if isinstance(s, spaces.Box) and len(s.shape) == 3
+    ]
+
+
+def to_uint8_image(x: np.ndarray) -> np.ndarray:
+    """uint8 images pass through; float images in [0, 1] are rounded to uint8 (x 255)."""
+    x = np.asarray(x)
+    if x.dtype == np.uint8:
+        return x
+    if np.issubdtype(x.dtype, np.floating):
+        return np.clip(np.rint(x * 255.0), 0, 255).astype(np.uint8)
+    return np.clip(x, 0, 255).astype(np.uint8)  # other integer label images
+
+
+@dataclass
+class Batch:
+    """A sampled minibatch (numpy; the agent moves it to torch).
+
+    Attributes:
+        obs / next_obs: dict of ``(B, ...)`` arrays (images uint8, vectors float32).
+        action: ``(B, A)`` float32.
+        reward: ``(B,)`` float32 n-step discounted return (the reward when ``n_step == 1``).
+        discount: ``(B,)`` float32 bootstrap factor ``gamma**m`` or 0 after a termination.
+        step_reward: ``(B,)`` float32 immediate reward ``r_t`` (for the batch-reward metric).
+    """
+
+    obs: dict[str, np.ndarray]
+    action: np.ndarray
+    reward: np.ndarray
+    discount: np.ndarray
+    next_obs: dict[str, np.ndarray]
+    step_reward: np.ndarray
+
+
+class ReplayBuffer:
+    """Capacity-bounded ring of observation slots; see the module docstring for the layout.
+
+    Args:
+        obs_space: the environment's Dict observation space.
+        action_dim: size of the (flat) action vector.
+        capacity: number of slots (= transitions + one per episode).
+        n_step: length of the n-step return.
+        gamma: discount used for the n-step return.
+        seed: seed of the buffer's own numpy Generator (sampling order).
+    """
+
+    def __init__(
+        self,
+        obs_space: spaces.Dict,
+        action_dim: int,
+        capacity: int,
+        n_step: int = 1,
+        gamma: float = 0.99,
+        seed: int = 0,
+    ) -> None:
+        if not isinstance(obs_space, spaces.Dict):
+            raise ValueError(f"obs_space must be a gymnasium Dict space, got {type(obs_space)}")
+        if capacity < 2:
+            raise ValueError(f"capacity must be >= 2, got {capacity}")
+        if n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {n_step}")
+        self.capacity = int(capacity)
+        self.n_step = int(n_step)
+        self.gamma = float(gamma)
+        self.image_keys = image_keys_of(obs_space)
+        self.rng = np.random.default_rng(seed)
+        self.obs: dict[str, np.ndarray] = {}
+        for key, space in obs_space.spaces.items():
+            dtype = np.uint8 if key in self.image_keys else np.float32
+            self.obs[key] = np.zeros((self.capacity, *space.shape), dtype=dtype)
+        self.action = np.zeros((self.capacity, action_dim), dtype=np.float32)
+        self.reward = np.zeros(self.capacity, dtype=np.float32)
+        self.terminated = np.zeros(self.capacity, dtype=bool)
+        self.truncated = np.zeros(self.capacity, dtype=bool)
+        self.valid = np.zeros(self.capacity, dtype=bool)  # slot starts a stored transition
+        self._head = -1  # slot of the newest frame
+        self._size = 0  # slots written so far (<= capacity)
+        self._num_valid = 0
+        self._episode_open = False
+
+    # --- writing -------------------------------------------------------------------------------
+
+    def start_episode(self, obs: dict[str, np.ndarray]) -> None:
+        """Store the first observation of an episode (the one returned by ``env.reset``)."""
+        self._write_frame(obs)
+        self._episode_open = True
+
+    def add(
+        self,
+        action: np.ndarray,
+        reward: float,
+        next_obs: dict[str, np.ndarray],
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        """Store one step: the action taken at the newest frame and what it led to."""
+        if not self._episode_open:
+            raise RuntimeError("call start_episode(obs) before add() and after an episode ends")
+        h = self._head
+        self.action[h] = np.asarray(action, dtype=np.float32).reshape(-1)
+        self.reward[h] = reward
+        self.terminated[h] = terminated
+        self.truncated[h] = truncated
+        self.valid[h] = True
+        self._num_valid += 1
+        self._write_frame(next_obs)
+        self._episode_open = not (terminated or truncated)
+
+    def _write_frame(self, obs: dict[str, np.ndarray]) -> None:
+        h = (self._head + 1) % self.capacity
+        if self.valid[h]:  # overwriting the oldest transition
+            self._num_valid -= 1
+        self.valid[h] = False  # pending until its action arrives
+        for key, store in self.obs.items():
+            if key not in obs:
+                raise ValueError(f"observation lacks key {key!r} (has {sorted(obs)})")
+            value = to_uint8_image(obs[key]) if key in self.image_keys else obs[key]
+            store[h] = value
+        self._head = h
+        self._size = min(self._size + 1, self.capacity)
+
+    # --- reading -------------------------------------------------------------------------------
+
+    def __len__(self) -> int:
+        """Number of transitions that can be sampled."""
+        return self._num_valid
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the storage arrays."""
+        arrays = [*self.obs.values(), self.action, self.reward, self.terminated]
+        arrays += [self.truncated, self.valid]
+        return int(sum(a.nbytes for a in arrays))
+
+    def sample_indices(self, batch_size: int) -> np.ndarray:
+        """Uniform slots that start a transition (rejection sampling: few slots are invalid)."""
+        if self._num_valid == 0:
+            raise RuntimeError("the replay buffer holds no transition yet")
+        picked: list[np.ndarray] = []
+        missing = batch_size
+        while missing > 0:
+            cand = self.rng.integers(0, self._size, size=max(2 * missing, 8))
+            cand = cand[self.valid[cand]][:missing]
+            picked.append(cand)
+            missing -= len(cand)
+        return np.concatenate(picked)
+
+    def sample(self, batch_size: int) -> Batch:
+        """A uniform minibatch of n-step transitions."""
+        return self.gather(self.sample_indices(batch_size))
+
+    def gather(self, idx: np.ndarray) -> Batch:
+        """The n-step transitions starting at slots ``idx`` (each must be ``valid``)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        ret = np.zeros(len(idx), dtype=np.float32)
+        disc = np.ones(len(idx), dtype=np.float32)
+        nxt = idx.copy()
+        ended_by_termination = np.zeros(len(idx), dtype=bool)
+        alive = np.ones(len(idx), dtype=bool)
+        for k in range(self.n_step):
+            j = (idx + k) % self.capacity
+            # The walk stops at the episode end or at the newest (pending, invalid) frame.
+            step = alive & self.valid[j]
+            ret += np.where(step, disc * self.reward[j], 0.0).astype(np.float32)
+            disc = np.where(step, disc * self.gamma, disc).astype(np.float32)
+            nxt = np.where(step, (j + 1) % self.capacity, nxt)
+            ended_by_termination |= step & self.terminated[j]
+            alive = step & ~self.terminated[j] & ~self.truncated[j]
+        discount = np.where(ended_by_termination, 0.0, disc).astype(np.float32)
+        obs = {k: v[idx] for k, v in self.obs.items()}
+        next_obs = {k: v[nxt] for k, v in self.obs.items()}
+        return Batch(
+            obs=obs,
+            action=self.action[idx],
+            reward=ret,
+            discount=discount,
+            next_obs=next_obs,
+            step_reward=self.reward[idx],
+        )
+
+    # --- persistence ---------------------------------------------------------------------------
+
+    def _meta(self) -> dict[str, Any]:
+        return {
+            "format": "tactile-replay",
+            "version": 1,
+            "capacity": self.capacity,
+            "n_step": self.n_step,
+            "gamma": self.gamma,
+            "head": self._head,
+            "size": self._size,
+            "num_valid": self._num_valid,
+            "episode_open": self._episode_open,
+            "keys": list(self.obs),
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the filled part of the buffer and its RNG state to ``path`` (npz, atomic)."""
+        path = Path(path)
+        n = self._size
+        arrays = {f"obs.{k}": v[:n] for k, v in self.obs.items()}
+        arrays.update(
+            action=self.action[:n],
+            reward=self.reward[:n],
+            terminated=self.terminated[:n],
+            truncated=self.truncated[:n],
+            valid=self.valid[:n],
+            meta=np.array(json.dumps(self._meta())),
+        )
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:  # a file object: np.savez would otherwise append ".npz"
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+
+    def load(self, path: str | os.PathLike[str]) -> None:
+        """Restore a buffer written by :meth:`save` into this (same-shaped) buffer."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                arrays = {k: data[k] for k in data.files if k != "meta"}
+        except Exception as exc:  # zip/format errors: report as a bad file, not a crash
+            raise ValueError(f"{path} is not a readable replay buffer file: {exc}") from exc
+        if meta.get("format") != "tactile-replay":
+            raise ValueError(f"{path} is not a tactile replay buffer file")
+        if meta["capacity"] != self.capacity or meta["keys"] != list(self.obs):
+            raise ValueError(
+                f"{path}: replay layout (capacity {meta['capacity']}, keys {meta['keys']}) "
+                f"does not match this buffer (capacity {self.capacity}, keys {list(self.obs)})"
+            )
+        n = meta["size"]
+        for key, store in self.obs.items():
+            src = arrays[f"obs.{key}"]
+            if src.shape[1:] != store.shape[1:]:
+                raise ValueError(
+                    f"{path}: {key} has shape {src.shape[1:]}, expected {store.shape[1:]}"
+                )
+            store[:n] = src
+        for name in ("action", "reward", "terminated", "truncated", "valid"):
+            getattr(self, name)[:n] = arrays[name]
+        self.n_step, self.gamma = meta["n_step"], meta["gamma"]
+        self._head, self._size = meta["head"], n
+        self._num_valid, self._episode_open = meta["num_valid"], meta["episode_open"]
+        self.rng.bit_generator.state = meta["rng"]

@@ -1,0 +1,315 @@
+"""DrQ-SAC training loop, checkpoint/resume and the training CLI.
+
+CLI::
+
+    python -m agents.train --preset cpu-small --encoder csca --seed 0 --out runs/x
+    python -m agents.train --resume runs/x/checkpoint.pt --total-steps 10000
+
+Resuming is exact: periodic checkpoints are taken at episode ends, every episode ``i`` is reset
+with a seed derived from ``(seed, i)``, and every random stream (agent generator, replay and
+exploration generators, global RNGs) is saved, so a resumed run makes the same updates as an
+uninterrupted one. Fields given on the command line override the preset, or with ``--resume``
+the checkpoint's config (e.g. a longer ``--total-steps``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import os
+import sys
+import time
+from collections import deque
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from agents.checkpoint import (
+    capture_rng_state,
+    load_checkpoint,
+    restore_rng_state,
+    save_checkpoint,
+)
+from agents.config import PRESETS, TrainConfig, add_config_arguments, config_from_args, get_preset
+from agents.drq_sac import DrQSACAgent
+from agents.evaluate import OUTCOME_FLAGS, evaluate_policy
+from agents.logger import MeanTracker, RunLogger
+from agents.replay import ReplayBuffer
+
+__all__ = ["Trainer", "episode_seed", "main", "make_env"]
+
+CHECKPOINT_NAME = "checkpoint.pt"
+#: Episodes in the moving window of the logged success / dropped / broken rates.
+RATE_WINDOW = 20
+
+
+def make_env(config: TrainConfig) -> gym.Env:
+    """``gymnasium.make(config.env_id, **config.env_make_kwargs())`` after importing its module."""
+    if config.env_module:
+        try:
+            importlib.import_module(config.env_module)
+        except ImportError as exc:
+            raise ValueError(
+                f"TrainConfig.env_module={config.env_module!r} cannot be imported: {exc}"
+            ) from exc
+    try:
+        return gym.make(config.env_id, **config.env_make_kwargs())
+    except gym.error.Error as exc:
+        raise ValueError(f"TrainConfig.env_id={config.env_id!r}: {exc}") from exc
+
+
+def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
+    """Reset seed of episode ``episode`` (stream 0 = training, 1 = evaluation)."""
+    return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
+
+
+class Trainer:
+    """Owns the env, agent, replay buffer and logger of one run.
+
+    Args:
+        config: run configuration (ignored for the networks when resuming: the checkpoint's
+            encoder must match, see :func:`agents.checkpoint.load_checkpoint`).
+        resume: path of a checkpoint to continue from.
+    """
+
+    def __init__(self, config: TrainConfig, resume: str | os.PathLike[str] | None = None) -> None:
+        self.config = config
+        self.out = Path(config.out)
+        ckpt = load_checkpoint(resume, expected_encoder=config.encoder) if resume else None
+        # Process-wide torch settings, restored by close() (matters when used as a library).
+        self._saved_torch = (
+            torch.get_num_threads(),
+            torch.are_deterministic_algorithms_enabled(),
+            torch.is_deterministic_algorithms_warn_only_enabled(),
+        )
+        if config.num_threads:
+            torch.set_num_threads(config.num_threads)
+        if config.deterministic:
+            os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")  # needed on CUDA
+            torch.use_deterministic_algorithms(True, warn_only=True)
+        self.env = make_env(config)
+        self.eval_env: gym.Env | None = None
+        self.agent = DrQSACAgent(self.env.observation_space, self.env.action_space, config)
+        self.replay = ReplayBuffer(
+            self.env.observation_space,
+            self.agent.action_dim,
+            config.replay_capacity,
+            n_step=config.n_step,
+            gamma=config.gamma,
+            seed=config.seed,
+        )
+        # Exploration actions come from our own generator (not action_space.sample()), so that
+        # its state is part of the checkpoint.
+        self.rng = np.random.default_rng([config.seed, 7])
+        self.step = 0
+        self.episode = 0
+        self.last_checkpoint_step = 0
+        self.recent: deque[dict[str, Any]] = deque(maxlen=RATE_WINDOW)
+        if ckpt is not None:
+            self._restore(ckpt, Path(resume))  # type: ignore[arg-type]
+        self.logger = RunLogger(self.out, tensorboard=config.tensorboard)
+
+    # --- loop ----------------------------------------------------------------------------------
+
+    def train(self) -> dict[str, Any]:
+        """Run until ``config.total_steps`` env steps; returns the last metrics."""
+        cfg = self.config
+        tracker = MeanTracker()
+        last: dict[str, Any] = {}
+        bar = tqdm(
+            total=cfg.total_steps,
+            initial=self.step,
+            disable=not cfg.progress,
+            desc="train",
+            dynamic_ncols=True,
+        )
+        t_log, s_log = time.perf_counter(), self.step
+        obs = self._reset() if self.step < cfg.total_steps else {}
+        ep_return, ep_len = 0.0, 0
+        while self.step < cfg.total_steps:
+            if self.step < cfg.random_steps:
+                action = self.rng.uniform(
+                    self.env.action_space.low, self.env.action_space.high
+                ).astype(np.float32)
+            else:
+                action = self.agent.act(obs, eval=False)
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            self.replay.add(action, float(reward), obs, bool(terminated), bool(truncated))
+            self.step += 1
+            ep_return += float(reward)
+            ep_len += 1
+            bar.update(1)
+
+            if self.step > cfg.random_steps and self.step % cfg.update_every == 0:
+                for _ in range(cfg.update_every * cfg.updates_per_step):
+                    tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
+
+            if terminated or truncated:
+                self.episode += 1
+                self.recent.append({f: bool(info.get(f, False)) for f in OUTCOME_FLAGS})
+                record = {"episode": self.episode, "return": ep_return, "length": ep_len}
+                record.update(self._rates())
+                self.logger.log("episode", self.step, record)
+                bar.set_postfix(ret=f"{ep_return:.3g}", succ=f"{record['success_rate']:.2f}")
+                ep_return, ep_len = 0.0, 0
+                if self.step - self.last_checkpoint_step >= cfg.checkpoint_every:
+                    self.save()
+                if self.step < cfg.total_steps:
+                    obs = self._reset()
+
+            if self.step % cfg.log_every == 0:
+                now = time.perf_counter()
+                means = tracker.pop()
+                # Fixed columns (NaN before the first update): the CSV header is the first row's.
+                row = {k: means.get(k, float("nan")) for k in DrQSACAgent.METRICS}
+                row.update(sps=(self.step - s_log) / max(now - t_log, 1e-9))
+                row.update(episode=self.episode, updates=self.agent.num_updates)
+                row.update(self._rates())
+                self.logger.log("train", self.step, row)
+                last = row
+                t_log, s_log = now, self.step
+            if cfg.eval_every and self.step % cfg.eval_every == 0:
+                last_eval = self.evaluate()
+                bar.write(
+                    f"step {self.step}: eval "
+                    + ", ".join(f"{k}={v:.3g}" for k, v in last_eval.items() if k != "episodes")
+                )
+        bar.close()
+        self.save()
+        return last
+
+    def evaluate(self, episodes: int | None = None) -> dict[str, float]:
+        """Deterministic-policy evaluation on a separate env instance (logged as ``eval``).
+
+        It uses its own reset seeds and no training random stream, so evaluating does not
+        change the training run.
+        """
+        if self.eval_env is None:
+            self.eval_env = make_env(self.config)
+        n = episodes or self.config.eval_episodes
+        seed = episode_seed(self.config.seed, self.step, stream=1)
+        result = evaluate_policy(self.agent, self.eval_env, n, seed=seed)
+        self.logger.log("eval", self.step, result)
+        return result
+
+    def close(self) -> None:
+        """Close envs and log files."""
+        self.env.close()
+        if self.eval_env is not None:
+            self.eval_env.close()
+        self.logger.close()
+        threads, deterministic, warn_only = self._saved_torch
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
+
+    def _reset(self) -> dict[str, np.ndarray]:
+        obs, _ = self.env.reset(seed=episode_seed(self.config.seed, self.episode))
+        self.replay.start_episode(obs)
+        return obs
+
+    def _rates(self) -> dict[str, float]:
+        if not self.recent:
+            return {f"{f}_rate": float("nan") for f in OUTCOME_FLAGS}
+        return {f"{f}_rate": float(np.mean([r[f] for r in self.recent])) for f in OUTCOME_FLAGS}
+
+    # --- checkpoints ---------------------------------------------------------------------------
+
+    def save(self, path: str | os.PathLike[str] | None = None) -> Path:
+        """Write the checkpoint (and, if configured, the replay buffer) atomically."""
+        path = Path(path) if path else self.out / CHECKPOINT_NAME
+        path.parent.mkdir(parents=True, exist_ok=True)
+        replay_file = None
+        if self.config.save_replay:
+            # Step-tagged name: the checkpoint points at the replay file written with it, so a
+            # crash between the two writes never pairs a checkpoint with a newer buffer.
+            replay_file = f"{path.stem}-replay-{self.step}.npz"
+            self.replay.save(path.parent / replay_file)
+        payload = {
+            "encoder": self.config.encoder,
+            "config": self.config.to_dict(),
+            "agent": self.agent.state_dict(),
+            "counters": {
+                "step": self.step,
+                "episode": self.episode,
+                "updates": self.agent.num_updates,
+                "last_checkpoint_step": self.step,
+            },
+            "rng": {**capture_rng_state(), "explore": self.rng.bit_generator.state},
+            "recent_episodes": list(self.recent),
+            "replay_file": replay_file,
+            "replay_len": len(self.replay),
+        }
+        save_checkpoint(path, payload)
+        self.last_checkpoint_step = self.step
+        for old in path.parent.glob(f"{path.stem}-replay-*.npz"):
+            if old.name != replay_file:
+                old.unlink(missing_ok=True)
+        return path
+
+    def _restore(self, ckpt: dict[str, Any], path: Path) -> None:
+        self.agent.load_state_dict(ckpt["agent"])
+        counters = ckpt["counters"]
+        self.step, self.episode = int(counters["step"]), int(counters["episode"])
+        self.last_checkpoint_step = int(counters["last_checkpoint_step"])
+        restore_rng_state(ckpt["rng"])
+        self.rng.bit_generator.state = ckpt["rng"]["explore"]
+        self.recent.extend(ckpt.get("recent_episodes", []))
+        if ckpt.get("replay_file"):
+            self.replay.load(path.parent / ckpt["replay_file"])
+            if len(self.replay) != ckpt["replay_len"]:
+                raise ValueError(f"{ckpt['replay_file']} does not belong to {path}")
+        elif self.step >= self.config.random_steps:
+            print(
+                "warning: checkpoint has no replay buffer; it refills from scratch", file=sys.stderr
+            )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m agents.train`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--preset", choices=sorted(PRESETS), default="paper", help="named base configuration"
+    )
+    parser.add_argument("--resume", help="checkpoint to continue (its config is the base)")
+    parser.add_argument(
+        "--print-config", action="store_true", help="print the resolved config and exit"
+    )
+    add_config_arguments(parser)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """CLI entry point."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.resume:
+            base = TrainConfig.from_dict(load_checkpoint(args.resume)["config"])
+        else:
+            base = get_preset(args.preset)
+        config = config_from_args(args, base)
+    except ValueError as exc:
+        parser.error(str(exc))
+    if args.print_config:
+        for f in dataclasses.fields(config):
+            print(f"{f.name} = {getattr(config, f.name)!r}")
+        return {}
+    trainer = Trainer(config, resume=args.resume)
+    try:
+        return trainer.train()
+    finally:
+        trainer.close()
+
+
+if __name__ == "__main__":
+    main()

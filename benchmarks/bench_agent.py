@@ -1,0 +1,314 @@
+"""DrQ-SAC update throughput and replay memory, against Stable-Baselines3 SAC, in one run.
+
+What is measured (same Dict observations: two ``1 x S x S`` uint8 images + 7-d proprio, one
+action; same batch size; same host and threads, methods interleaved round by round so that load
+from other processes hits all of them alike):
+
+* updates/s of our :class:`agents.DrQSACAgent` (sampling + augmentation + one full SAC update)
+  for each encoder;
+* updates/s of SB3 ``SAC("MultiInputPolicy")``, via ``model.train(gradient_steps, batch_size)``
+  (sampling + one full SAC update), once with SB3's default extractor (a NatureCNN per image)
+  and once with our EF encoder as its features extractor (the same network as ours);
+* replay bytes per transition: our frame-deduplicated buffer vs SB3's ``DictReplayBuffer``,
+  from the arrays' ``nbytes``.
+
+SB3 is configured like ours where it has the knob: AdamW, lr 1e-4, gamma 0.99, tau 0.01, initial
+temperature 0.1, MLP width/depth of our config. SB3 only treats ``Box(0, 255, uint8)`` keys as
+images, so its segmentation space is declared with bounds 0..255 (the pixel values, labels 0..2,
+are the same).
+
+Usage::
+
+    python benchmarks/bench_agent.py --image-size 128 --updates 5 --out benchmarks/out
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from anywhere
+
+from agents import DrQSACAgent, ReplayBuffer, get_preset
+from agents.config import resolve_device
+
+ENCODERS = ("csca", "ef", "lf", "so")
+EPISODE_LENGTH = 50  # for the per-transition cost of our one extra frame per episode
+
+
+def obs_space(size: int, seg_high: int = 2) -> spaces.Dict:
+    """The TactileGrasp observation layout at ``size`` pixels."""
+    return spaces.Dict(
+        {
+            "segmentation": spaces.Box(0, seg_high, (1, size, size), np.uint8),
+            "tactile": spaces.Box(0, 255, (1, size, size), np.uint8),
+            "proprio": spaces.Box(-np.inf, np.inf, (7,), np.float32),
+        }
+    )
+
+
+ACTION_SPACE = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
+def random_frames(n: int, size: int, seed: int) -> dict[str, np.ndarray]:
+    """``n`` random observations (labels 0..2, tactile bytes, proprio)."""
+    rng = np.random.default_rng(seed)
+    return {
+        "segmentation": rng.integers(0, 3, (n, 1, size, size), dtype=np.uint8),
+        "tactile": rng.integers(0, 256, (n, 1, size, size), dtype=np.uint8),
+        "proprio": rng.standard_normal((n, 7)).astype(np.float32),
+    }
+
+
+def episodes(n_transitions: int, size: int, seed: int = 0):
+    """Yield (obs, action, reward, next_obs, terminated, truncated) for whole episodes."""
+    frames = random_frames(n_transitions + n_transitions // EPISODE_LENGTH + 1, size, seed)
+    rng = np.random.default_rng(seed + 1)
+    f = 0
+    for _ in range(n_transitions // EPISODE_LENGTH):
+        for t in range(EPISODE_LENGTH):
+            obs = {k: v[f] for k, v in frames.items()}
+            nxt = {k: v[f + 1] for k, v in frames.items()}
+            last = t == EPISODE_LENGTH - 1
+            action = rng.uniform(-1, 1, 1).astype(np.float32)
+            yield obs, action, float(rng.random()), nxt, last and t % 2 == 0, last
+            f += 1
+        f += 1
+
+
+def ours(encoder: str, size: int, batch: int, n: int) -> tuple[Callable[[int], None], int]:
+    """A function running ``k`` of our updates, and the buffer's bytes per slot."""
+    pad = 6 if size >= 128 else 4
+    config = get_preset("paper", encoder=encoder, image_size=size, pad=pad, batch_size=batch)
+    agent = DrQSACAgent(obs_space(size), ACTION_SPACE, config)
+    buf = ReplayBuffer(obs_space(size), 1, capacity=n + n // EPISODE_LENGTH + 2)
+    for i, (obs, action, reward, nxt, term, trunc) in enumerate(episodes(n, size)):
+        if i % EPISODE_LENGTH == 0:
+            buf.start_episode(obs)
+        buf.add(action, reward, nxt, term, trunc)
+
+    def run(k: int) -> None:
+        for _ in range(k):
+            agent.update(buf.sample(batch))
+
+    return run, buf.nbytes // buf.capacity
+
+
+def sb3(extractor: str | None, size: int, batch: int, n: int) -> Callable[[int], None]:
+    """A function running ``k`` SB3 SAC gradient steps (``extractor`` None = SB3 default)."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+
+    space = obs_space(size, seg_high=255)
+
+    class _SpacesOnly(gym.Env):  # SB3 needs an env for its spaces; it is never stepped here
+        observation_space, action_space = space, ACTION_SPACE
+
+        def reset(self, *, seed=None, options=None):
+            return space.sample(), {}
+
+        def step(self, action):
+            return space.sample(), 0.0, False, False, {}
+
+    cfg = get_preset("paper")
+    policy_kwargs: dict[str, Any] = {
+        "net_arch": [cfg.hidden_dim] * cfg.hidden_depth,
+        "optimizer_class": torch.optim.AdamW,
+    }
+    if extractor is not None:
+        from encoders.sb3 import VisuoTactileExtractor
+
+        policy_kwargs.update(
+            features_extractor_class=VisuoTactileExtractor,
+            features_extractor_kwargs={"encoder": extractor},
+        )
+    model = SAC(
+        "MultiInputPolicy",
+        _SpacesOnly(),
+        learning_rate=cfg.lr,
+        buffer_size=n + 1,
+        learning_starts=0,
+        batch_size=batch,
+        tau=cfg.tau,
+        gamma=cfg.gamma,
+        ent_coef=f"auto_{cfg.init_temperature}",
+        policy_kwargs=policy_kwargs,
+        device=resolve_device("auto"),
+        seed=0,
+    )
+    model.set_logger(configure(None, []))
+    for obs, action, reward, nxt, term, trunc in episodes(n, size):
+        model.replay_buffer.add(
+            {k: v[None] for k, v in obs.items()},
+            {k: v[None] for k, v in nxt.items()},
+            action[None],
+            np.array([reward]),
+            np.array([term or trunc]),
+            [{"TimeLimit.truncated": trunc and not term}],
+        )
+
+    def run(k: int) -> None:
+        model.train(gradient_steps=k, batch_size=batch)
+
+    return run
+
+
+def sb3_replay_bytes(size: int, capacity: int = 1000) -> int:
+    """Bytes per transition of SB3's DictReplayBuffer for the same spaces."""
+    from stable_baselines3.common.buffers import DictReplayBuffer
+
+    buf = DictReplayBuffer(capacity, obs_space(size, 255), ACTION_SPACE, device="cpu", n_envs=1)
+    arrays = [*buf.observations.values(), *buf.next_observations.values()]
+    arrays += [buf.actions, buf.rewards, buf.dones, buf.timeouts]
+    return sum(a.nbytes for a in arrays) // capacity
+
+
+def _sync() -> None:
+    if torch.cuda.is_available():
+        torch.cuda.synchronize()
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--image-size", type=int, default=128, help="image side in pixels")
+    parser.add_argument("--batch-size", type=int, default=216, help="transitions per update")
+    parser.add_argument("--updates", type=int, default=5, help="timed updates per round")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds")
+    parser.add_argument("--warmup", type=int, default=1, help="untimed updates per method")
+    parser.add_argument("--transitions", type=int, default=1000, help="replay fill per method")
+    parser.add_argument(
+        "--encoders", default=",".join(ENCODERS), help="comma-separated encoders of ours"
+    )
+    parser.add_argument(
+        "--sb3-extractors", default="default,ef",
+        help="SB3 runs: 'default' (its NatureCNN extractor) and/or our encoder names",
+    )  # fmt: skip
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    parser.add_argument("--out", default="benchmarks/out", help="output directory")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    size, batch = args.image_size, args.batch_size
+
+    methods: dict[str, Callable[[int], None]] = {}
+    replay_bytes: dict[str, float] = {}
+    for enc in [e for e in args.encoders.split(",") if e]:
+        methods[f"ours-{enc}"], per_slot = ours(enc, size, batch, args.transitions)
+        replay_bytes["ours"] = per_slot
+    for ext in [e for e in args.sb3_extractors.split(",") if e]:
+        name = "sb3-default" if ext == "default" else f"sb3-{ext}"
+        methods[name] = sb3(None if ext == "default" else ext, size, batch, args.transitions)
+    replay_bytes["sb3"] = sb3_replay_bytes(size)
+
+    # Wall-clock rates, and rates per CPU-second of this process: with --threads 1 the latter
+    # does not depend on how busy the machine is (other processes only stretch wall time).
+    rates: dict[str, list[float]] = {m: [] for m in methods}
+    cpu_rates: dict[str, list[float]] = {m: [] for m in methods}
+    for run in methods.values():
+        run(args.warmup)
+    for r in range(args.rounds):
+        for name, run in methods.items():
+            _sync()
+            t0, c0 = time.perf_counter(), time.process_time()
+            run(args.updates)
+            _sync()
+            rates[name].append(args.updates / (time.perf_counter() - t0))
+            cpu_rates[name].append(args.updates / (time.process_time() - c0))
+            print(
+                f"round {r + 1}/{args.rounds} {name}: {rates[name][-1]:.3f} updates/s, "
+                f"{cpu_rates[name][-1]:.3f} updates/CPU-s",
+                flush=True,
+            )
+
+    median = {m: statistics.median(v) for m, v in rates.items()}
+    cpu_median = {m: statistics.median(v) for m, v in cpu_rates.items()}
+    ref = "sb3-default" if "sb3-default" in median else next(iter(median))
+    same_net = "sb3-ef" if "sb3-ef" in median else ref
+    rows = [
+        {
+            "method": m,
+            "updates_per_s": median[m],
+            "updates_per_cpu_s": cpu_median[m],
+            "vs_sb3_default": median[m] / median[ref],
+            "vs_sb3_same_encoder": median[m] / median[same_net],
+            "cpu_vs_sb3_default": cpu_median[m] / cpu_median[ref],
+            "cpu_vs_sb3_same_encoder": cpu_median[m] / cpu_median[same_net],
+        }
+        for m in median
+    ]
+    ours_per_transition = replay_bytes["ours"] * (EPISODE_LENGTH + 1) / EPISODE_LENGTH
+    memory = {
+        "ours_bytes_per_slot": replay_bytes["ours"],
+        f"ours_bytes_per_transition_T{EPISODE_LENGTH}": ours_per_transition,
+        "sb3_bytes_per_transition": replay_bytes["sb3"],
+        "ratio_ours_vs_sb3": ours_per_transition / replay_bytes["sb3"],
+        "ours_GB_100k": ours_per_transition * 1e5 / 1e9,
+        "sb3_GB_100k": replay_bytes["sb3"] * 1e5 / 1e9,
+    }
+    env = {
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "device": resolve_device("auto"),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "cpu": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "args": vars(args),
+    }
+    md = [
+        f"## DrQ-SAC update throughput, {size}x{size} images, batch {batch}",
+        "",
+        f"device {env['device']}, torch {env['torch']}, {env['threads']} threads; median of "
+        f"{args.rounds} interleaved rounds of {args.updates} updates",
+        "",
+        "| method | updates/s (wall) | updates/CPU-s | vs SB3 default (wall / CPU) "
+        "| vs SB3 with our EF encoder (wall / CPU) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    md += [
+        f"| {r['method']} | {r['updates_per_s']:.3f} | {r['updates_per_cpu_s']:.3f} | "
+        f"{r['vs_sb3_default']:.2f}x / {r['cpu_vs_sb3_default']:.2f}x | "
+        f"{r['vs_sb3_same_encoder']:.2f}x / {r['cpu_vs_sb3_same_encoder']:.2f}x |"
+        for r in rows
+    ]
+    md += [
+        "",
+        f"## Replay memory, two {size}x{size} uint8 images + 7 floats per observation",
+        "",
+        "| buffer | bytes/transition | 100k transitions |",
+        "|---|---:|---:|",
+        f"| ours (each frame once, episodes of {EPISODE_LENGTH}) | {ours_per_transition:,.0f} | "
+        f"{memory['ours_GB_100k']:.2f} GB |",
+        f"| SB3 DictReplayBuffer | {replay_bytes['sb3']:,.0f} | {memory['sb3_GB_100k']:.2f} GB |",
+        "",
+    ]
+    table = "\n".join(md)
+    print(table)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = {
+        "env": env,
+        "throughput": rows,
+        "rates": rates,
+        "cpu_rates": cpu_rates,
+        "memory": memory,
+    }
+    (out / f"bench_agent_{size}.json").write_text(json.dumps(result, indent=2))
+    (out / f"bench_agent_{size}.md").write_text(table)
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,68 @@
+"""DrQ-SAC learns a small image task whose answer is only visible in the tactile image.
+
+On ``FakeTactileSign-v0`` (see ``fake_envs``) a random policy scores 50 % (return 4 of 8). The
+task is solved when the deterministic policy answers >= 90 % of the steps right. Measured on the
+shared 2-core CPU: both encoders solve it by step 400 (200 updates); the test takes ~40 s-2 min
+for EF and ~6-15 min for CSCA, depending on machine load.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from fake_envs import ENV_ID
+
+from agents import TrainConfig
+from agents.train import Trainer
+
+EPISODE_LENGTH = 8
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    # One thread is several times faster than two on a shared 2-core machine.
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+def learn(encoder: str, out: Path, total_steps: int, **overrides: object) -> dict[str, float]:
+    config = TrainConfig(
+        env_id=ENV_ID,
+        env_module="",
+        encoder=encoder,
+        image_size=64,
+        pad=4,
+        hidden_dim=256,
+        batch_size=32,
+        random_steps=200,
+        total_steps=total_steps,
+        replay_capacity=5_000,
+        eval_every=0,
+        log_every=100,
+        checkpoint_every=10**9,
+        save_replay=False,
+        tensorboard=False,
+        progress=False,
+        device="cpu",
+        seed=0,
+        out=str(out),
+        **overrides,
+    )
+    trainer = Trainer(config)
+    try:
+        trainer.train()
+        return trainer.evaluate(episodes=20)
+    finally:
+        trainer.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("encoder", "steps"), [("ef", 600), ("csca", 600)])
+def test_drq_sac_reads_the_tactile_image(encoder: str, steps: int, tmp_path: Path) -> None:
+    result = learn(encoder, tmp_path, total_steps=steps)
+    assert result["mean_return"] >= 0.9 * EPISODE_LENGTH, result
+    assert result["success_rate"] >= 0.9, result
