@@ -35,8 +35,9 @@ class MeanTracker:
 class RunLogger:
     """Append rows to ``out_dir/<kind>.csv`` and scalars to TensorBoard under ``<kind>/``.
 
-    A CSV's columns are fixed by its first row (or read back from an existing file when a run
-    resumes); keys a later row lacks are left empty.
+    A CSV's columns are the union of the keys seen so far: a row with a new key (update
+    metrics appear only once updates start) rewrites the file once with the wider header, and
+    keys a row lacks are left empty. A resumed run reads the existing header back.
     """
 
     def __init__(self, out_dir: str | os.PathLike[str], tensorboard: bool = True) -> None:
@@ -55,6 +56,9 @@ class RunLogger:
         """Write one row ``{step, **metrics}`` of record kind ``kind``."""
         row = {"step": step, **metrics}
         writer = self._writers.get(kind) or self._open(kind, list(row))
+        if any(key not in writer.fieldnames for key in row):
+            writer = self._widen(kind, [*writer.fieldnames, *(k for k in row
+                                                             if k not in writer.fieldnames)])
         writer.writerow(row)
         self._files[kind].flush()
         if self._tb is not None:
@@ -77,6 +81,21 @@ class RunLogger:
             writer.writeheader()
         self._files[kind], self._writers[kind] = fh, writer
         return writer
+
+    def _widen(self, kind: str, fields: list[str]) -> csv.DictWriter[str]:
+        """Rewrite ``kind``.csv with more columns (atomically), then keep appending."""
+        path = self.out_dir / f"{kind}.csv"
+        self._files.pop(kind).close()
+        del self._writers[kind]
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        tmp = path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(tmp, path)
+        return self._open(kind, fields)
 
     def close(self) -> None:
         """Flush and close all files."""

@@ -34,7 +34,7 @@ _BASE_CYLINDER = (0.06, 0.06, 0.08)
 _BASE_BOX = (0.055, 0.055, 0.08)
 # (suffix, scale, mass kg, burst force N). The mesh resolution scales with the size so every
 # object keeps about 80-110 FEM nodes (the cost of a PyBullet step grows with the node count).
-_SIZES = (("", 1.0, 0.5, 20.0), ("_small", 0.8, 0.25, 12.0), ("_large", 1.2, 2.0, 40.0))
+_SIZES = (("", 1.0, 0.5, 20.0), ("_small", 0.8, 0.25, 12.0), ("_large", 1.2, 2.0, 50.0))
 _BASE_RESOLUTION_M = 0.02
 _COLOURS = {
     "cylinder": (0.85, 0.25, 0.25, 1.0),

@@ -155,7 +155,7 @@ class SapienBackend:
         for side in (0, 1):
             self._pad_of[id(self._gripper.pads[side])] = side
             self._pad_of[id(self._gripper.fingers[side])] = side
-        self._particle_ids = {id(b) for b in self._particles.bodies}
+        self._particle_ids = {id(b): i for i, b in enumerate(self._particles.bodies)}
         self._forces = np.zeros(2)
         self._finger_speed = np.zeros(2)
         self._blown = False
@@ -295,7 +295,7 @@ class SapienBackend:
     def _contact_forces(self) -> NDArray[np.float64]:
         """Normal force (N) that the object exerts on each pad (finger contacts included)
         during the last substep: contact impulses / dt projected on the pad normal."""
-        out = np.zeros(2)
+        terms: tuple[list[tuple[int, float]], list[tuple[int, float]]] = ([], [])
         pad_of, particles = self._pad_of, self._particle_ids
         normals = None
         for contact in self._scene.get_contacts():  # type: ignore[union-attr]
@@ -313,7 +313,12 @@ class SapienBackend:
             # The impulse acts on bodies[0]; the object pushes a pad against its outward
             # normal (+z of the pad frame).
             impulse = sum(np.asarray(p.impulse, dtype=np.float64) for p in contact.points)
-            out[side] -= sign * float(np.dot(impulse, normals[side]))
+            terms[side].append(
+                (particles[id(other)], -sign * float(np.dot(impulse, normals[side])))
+            )
+        # PhysX lists contacts in no fixed order: sum in particle order so that identical runs
+        # give bit-identical forces.
+        out = np.array([math.fsum(v for _, v in sorted(t)) for t in terms])
         return np.maximum(out, 0.0) / self._dt
 
     def _check_blow_up(self) -> None:
