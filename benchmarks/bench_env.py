@@ -67,7 +67,7 @@ def measure(backend: str, episodes: int, image_size: int, renderer: str) -> dict
             done = terminated or truncated
         backend_seconds += timed.seconds
         backend_steps += timed.steps
-    substeps = env.simulation.substeps
+    control_dt = env.simulation.control_dt_s
     env.close()
     per_step = env_seconds / env_steps
     per_backend = backend_seconds / max(1, backend_steps)
@@ -77,7 +77,8 @@ def measure(backend: str, episodes: int, image_size: int, renderer: str) -> dict
         "renderer": renderer,
         "image_size": image_size,
         "env_steps_per_s": 1.0 / per_step,
-        "physics_steps_per_s": substeps / per_backend,
+        "physics_real_time_factor": control_dt / per_backend,
+        "env_real_time_factor": control_dt / per_step,
         "backend_ms_per_env_step": 1e3 * per_backend,
         "core_ms_per_env_step": 1e3 * overhead,
         "core_fraction_of_env_step": overhead / per_step,

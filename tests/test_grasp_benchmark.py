@@ -1,0 +1,163 @@
+"""The grasp benchmark sweep: presets stay valid, failures are recorded, sweeps resume, and
+tables and plots regenerate from results.json alone."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from agents.config import get_preset
+from benchmarks.grasp import jobs, sweep
+from benchmarks.grasp.presets import METHODS, PRESETS, SweepPreset, get_sweep_preset
+from benchmarks.grasp.report import results_markdown, write_report
+from benchmarks.grasp.sweep import Sweep
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_every_preset_builds_valid_training_configs(name: str, tmp_path) -> None:
+    preset = PRESETS[name]
+    plan = Sweep(preset, tmp_path, "pybullet", ["pybullet", "sapien"])
+    train = plan.train_jobs()
+    assert len(train) == len(preset.methods) * len(preset.seeds)
+    for job in train:
+        config = get_preset(job["train_preset"], **job["train_overrides"], encoder=job["encoder"])
+        assert config.encoder == METHODS[job["method"]]
+    evals = plan.eval_jobs({})
+    policies = 1 + len(train)
+    assert len(evals) == policies * 2 * len(preset.scenarios)  # both engines, every scenario
+
+
+def test_paper_preset_runs_a_few_steps(tmp_path) -> None:
+    preset = PRESETS["paper"]
+    config = get_preset(preset.train_preset, **preset.train_overrides)
+    assert (config.image_size, config.batch_size, config.random_steps) == (128, 216, 20_000)
+    assert config.lr == pytest.approx(1e-4)
+    spec = Sweep(preset, tmp_path, "sapien", ["sapien"]).train_jobs()[0]
+    # Only the duration and the buffer shrink: networks, images and optimiser are the paper's.
+    spec["train_overrides"] = {
+        **spec["train_overrides"],
+        "total_steps": 3,
+        "replay_capacity": 64,
+        "tensorboard": False,
+        "save_replay": False,
+    }
+    result = jobs.train_job(spec)
+    assert result["total_steps"] == 3 and result["image_size"] == 128
+
+
+def test_unknown_names_are_refused() -> None:
+    with pytest.raises(ValueError, match="unknown preset 'huge'; valid names: cpu, paper, smoke"):
+        get_sweep_preset("huge")
+    with pytest.raises(ValueError, match="unknown methods"):
+        SweepPreset(name="x", train_preset="cpu-tiny", methods=("DRQ-XX",))
+
+
+def tiny_preset() -> SweepPreset:
+    return SweepPreset(
+        name="tiny",
+        train_preset="cpu-tiny",
+        train_overrides={
+            "total_steps": 24,
+            "random_steps": 16,
+            "batch_size": 4,
+            "eval_every": 0,
+            "log_every": 8,
+            "checkpoint_every": 8,
+            "save_replay": False,
+            "hidden_dim": 16,
+            "tensorboard": False,
+        },
+        methods=("DRQ-EF",),
+        seeds=(0,),
+        scenarios=("basic",),
+        eval_episodes=1,
+        workers=1,
+        video=True,
+    )
+
+
+def test_sweep_records_a_failure_goes_on_and_resumes(tmp_path, monkeypatch) -> None:
+    real_eval = jobs.eval_job
+
+    def flaky_eval(spec):
+        if spec["policy"] == "scripted":
+            raise RuntimeError("simulated crash")
+        return real_eval(spec)
+
+    monkeypatch.setattr(sweep, "eval_job", flaky_eval)
+    run = Sweep(tiny_preset(), tmp_path, "sapien", ["sapien"])
+    results = json.loads(run.run().read_text())
+    status = {e["policy"]: e["status"] for e in results["evaluations"]}
+    assert status == {"scripted": "failed", "DRQ-EF": "ok"}
+    failed = next(e for e in results["evaluations"] if e["status"] == "failed")
+    assert "simulated crash" in failed["error"]
+    assert results["runs"][0]["status"] == "ok" and results["runs"][0]["curve"]["step"]
+    assert (tmp_path / "videos" / "DRQ-EF.gif").stat().st_size > 0
+
+    # Resume: finished jobs are kept (not re-run), the failed one is retried.
+    monkeypatch.setattr(sweep, "eval_job", real_eval)
+    monkeypatch.setattr(sweep, "train_job", lambda spec: pytest.fail("training re-ran"))
+    results = json.loads(run.run().read_text())
+    assert {e["status"] for e in results["evaluations"]} == {"ok"}
+    paths = write_report(tmp_path)
+    assert all(p.stat().st_size > 0 for p in paths)
+
+
+def _fake_results() -> dict:
+    evals = []
+    rates = {
+        "DRQ-CMA": (0.8, 0.6),
+        "DRQ-EF": (0.5, 0.4),
+        "DRQ-LF": (0.4, 0.5),
+        "DRQ-SO": (0.1, 0.0),
+    }
+    for method, per_seed in rates.items():
+        for seed, rate in enumerate(per_seed):
+            evals.append(
+                {
+                    "id": f"{method}{seed}",
+                    "policy": method,
+                    "seed": seed,
+                    "backend": "pybullet",
+                    "scenario": "basic",
+                    "status": "ok",
+                    "summary": {
+                        "success_rate": rate,
+                        "dropped_rate": 1 - rate,
+                        "broken_rate": 0.0,
+                        "episodes": 20,
+                    },
+                }
+            )
+    curve = {"step": [100.0, 200.0], "value": [0.0, 0.01]}
+    runs = [{"id": m, "method": m, "status": "ok", "curve": curve, "seconds": 1.0} for m in rates]
+    return {
+        "preset": {"name": "t", "seeds": [0, 1], "scenarios": ["basic"]},
+        "train_backend": "pybullet",
+        "eval_backends": ["pybullet"],
+        "image_size": 64,
+        "runs": runs,
+        "evaluations": evals,
+    }
+
+
+def test_tables_and_plots_regenerate_from_results_json_alone(tmp_path) -> None:
+    results = _fake_results()
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    md, reward_png, success_png = write_report(tmp_path)
+    text = md.read_text()
+    assert "| DRQ-CMA | 70 ± 10% |" in text
+    assert "order (CMA above EF and LF, all above SO) holds here" in text
+    assert reward_png.stat().st_size > 1000 and success_png.stat().st_size > 1000
+    for cma_seed in results["evaluations"][:2]:
+        cma_seed["summary"]["success_rate"] = 0.3  # CMA 30%: below EF and LF (45%)
+    text = results_markdown(results)
+    assert "does NOT hold (CMA is not above both EF and LF) here" in text
+
+
+def test_sweep_preset_is_frozen_and_validated() -> None:
+    preset = get_sweep_preset("smoke")
+    with pytest.raises(ValueError, match="eval_episodes"):
+        replace(preset, eval_episodes=0)
