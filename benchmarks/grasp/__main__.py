@@ -27,7 +27,8 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--preset", default="smoke", choices=sorted(PRESETS))
-    parser.add_argument("--backend", default="pybullet", help="backend that training runs on")
+    parser.add_argument("--backend", default=None,
+                        help="backend that training runs on (default: the preset's)")
     parser.add_argument(
         "--eval-backends",
         nargs="+",
@@ -54,10 +55,11 @@ def main(argv: list[str] | None = None) -> int:
             print(path)
         return 0
     names = tc.backend_names()
-    for name in [args.backend, *(args.eval_backends or [])]:
+    preset = get_sweep_preset(args.preset)
+    backend = args.backend or preset.backend
+    for name in [backend, *(args.eval_backends or [])]:
         if name not in names:
             parser.error(f"unknown backend {name!r}; valid names: {', '.join(names)}")
-    preset = get_sweep_preset(args.preset)
     if args.workers is not None:
         from dataclasses import replace
 

@@ -23,6 +23,8 @@ class SweepPreset:
     name: str
     train_preset: str
     """Base :mod:`agents` preset of every training run."""
+    backend: str = "pybullet"
+    """Backend that training runs on (the command line's ``--backend`` overrides it)."""
     train_overrides: dict[str, Any] = field(default_factory=dict)
     """TrainConfig fields set on top of ``train_preset``."""
     methods: tuple[str, ...] = tuple(METHODS)
@@ -64,9 +66,12 @@ PRESETS: dict[str, SweepPreset] = {
         eval_episodes=2,
         cross_engine_episodes=1,
     ),
+    # SAPIEN steps the task ~6x faster than PyBullet on this CPU (55 vs 9 env steps/s), which
+    # buys 8 training runs of 3,000 steps in the two hours; PyBullet evaluates cross-engine.
     "cpu": SweepPreset(
         name="cpu",
         train_preset="cpu-small",
+        backend="sapien",
         train_overrides={
             "total_steps": 3_000,
             "random_steps": 600,
