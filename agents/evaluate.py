@@ -19,47 +19,44 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-__all__ = ["OUTCOME_FLAGS", "evaluate_policy", "main", "run_episode"]
+from tactile_core.evaluation import evaluate
+
+__all__ = ["OUTCOME_FLAGS", "evaluate_policy", "main"]
 
 #: Boolean ``info`` keys reported at an episode's end; their means become ``<flag>_rate``.
 OUTCOME_FLAGS = ("success", "dropped", "broken", "sim_error")
 
 
-def run_episode(env: gym.Env, policy: Any, seed: int | None, eval: bool = True) -> dict[str, Any]:
-    """Play one episode with ``policy.act(obs, eval)``; return its return, length and flags."""
-    obs, info = env.reset(seed=seed)
-    total, length, done = 0.0, 0, False
-    while not done:
-        obs, reward, terminated, truncated, info = env.step(policy.act(obs, eval=eval))
-        total += float(reward)
-        length += 1
-        done = terminated or truncated
-    result: dict[str, Any] = {"return": total, "length": length}
-    result.update({flag: bool(info.get(flag, False)) for flag in OUTCOME_FLAGS})
-    return result
-
-
 def evaluate_policy(
     policy: Any, env: gym.Env, episodes: int, seed: int = 0, progress: bool = False
 ) -> dict[str, float]:
-    """Mean return / length and ``<flag>_rate`` over ``episodes`` seeded episodes.
+    """Mean return / length and ``<flag>_rate`` over ``episodes`` seeded episodes of
+    ``policy.act(obs, eval=True)`` (deterministic actions).
 
     Episode ``i`` resets with seed ``seed + i``, so two evaluations with the same seed see the
-    same initial states.
+    same initial states. The episode loop is the library's one
+    (:func:`tactile_core.evaluation.evaluate`), which works on any env.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    runs = [
-        run_episode(env, policy, seed + i)
-        for i in tqdm(range(episodes), desc="eval", disable=not progress, leave=False)
-    ]
+    with tqdm(total=episodes, desc="eval", disable=not progress, leave=False) as bar:
+        records = evaluate(
+            env,
+            lambda obs: policy.act(obs, eval=True),
+            episodes,
+            seed,
+            progress=lambda _record: bar.update(),
+        )
+    returns = [r.episode_return for r in records]
     out = {
         "episodes": float(episodes),
-        "mean_return": float(np.mean([r["return"] for r in runs])),
-        "std_return": float(np.std([r["return"] for r in runs])),
-        "mean_length": float(np.mean([r["length"] for r in runs])),
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "mean_length": float(np.mean([r.steps for r in records])),
     }
-    out.update({f"{f}_rate": float(np.mean([r[f] for r in runs])) for f in OUTCOME_FLAGS})
+    out.update(
+        {f"{f}_rate": float(np.mean([r.outcome == f for r in records])) for f in OUTCOME_FLAGS}
+    )
     return out
 
 
