@@ -161,3 +161,16 @@ def test_sweep_preset_is_frozen_and_validated() -> None:
     preset = get_sweep_preset("smoke")
     with pytest.raises(ValueError, match="eval_episodes"):
         replace(preset, eval_episodes=0)
+
+
+def test_command_line_uses_the_presets_backend_unless_told(tmp_path, monkeypatch) -> None:
+    from benchmarks.grasp import __main__ as cli
+
+    seen = []
+    monkeypatch.setattr(cli.Sweep, "run", lambda self: seen.append(self.train_backend))
+    monkeypatch.setattr(cli, "write_report", lambda out: [])
+    cli.main(["--preset", "cpu", "--out", str(tmp_path)])
+    cli.main(["--preset", "cpu", "--backend", "pybullet", "--out", str(tmp_path)])
+    assert seen == ["sapien", "pybullet"]
+    with pytest.raises(SystemExit):
+        cli.main(["--preset", "cpu", "--backend", "mujoco", "--out", str(tmp_path)])

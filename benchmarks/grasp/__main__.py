@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     sweep = Sweep(
         preset,
         out,
-        args.backend,
+        backend,
         args.eval_backends or names,
         ray_address=args.ray_address,
         retry_failed=not args.no_retry_failed,

@@ -66,20 +66,15 @@ PRESETS: dict[str, SweepPreset] = {
         eval_episodes=2,
         cross_engine_episodes=1,
     ),
-    # SAPIEN steps the task ~6x faster than PyBullet on this CPU (55 vs 9 env steps/s), which
-    # buys 8 training runs of 3,000 steps in the two hours; PyBullet evaluates cross-engine.
+    # SAPIEN steps the task ~6x faster than PyBullet on this CPU (55 vs 9 env steps/s); CSCA
+    # updates dominate the budget (~0.7 s each at 64x64, batch 32), so 1,000 updates per run
+    # keep 8 runs plus 675 evaluation episodes within about an hour on 2 cores.
     "cpu": SweepPreset(
         name="cpu",
         train_preset="cpu-small",
         backend="sapien",
-        train_overrides={
-            "total_steps": 3_000,
-            "random_steps": 600,
-            "batch_size": 64,
-            "eval_every": 0,
-            "log_every": 100,
-            "checkpoint_every": 1_000,
-        },
+        train_overrides={"total_steps": 1_500, "random_steps": 500, "batch_size": 32,
+                         "eval_every": 0, "log_every": 50, "checkpoint_every": 500},
         seeds=(0, 1),
         eval_episodes=20,
         cross_engine_episodes=5,
