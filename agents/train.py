@@ -36,7 +36,14 @@ from agents.checkpoint import (
     restore_rng_state,
     save_checkpoint,
 )
-from agents.config import PRESETS, TrainConfig, add_config_arguments, config_from_args, get_preset
+from agents.config import (
+    PRESETS,
+    TrainConfig,
+    add_config_arguments,
+    config_from_args,
+    get_preset,
+    resolve_device,
+)
 from agents.drq_sac import DrQSACAgent
 from agents.evaluate import OUTCOME_FLAGS, evaluate_policy
 from agents.logger import MeanTracker, RunLogger
@@ -91,7 +98,9 @@ class Trainer:
         if config.num_threads:
             torch.set_num_threads(config.num_threads)
         if config.deterministic:
-            os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")  # needed on CUDA
+            if resolve_device(config.device).startswith("cuda"):
+                # cuBLAS reads this before its first call; deterministic GEMMs need it.
+                os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
             torch.use_deterministic_algorithms(True, warn_only=True)
         self.env = make_env(config)
         self.eval_env: gym.Env | None = None
