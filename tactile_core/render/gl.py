@@ -99,7 +99,24 @@ def _primitive(pyrender: Any, vertices: NDArray[np.float64], faces: NDArray[np.i
     return pyrender.Mesh([prim])
 
 
-class PyrenderTactileRenderer:
+class _OwnsGLContext:
+    """Releases the renderer's own GL context on close() or garbage collection."""
+
+    _gl: Any = None
+
+    def close(self) -> None:
+        """Release the GL context (idempotent)."""
+        _release(getattr(self, "_gl", None))
+        self._gl = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: GL may already be gone
+            pass
+
+
+class PyrenderTactileRenderer(_OwnsGLContext):
     """Orthographic pad depth through pyrender.
 
     The camera sits below the pad surface at ``z_near - offset`` and looks along +z, so the
@@ -160,19 +177,8 @@ class PyrenderTactileRenderer:
         out[hit] = self._cam_z + (f + n) - n * f / d[hit]
         return out
 
-    def close(self) -> None:
-        """Release the GL context (idempotent)."""
-        _release(getattr(self, "_gl", None))
-        self._gl = None
 
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:  # interpreter shutdown: GL may already be gone
-            pass
-
-
-class PyrenderCameraRenderer:
+class PyrenderCameraRenderer(_OwnsGLContext):
     """Perspective label image through pyrender: one flat-coloured node per layer.
 
     Labels are drawn as the grey colour (label, label, label) with ``RenderFlags.SEG`` and the
@@ -215,14 +221,3 @@ class PyrenderCameraRenderer:
             for node in nodes:
                 self._scene.remove_node(node)
         return np.ascontiguousarray(color[:, :, 0], dtype=np.uint8)
-
-    def close(self) -> None:
-        """Release the GL context (idempotent)."""
-        _release(getattr(self, "_gl", None))
-        self._gl = None
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:  # interpreter shutdown: GL may already be gone
-            pass
