@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from tactile_core.evaluation import evaluate
 
-__all__ = ["OUTCOME_FLAGS", "evaluate_policy", "main"]
+__all__ = ["OUTCOME_FLAGS", "evaluate_policy", "load_agent", "main"]
 
 #: Boolean ``info`` keys reported at an episode's end; their means become ``<flag>_rate``.
 OUTCOME_FLAGS = ("success", "dropped", "broken", "sim_error")
@@ -60,6 +60,20 @@ def evaluate_policy(
     return out
 
 
+def load_agent(checkpoint: str | Path | dict[str, Any], env: gym.Env, device: str = "auto") -> Any:
+    """The agent saved in ``checkpoint`` (a path, or a dict from ``load_checkpoint``), built for
+    ``env``'s spaces (ValueError if the file is corrupt, foreign, or for other shapes)."""
+    from agents.checkpoint import load_checkpoint
+    from agents.config import TrainConfig
+    from agents.drq_sac import DrQSACAgent
+
+    ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint)
+    config = TrainConfig.from_dict({**ckpt["config"], "device": device})
+    agent = DrQSACAgent(env.observation_space, env.action_space, config)
+    agent.load_state_dict(ckpt["agent"])
+    return agent
+
+
 def _markdown(rows: dict[str, float], title: str) -> str:
     lines = [f"### {title}", "", "| metric | value |", "|---|---|"]
     lines += [f"| {k} | {v:.4g} |" for k, v in rows.items()]
@@ -70,7 +84,6 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     """CLI entry point; prints a Markdown table and optionally writes JSON/MD to ``--out``."""
     from agents.checkpoint import load_checkpoint
     from agents.config import TrainConfig
-    from agents.drq_sac import DrQSACAgent
     from agents.train import make_env
 
     parser = argparse.ArgumentParser(
@@ -109,8 +122,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
     env = make_env(config)
-    agent = DrQSACAgent(env.observation_space, env.action_space, config)
-    agent.load_state_dict(ckpt["agent"])
+    agent = load_agent(ckpt, env, device=config.device)
     result = evaluate_policy(agent, env, args.episodes, args.seed, progress=not args.no_progress)
     env.close()
     title = f"{config.encoder} on {config.env_id} ({config.backend}/{config.scenario})"

@@ -57,8 +57,9 @@ class RunLogger:
         row = {"step": step, **metrics}
         writer = self._writers.get(kind) or self._open(kind, list(row))
         if any(key not in writer.fieldnames for key in row):
-            writer = self._widen(kind, [*writer.fieldnames, *(k for k in row
-                                                             if k not in writer.fieldnames)])
+            writer = self._widen(
+                kind, [*writer.fieldnames, *(k for k in row if k not in writer.fieldnames)]
+            )
         writer.writerow(row)
         self._files[kind].flush()
         if self._tb is not None:

@@ -22,7 +22,8 @@ from tactile_core.evaluation import Policy, evaluate, summarise
 from .common import markdown_table, write_outputs
 
 
-def load_policy(name: str, image_size: int) -> Policy:
+def load_policy(name: str, env: TactileGraspEnv) -> Policy:
+    """A built-in policy by name, or ``checkpoint:PATH`` (built for ``env``'s spaces)."""
     if name == "scripted":
         return tc.ScriptedGraspPolicy()
     if name == "close":
@@ -30,9 +31,10 @@ def load_policy(name: str, image_size: int) -> Policy:
     if name == "open":
         return tc.ConstantPolicy(-1.0)
     if name.startswith("checkpoint:"):
-        from agents import load_policy as load_agent_policy  # torch only when asked for
+        from agents.evaluate import load_agent  # torch only when asked for
 
-        return load_agent_policy(name.split(":", 1)[1])
+        agent = load_agent(name.split(":", 1)[1], env)
+        return lambda obs: agent.act(obs, eval=True)
     raise ValueError(f"unknown policy {name!r}; valid: scripted, close, open, checkpoint:PATH")
 
 
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         env = TactileGraspEnv(
             backend=backend, scenario=scenario, image_size=args.image_size, renderer=args.renderer
         )
-        policy = load_policy(policy_name, args.image_size)
+        policy = load_policy(policy_name, env)
         records = evaluate(
             env, policy, args.episodes, seed=args.seed, progress=lambda _r: bar.update()
         )

@@ -27,8 +27,9 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--preset", default="smoke", choices=sorted(PRESETS))
-    parser.add_argument("--backend", default=None,
-                        help="backend that training runs on (default: the preset's)")
+    parser.add_argument(
+        "--backend", default=None, help="backend that training runs on (default: the preset's)"
+    )
     parser.add_argument(
         "--eval-backends",
         nargs="+",

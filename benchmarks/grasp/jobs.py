@@ -75,16 +75,11 @@ def _policy(spec: dict[str, Any], env: Any) -> Any:
         return tactile_core.ScriptedGraspPolicy()
     import torch
 
-    from agents.checkpoint import load_checkpoint
-    from agents.config import TrainConfig
-    from agents.drq_sac import DrQSACAgent
+    from agents.evaluate import load_agent
 
     if spec.get("threads"):
         torch.set_num_threads(int(spec["threads"]))
-    ckpt = load_checkpoint(spec["checkpoint"])
-    config = TrainConfig.from_dict({**ckpt["config"], "device": "cpu"})
-    agent = DrQSACAgent(env.observation_space, env.action_space, config)
-    agent.load_state_dict(ckpt["agent"])
+    agent = load_agent(spec["checkpoint"], env, device="cpu")
     return lambda obs: agent.act(obs, eval=True)
 
 
