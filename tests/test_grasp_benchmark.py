@@ -174,3 +174,15 @@ def test_command_line_uses_the_presets_backend_unless_told(tmp_path, monkeypatch
     assert seen == ["sapien", "pybullet"]
     with pytest.raises(SystemExit):
         cli.main(["--preset", "cpu", "--backend", "mujoco", "--out", str(tmp_path)])
+
+
+def test_sweep_runs_on_a_ray_cluster(tmp_path) -> None:
+    ray = pytest.importorskip("ray")  # the optional extra; .ci/setup installs it
+    try:
+        preset = replace(tiny_preset(), workers=2, video=False)
+        run = Sweep(preset, tmp_path, "sapien", ["sapien"], ray_address="local")
+        results = json.loads(run.run().read_text())
+    finally:
+        ray.shutdown()
+    assert [r["status"] for r in results["runs"]] == ["ok"]
+    assert {e["status"] for e in results["evaluations"]} == {"ok"}
