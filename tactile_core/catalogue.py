@@ -84,8 +84,14 @@ ROBOTS.add(
         gripper=GRIPPER_2F85,
         arm=ArmSpec(
             urdf="arm6_2f85/arm6_2f85.urdf",
-            joints=("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                    "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"),
+            joints=(
+                "shoulder_pan_joint",
+                "shoulder_lift_joint",
+                "elbow_joint",
+                "wrist_1_joint",
+                "wrist_2_joint",
+                "wrist_3_joint",
+            ),
             ee_link="palm",
             home_joint_positions_rad=(0.0, 0.26, 1.79, 0.0, 1.09, 0.0),
             base_position_m=(-0.4, 0.0, 0.0),
