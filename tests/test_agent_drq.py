@@ -24,14 +24,7 @@ from agents.train import main as train_main
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    # Small-batch updates on a shared 2-core box run several times faster on one thread
-    # (no OpenMP spin-waiting against other processes); restored after the module.
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def tiny_config(out: Path | str = "runs/test", **overrides: object) -> TrainConfig:

@@ -11,7 +11,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import torch
 from fake_envs import ENV_ID
 
 from agents import TrainConfig
@@ -20,13 +19,7 @@ from agents.train import Trainer
 EPISODE_LENGTH = 8
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    # One thread is several times faster than two on a shared 2-core machine.
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def learn(encoder: str, out: Path, total_steps: int, **overrides: object) -> dict[str, float]:
