@@ -74,7 +74,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.image_size = image_size
         sensor = replace(sensor or TactileSensorSpec(), resolution_px=(image_size, image_size // 2))
         camera = replace(camera or CameraSpec(), image_size_px=image_size)
-        self.renderer = ObservationRenderer(sensor, camera, renderer, tactile_dtype, seed)
+        self.renderer = ObservationRenderer(
+            sensor, camera, renderer, tactile_dtype, seed, self.robot.gripper.max_finger_travel_m
+        )
         self._scene_camera = (
             SegmentationCamera(replace(camera, image_size_px=256), renderer=renderer)
             if render_mode == "rgb_array"
@@ -94,7 +96,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             {
                 "segmentation": gym.spaces.Box(0, 2, (1, image_size, image_size), np.uint8),
                 "tactile": tactile_space,
-                "proprio": self.renderer.proprio_space(self.robot.gripper.max_finger_travel_m),
+                "proprio": self.renderer.proprio_space,
             }
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
@@ -157,9 +159,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         for k in range(1, cfg.descent_steps + 1):
             target = start + (grasp - start) * min(1.0, k / max(1, cfg.descent_steps - 1))
             self._backend.step(GripperCommand(pose_from_rpy(target, (0, 0, 0)), 0.0))
-        self.renderer.bind(
-            self._backend.robot_visuals(), mesh, self.robot.gripper.max_finger_travel_m
-        )
+        self.renderer.bind(self._backend.robot_visuals(), mesh)
         self._object = obj
         self._monitor = EpisodeMonitor(cfg, obj, mesh)
         self._step_count = 0

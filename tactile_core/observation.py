@@ -37,6 +37,13 @@ PROPRIO_FIELDS: tuple[str, ...] = (
 )
 
 
+def proprio_space(max_travel_m: float) -> gym.spaces.Box:
+    """Bounds of ``proprio``: a 20 m cube, angles in [-pi, pi], travel within the stroke."""
+    low = np.array([-10, -10, -10, -np.pi, -np.pi, -np.pi, 0.0], dtype=np.float32)
+    high = np.array([10, 10, 10, np.pi, np.pi, np.pi, max_travel_m], dtype=np.float32)
+    return gym.spaces.Box(low, high, dtype=np.float32)
+
+
 class RobotGeometry:
     """Robot visual meshes packed once, so posing them each frame is one batched transform."""
 
@@ -71,20 +78,19 @@ class ObservationRenderer:
         renderer: str = "auto",
         tactile_dtype: Literal["float32", "uint8"] = "float32",
         seed: int | None = None,
+        max_travel_m: float = 0.0425,
     ) -> None:
         if tactile_dtype not in ("float32", "uint8"):
             raise ValueError(f"tactile_dtype must be 'float32' or 'uint8', got {tactile_dtype!r}")
         self.tactile_sensor = TactileSensor(sensor, renderer=renderer, seed=seed)
         self.camera = SegmentationCamera(camera, renderer=renderer)
         self.tactile_dtype = tactile_dtype
-        self._proprio_low = self._proprio_high = None
+        self.proprio_space = proprio_space(max_travel_m)
         self._robot: RobotGeometry | None = None
         self._object_faces: NDArray[np.int64] | None = None
 
-    def bind(self, visuals: list[VisualMesh], mesh: TetMesh, max_travel_m: float) -> None:
+    def bind(self, visuals: list[VisualMesh], mesh: TetMesh) -> None:
         """Attach the geometry of a freshly loaded scene."""
-        space = self.proprio_space(max_travel_m)
-        self._proprio_low, self._proprio_high = space.low, space.high
         self._robot = RobotGeometry(visuals)
         self._object_faces = mesh.surface_faces
 
@@ -107,19 +113,12 @@ class ObservationRenderer:
     def segmentation(self, state: BackendState) -> NDArray[np.uint8]:
         return self.camera.render(self.layers(state))
 
-    @staticmethod
-    def proprio_space(max_travel_m: float) -> gym.spaces.Box:
-        """Bounds of ``proprio``: a 20 m cube, angles in [-pi, pi], travel within the stroke."""
-        low = np.array([-10, -10, -10, -np.pi, -np.pi, -np.pi, 0.0], dtype=np.float32)
-        high = np.array([10, 10, 10, np.pi, np.pi, np.pi, max_travel_m], dtype=np.float32)
-        return gym.spaces.Box(low, high, dtype=np.float32)
-
     def proprio(self, state: BackendState) -> NDArray[np.float32]:
         pose = state.tcp_pose
         travel = float(np.mean(state.finger_positions_m))
         raw = np.concatenate([pose[:3, 3], matrix_to_rpy(pose), [travel]]).astype(np.float32)
         # Engines overshoot joint limits by fractions of a millimetre: keep obs in its space.
-        return np.clip(raw, self._proprio_low, self._proprio_high)
+        return np.clip(raw, self.proprio_space.low, self.proprio_space.high)
 
     def observe(self, state: BackendState) -> tuple[dict[str, NDArray], NDArray[np.float32]]:
         """The observation dict, and the float tactile image (for the reward)."""
