@@ -23,6 +23,7 @@ __all__ = [
     "config_from_args",
     "get_preset",
     "resolve_device",
+    "resolve_precision",
 ]
 
 #: Encoder registry names accepted by ``TrainConfig.encoder``.
@@ -86,6 +87,13 @@ class TrainConfig:
     )
     channels_last: bool = _f(
         True, "Run the encoder convolutions in channels-last memory format (faster on CPU/GPU)."
+    )
+    precision: str = _f(
+        "fp32",
+        "Encoder arithmetic: fp32; bf16 (autocast: bfloat16 convolutions and matmuls, float32 "
+        "weights, gradients, heads and losses); or auto (bf16 where the hardware has native "
+        "bfloat16 units: CPUs with AMX or AVX512-BF16, CUDA GPUs that support it; else fp32).",
+        choices=("fp32", "bf16", "auto"),
     )
     gamma: float = _f(0.99, "Discount factor.", low=0.0, high_open=1.0)
     tau: float = _f(
@@ -282,6 +290,31 @@ def resolve_device(device: str) -> str:
     import torch
 
     return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def resolve_precision(precision: str, device: str | Any) -> Any:
+    """The encoder's ``torch.dtype`` for ``TrainConfig.precision`` on ``device``.
+
+    ``"auto"`` picks bfloat16 only where it has native hardware support, because emulated
+    bfloat16 is slower than float32.
+    """
+    import torch
+
+    device = torch.device(device)
+    if precision == "fp32":
+        return torch.float32
+    if precision == "bf16":
+        return torch.bfloat16
+    if precision != "auto":
+        raise ValueError(f"TrainConfig.precision={precision!r} is not one of fp32, bf16, auto")
+    if device.type == "cuda":
+        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float32
+    if device.type == "cpu":
+        # Private but long-standing torch.cpu probes; missing ones mean "not supported".
+        probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+        native = any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+        return torch.bfloat16 if native else torch.float32
+    return torch.float32
 
 
 # --- CLI ---------------------------------------------------------------------------------------

@@ -32,7 +32,7 @@ from gymnasium import spaces
 from torch import Tensor, nn
 
 from agents.augment import random_shift
-from agents.config import TrainConfig, resolve_device
+from agents.config import TrainConfig, resolve_device, resolve_precision
 from agents.replay import Batch, to_uint8_image
 
 __all__ = ["Actor", "DrQSACAgent", "TwinQ", "mlp"]
@@ -165,6 +165,7 @@ class DrQSACAgent:
             # Conv weights in NHWC make oneDNN/cuDNN pick their faster NHWC kernels (measured
             # 10-25 % per update on CPU); values and checkpoints are unaffected.
             self.encoder.to(memory_format=torch.channels_last)
+        self.encoder_dtype = resolve_precision(config.precision, self.device)
         state_dim = self.encoder.out_dim + proprio_dim
         self.critic = TwinQ(state_dim, self.action_dim, config.hidden_dim, config.hidden_depth)
         self.actor = Actor(
@@ -316,9 +317,12 @@ class DrQSACAgent:
     def _augment(self, images: Tensor) -> Tensor:
         return random_shift(images, self.config.pad, self.generator)
 
-    @staticmethod
-    def _state(encoder: nn.Module, seg: Tensor, tac: Tensor, proprio: Tensor) -> Tensor:
-        return torch.cat((encoder(seg, tac), proprio.flatten(1).float()), dim=1)
+    def _state(self, encoder: nn.Module, seg: Tensor, tac: Tensor, proprio: Tensor) -> Tensor:
+        """``[embedding, proprio]``; only the encoder runs in ``encoder_dtype``."""
+        low_precision = self.encoder_dtype != torch.float32
+        with torch.autocast(self.device.type, self.encoder_dtype, enabled=low_precision):
+            embedding = encoder(seg, tac)
+        return torch.cat((embedding.float(), proprio.flatten(1).float()), dim=1)
 
     def _to_unit(self, action: np.ndarray) -> np.ndarray:
         span = self._action_high - self._action_low

@@ -47,6 +47,7 @@ from agents.config import (
 from agents.drq_sac import DrQSACAgent
 from agents.evaluate import OUTCOME_FLAGS, evaluate_policy
 from agents.logger import MeanTracker, RunLogger
+from agents.malloc import tune_malloc
 from agents.replay import ReplayBuffer
 
 __all__ = ["Trainer", "episode_seed", "main", "make_env"]
@@ -293,6 +294,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--print-config", action="store_true", help="print the resolved config and exit"
     )
+    parser.add_argument(
+        "--no-malloc-tuning",
+        action="store_true",
+        help="leave glibc malloc at its defaults (see agents.malloc; tuning is ~1.3x faster)",
+    )
     add_config_arguments(parser)
     return parser
 
@@ -313,6 +319,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         for f in dataclasses.fields(config):
             print(f"{f.name} = {getattr(config, f.name)!r}")
         return {}
+    if not args.no_malloc_tuning:
+        tune_malloc()  # a command line owns its process; see agents.malloc
     trainer = Trainer(config, resume=args.resume)
     try:
         return trainer.train()

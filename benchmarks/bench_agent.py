@@ -9,6 +9,10 @@ from other processes hits all of them alike):
 * updates/s of SB3 ``SAC("MultiInputPolicy")``, via ``model.train(gradient_steps, batch_size)``
   (sampling + one full SAC update), once with SB3's default extractor (a NatureCNN per image)
   and once with our EF encoder as its features extractor (the same network as ours);
+* each of ours in float32 and, where the CPU/GPU has native bfloat16, with
+  ``precision="bf16"`` (encoder under autocast; ``-bf16`` rows); SB3 has no such option;
+* glibc malloc is tuned (:func:`agents.malloc.tune_malloc`) for the whole process, so for SB3
+  too, unless ``--no-malloc-tuning``;
 * replay bytes per transition: our frame-deduplicated buffer vs SB3's ``DictReplayBuffer``,
   from the arrays' ``nbytes``.
 
@@ -42,7 +46,10 @@ from gymnasium import spaces
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from anywhere
 
 from agents import DrQSACAgent, ReplayBuffer, get_preset
-from agents.config import resolve_device
+from agents.config import resolve_device, resolve_precision
+from agents.malloc import tune_malloc
+
+_DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 ENCODERS = ("csca", "ef", "lf", "so")
 EPISODE_LENGTH = 50  # for the per-transition cost of our one extra frame per episode
@@ -88,10 +95,14 @@ def episodes(n_transitions: int, size: int, seed: int = 0):
         f += 1
 
 
-def ours(encoder: str, size: int, batch: int, n: int) -> tuple[Callable[[int], None], int]:
+def ours(
+    encoder: str, size: int, batch: int, n: int, precision: str = "fp32"
+) -> tuple[Callable[[int], None], int]:
     """A function running ``k`` of our updates, and the buffer's bytes per slot."""
     pad = 6 if size >= 128 else 4
-    config = get_preset("paper", encoder=encoder, image_size=size, pad=pad, batch_size=batch)
+    config = get_preset(
+        "paper", encoder=encoder, image_size=size, pad=pad, batch_size=batch, precision=precision
+    )
     agent = DrQSACAgent(obs_space(size), ACTION_SPACE, config)
     buf = ReplayBuffer(obs_space(size), 1, capacity=n + n // EPISODE_LENGTH + 2)
     for i, (obs, action, reward, nxt, term, trunc) in enumerate(episodes(n, size)):
@@ -197,17 +208,33 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help="SB3 runs: 'default' (its NatureCNN extractor) and/or our encoder names",
     )  # fmt: skip
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    parser.add_argument(
+        "--precisions", default="fp32,bf16",
+        help="TrainConfig.precision values of our runs (bf16 only where it is native)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--no-malloc-tuning", action="store_true",
+        help="leave glibc malloc at its defaults (the tuning applies to every method alike)",
+    )  # fmt: skip
     parser.add_argument("--out", default="benchmarks/out", help="output directory")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    malloc_tuned = False if args.no_malloc_tuning else tune_malloc()
     size, batch = args.image_size, args.batch_size
 
     methods: dict[str, Callable[[int], None]] = {}
     replay_bytes: dict[str, float] = {}
+    precisions = [p for p in args.precisions.split(",") if p]
+    for precision in list(precisions):
+        if resolve_precision(precision, resolve_device("auto")) != _DTYPES[precision]:
+            print(f"skipping precision {precision}: not native on this device", flush=True)
+            precisions.remove(precision)
     for enc in [e for e in args.encoders.split(",") if e]:
-        methods[f"ours-{enc}"], per_slot = ours(enc, size, batch, args.transitions)
-        replay_bytes["ours"] = per_slot
+        for precision in precisions:
+            name = f"ours-{enc}" + ("" if precision == "fp32" else f"-{precision}")
+            methods[name], per_slot = ours(enc, size, batch, args.transitions, precision)
+            replay_bytes["ours"] = per_slot
     for ext in [e for e in args.sb3_extractors.split(",") if e]:
         name = "sb3-default" if ext == "default" else f"sb3-{ext}"
         methods[name] = sb3(None if ext == "default" else ext, size, batch, args.transitions)
@@ -263,6 +290,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "device": resolve_device("auto"),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
+        "malloc_tuned": malloc_tuned,
         "cpu": platform.processor() or platform.machine(),
         "python": platform.python_version(),
         "args": vars(args),
@@ -270,8 +298,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     md = [
         f"## DrQ-SAC update throughput, {size}x{size} images, batch {batch}",
         "",
-        f"device {env['device']}, torch {env['torch']}, {env['threads']} threads; median of "
-        f"{args.rounds} interleaved rounds of {args.updates} updates",
+        f"device {env['device']}, torch {env['torch']}, {env['threads']} threads, glibc malloc "
+        f"{'tuned' if malloc_tuned else 'default'} (for every method); median of "
+        f"{args.rounds} interleaved rounds of {args.updates} updates; `-bf16` rows: "
+        "`precision='bf16'` (encoder under bfloat16 autocast), other rows float32",
         "",
         "| method | updates/s (wall) | updates/CPU-s | vs SB3 default (wall / CPU) "
         "| vs SB3 with our EF encoder (wall / CPU) |",

@@ -12,7 +12,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from encoders.base import VisuoTactileEncoder, check_int
+from encoders.base import VisuoTactileEncoder, check_int, flatten_features
 from encoders.cnn import ConvBackbone
 from encoders.csca import CSCABlock
 from encoders.registry import register_encoder
@@ -36,7 +36,7 @@ class SegmentationOnlyEncoder(VisuoTactileEncoder):
         self._build_head()
 
     def _encode(self, segmentation: Tensor, tactile: Tensor | None) -> Tensor:
-        return self.cnn(segmentation).flatten(1)
+        return flatten_features(self.cnn(segmentation))
 
 
 @register_encoder("ef")
@@ -50,7 +50,7 @@ class EarlyFusionEncoder(VisuoTactileEncoder):
         self._build_head()
 
     def _encode(self, segmentation: Tensor, tactile: Tensor | None) -> Tensor:
-        return self.cnn(torch.cat((segmentation, tactile), dim=1)).flatten(1)
+        return flatten_features(self.cnn(torch.cat((segmentation, tactile), dim=1)))
 
 
 @register_encoder("lf")
@@ -65,9 +65,8 @@ class LateFusionEncoder(VisuoTactileEncoder):
         self._build_head()
 
     def _encode(self, segmentation: Tensor, tactile: Tensor | None) -> Tensor:
-        return torch.cat(
-            (self.seg_cnn(segmentation).flatten(1), self.tactile_cnn(tactile).flatten(1)), dim=1
-        )
+        seg = flatten_features(self.seg_cnn(segmentation))
+        return torch.cat((seg, flatten_features(self.tactile_cnn(tactile))), dim=1)
 
 
 @register_encoder("csca")
@@ -144,4 +143,4 @@ class CSCAEncoder(VisuoTactileEncoder):
             weights.append(out.weights.detach())
             aggregated, fa, fb = out.aggregated, out.next_a, out.next_b
         self._modality_weights = weights
-        return aggregated.flatten(1)
+        return flatten_features(aggregated)

@@ -21,8 +21,10 @@ def train_job(spec: dict[str, Any]) -> dict[str, Any]:
     import torch
 
     from agents.config import get_preset
+    from agents.malloc import tune_malloc
     from agents.train import CHECKPOINT_NAME, Trainer
 
+    tune_malloc()  # jobs run in their own worker processes (see agents.malloc)
     start = time.perf_counter()
     run_dir = Path(spec["run_dir"])
     if spec.get("threads"):

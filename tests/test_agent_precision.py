@@ -1,0 +1,92 @@
+"""bfloat16 encoder autocast (TrainConfig.precision) and the layout-free feature flattening."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from fake_envs import TactileSignEnv
+from test_agent_drq import _all_state, _filled_buffer, tiny_config
+
+from agents import DrQSACAgent, TrainConfig
+from agents.config import resolve_precision
+from encoders import make_encoder
+from encoders.base import flatten_features
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def test_precision_field_is_validated_and_resolved() -> None:
+    with pytest.raises(ValueError, match="precision"):
+        TrainConfig(precision="fp16")
+    assert resolve_precision("fp32", "cpu") is torch.float32
+    assert resolve_precision("bf16", "cpu") is torch.bfloat16
+    assert resolve_precision("auto", "cpu") in (torch.float32, torch.bfloat16)
+    with pytest.raises(ValueError, match="precision"):
+        resolve_precision("half", "cpu")
+
+
+def test_bf16_update_keeps_float32_weights_and_stays_close_to_fp32() -> None:
+    env = TactileSignEnv(image_size=64)
+    buf = _filled_buffer(env, seed=3)
+    batch = buf.sample(8)
+    agents = {
+        p: DrQSACAgent(env.observation_space, env.action_space, tiny_config(precision=p))
+        for p in ("fp32", "bf16")
+    }
+    assert agents["bf16"].encoder_dtype is torch.bfloat16
+    obs, _ = env.reset(seed=0)
+    # Same initial weights: the embeddings differ only by bf16 rounding (tanh-bounded, so an
+    # absolute tolerance is meaningful).
+    with torch.no_grad():
+        seg = torch.from_numpy(obs["segmentation"][None])
+        tac = torch.from_numpy(obs["tactile"][None])
+        prop = torch.from_numpy(obs["proprio"][None])
+        fp32 = agents["fp32"]._state(agents["fp32"].encoder, seg, tac, prop)
+        bf16 = agents["bf16"]._state(agents["bf16"].encoder, seg, tac, prop)
+    assert bf16.dtype == torch.float32
+    assert float((fp32 - bf16).abs().max()) < 0.05
+    assert not torch.equal(fp32, bf16)  # autocast really ran in bf16
+    metrics = {p: a.update(batch) for p, a in agents.items()}
+    assert all(np.isfinite(v) for v in metrics["bf16"].values())
+    assert metrics["bf16"]["critic_loss"] == pytest.approx(metrics["fp32"]["critic_loss"], rel=0.1)
+    for name, tensor in _all_state(agents["bf16"]).items():
+        if tensor.is_floating_point():
+            assert tensor.dtype == torch.float32, name
+    action = agents["bf16"].act(obs)
+    assert action.dtype == np.float32 and np.all(np.abs(action) <= 1)
+
+
+def test_bf16_runs_are_reproducible() -> None:
+    env = TactileSignEnv(image_size=64)
+
+    def run() -> list[dict[str, float]]:
+        config = tiny_config(seed=4, precision="bf16")
+        agent = DrQSACAgent(env.observation_space, env.action_space, config)
+        buf = _filled_buffer(env, seed=4)
+        return [agent.update(buf.sample(8)) for _ in range(5)]
+
+    assert run() == run()
+
+
+@pytest.mark.parametrize("name", ["ef", "lf", "so", "csca"])
+def test_flattened_features_do_not_depend_on_memory_layout(name: str) -> None:
+    torch.manual_seed(0)
+    encoder = make_encoder(name, image_size=64)
+    seg = torch.randint(0, 3, (2, 1, 64, 64), dtype=torch.uint8)
+    tac = torch.randint(0, 256, (2, 1, 64, 64), dtype=torch.uint8)
+    with torch.no_grad():
+        default = encoder(seg, tac)
+        encoder.to(memory_format=torch.channels_last)
+        channels_last = encoder(seg, tac)
+    assert torch.allclose(default, channels_last, atol=1e-5)
+
+
+def test_flatten_features_order_is_row_column_channel() -> None:
+    x = torch.arange(2 * 3 * 4 * 5, dtype=torch.float32).reshape(2, 3, 4, 5)
+    expected = x.permute(0, 2, 3, 1).reshape(2, -1)
+    assert torch.equal(flatten_features(x), expected)
+    assert torch.equal(flatten_features(x.contiguous(memory_format=torch.channels_last)), expected)
+    # Channels-last input: the flattening is a view, no copy.
+    cl = x.contiguous(memory_format=torch.channels_last)
+    assert flatten_features(cl).data_ptr() == cl.data_ptr()
