@@ -117,6 +117,14 @@ class TrainConfig:
     random_steps: int = _f(
         20_000, "Initial steps with uniform random actions and no updates.", low=0
     )
+    random_action_repeat: int = _f(
+        1,
+        "During random_steps, draw a new uniform action every k steps of an episode and hold it "
+        "in between. With a velocity action, i.i.d. actions average out and the jaws barely move "
+        "(almost every random episode is a drop); held ones reach contact, squeeze and break "
+        "too. 1 = i.i.d. (the paper).",
+        low=1,
+    )
     update_every: int = _f(1, "Run a round of updates every k environment steps.", low=1)
     updates_per_step: int = _f(1, "Gradient updates per environment step in a round.", low=1)
     replay_capacity: int = _f(

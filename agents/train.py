@@ -142,11 +142,14 @@ class Trainer:
         t_log, s_log = time.perf_counter(), self.step
         obs = self._reset() if self.step < cfg.total_steps else {}
         ep_return, ep_len = 0.0, 0
+        random_action = np.zeros(self.env.action_space.shape, np.float32)  # drawn at ep_len 0
         while self.step < cfg.total_steps:
             if self.step < cfg.random_steps:
-                action = self.rng.uniform(
-                    self.env.action_space.low, self.env.action_space.high
-                ).astype(np.float32)
+                if ep_len % cfg.random_action_repeat == 0:
+                    random_action = self.rng.uniform(
+                        self.env.action_space.low, self.env.action_space.high
+                    ).astype(np.float32)
+                action = random_action
             else:
                 action = self.agent.act(obs, eval=False)
             obs, reward, terminated, truncated, info = self.env.step(action)

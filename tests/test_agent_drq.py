@@ -294,3 +294,34 @@ def test_config_field_names_match_cli_flags() -> None:
 
     flags = {a.dest for a in build_parser()._actions}
     assert {f.name for f in dataclasses.fields(TrainConfig)} <= flags
+
+
+def test_random_action_repeat_holds_each_exploration_action(tmp_path: Path) -> None:
+    def random_phase_actions(repeat: int) -> list[np.ndarray]:
+        config = tiny_config(tmp_path / str(repeat), random_steps=24, total_steps=24)
+        trainer = Trainer(dataclasses.replace(config, random_action_repeat=repeat))
+        try:
+            trainer.train()
+            buf = trainer.replay
+            # One array of actions per episode, in step order (a slot per frame, the slot of
+            # an episode's last frame holds no transition).
+            episodes, current = [], []
+            for slot in range(24 + trainer.episode + 1):
+                if buf.valid[slot]:
+                    current.append(buf.action[slot, 0])
+                elif current:
+                    episodes.append(np.array(current))
+                    current = []
+            return episodes
+        finally:
+            trainer.close()
+
+    held = random_phase_actions(4)
+    assert sum(len(e) for e in held) == 24
+    for actions in held:
+        for start in range(0, len(actions), 4):
+            block = actions[start : start + 4]
+            assert np.all(block == block[0]), actions
+        assert len(set(actions.tolist())) == -(-len(actions) // 4)  # a fresh draw per block
+    iid = np.concatenate(random_phase_actions(1))
+    assert len(set(iid.tolist())) == 24
