@@ -26,7 +26,9 @@ __all__ = [
 ]
 
 CHECKPOINT_FORMAT = "tactile-drq-sac"
-CHECKPOINT_VERSION = 1
+#: 2: encoders flatten their last feature map in (row, column, channel) order
+#: (:func:`encoders.base.flatten_features`); version-1 heads expect another order.
+CHECKPOINT_VERSION = 2
 _REQUIRED = ("format", "version", "encoder", "config", "agent", "counters", "rng")
 
 
@@ -67,10 +69,15 @@ def load_checkpoint(
         ) from exc
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a DrQ-SAC checkpoint (no '{CHECKPOINT_FORMAT}' tag)")
-    if not isinstance(data.get("version"), int) or data["version"] > CHECKPOINT_VERSION:
+    if data.get("version") != CHECKPOINT_VERSION:
+        why = (
+            " (version 1 encoders flattened features in another order: retrain)"
+            if data.get("version") == 1
+            else ""
+        )
         raise ValueError(
             f"{path} has checkpoint format version {data.get('version')!r}; this code reads "
-            f"versions <= {CHECKPOINT_VERSION}"
+            f"version {CHECKPOINT_VERSION}{why}"
         )
     missing = [k for k in _REQUIRED if k not in data]
     if missing:

@@ -14,6 +14,10 @@ One update (:meth:`DrQSACAgent.update`):
 5. temperature loss ``alpha * (-log pi - target_entropy)``; then the target encoder and target
    Q heads move towards the online ones by EMA with rate ``tau``.
 
+With ``TrainConfig.precision`` ``"bf16"`` (or ``"auto"`` on hardware with native bfloat16) the
+encoder forwards run under bfloat16 autocast; the embedding is cast back to float32 before the
+heads, and all weights, gradients, optimiser states and losses stay float32.
+
 All randomness inside the agent (augmentation, action sampling) comes from its own
 ``torch.Generator``, so a checkpoint that stores it resumes the same run.
 """

@@ -223,6 +223,11 @@ def test_corrupt_foreign_and_mismatched_checkpoints(tmp_path: Path) -> None:
             load_checkpoint(path)
     with pytest.raises(ValueError, match=r"encoder 'ef'.*'csca' was requested"):
         Trainer(tiny_config(tmp_path / "other", encoder="csca"), resume=good)
+    old_format = torch.load(good, weights_only=True)
+    old_format["version"] = 1
+    torch.save(old_format, tmp_path / "v1.pt")
+    with pytest.raises(ValueError, match="version 1 encoders flattened"):
+        load_checkpoint(tmp_path / "v1.pt")
     # A hand-edited checkpoint whose networks do not match the agent is rejected too.
     data = torch.load(good, weights_only=True)
     data["agent"]["critic"] = {"q1.0.weight": torch.zeros(2, 2)}
