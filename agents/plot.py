@@ -1,4 +1,4 @@
-"""Training curves of one run as a PNG: batch reward, episode return, outcome rates.
+"""Training curves of one run as a PNG: batch reward, episode return, success, outcome rates.
 
 python -m agents.plot runs/x            # writes runs/x/curves.png
 """
@@ -32,9 +32,10 @@ def plot_run(run_dir: str | Path, out: str | Path | None = None) -> Path:
 
     run = Path(run_dir)
     train = _columns(run / "train.csv", ["batch_reward"])
-    episode = _columns(run / "episode.csv", ["return", "success_rate"])
+    rates = ["success_rate", "dropped_rate", "broken_rate"]
+    episode = _columns(run / "episode.csv", ["return", *rates])
     evaluation = _columns(run / "eval.csv", ["success_rate", "mean_return"])
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig, axes = plt.subplots(1, 4, figsize=(17, 3.6))
     panels = [
         (axes[0], [("batch reward", train["batch_reward"])], "batch reward (mean of batch)"),
         (
@@ -49,6 +50,11 @@ def plot_run(run_dir: str | Path, out: str | Path | None = None) -> Path:
                 ("eval", evaluation["success_rate"]),
             ],
             "success rate",
+        ),
+        (
+            axes[3],
+            [(name.removesuffix("_rate"), episode[name]) for name in rates],
+            "train outcomes (last 20 episodes)",
         ),
     ]
     for ax, series, title in panels:
