@@ -88,6 +88,13 @@ class TrainConfig:
     channels_last: bool = _f(
         True, "Run the encoder convolutions in channels-last memory format (faster on CPU/GPU)."
     )
+    proprio_scaling: str = _f(
+        "bounds",
+        "How proprio reaches actor and critic: bounds maps every dimension with finite "
+        "observation-space bounds linearly onto [-1, 1] (the jaw travel, 0..42.5 mm, would "
+        "otherwise be a ~0.01 input next to a 50-d embedding in (-1, 1)); none passes raw values.",
+        choices=("bounds", "none"),
+    )
     precision: str = _f(
         "fp32",
         "Encoder arithmetic: fp32; bf16 (autocast: bfloat16 convolutions and matmuls, float32 "

@@ -170,6 +170,9 @@ class DrQSACAgent:
             # 10-25 % per update on CPU); values and checkpoints are unaffected.
             self.encoder.to(memory_format=torch.channels_last)
         self.encoder_dtype = resolve_precision(config.precision, self.device)
+        self._proprio_offset, self._proprio_scale = _proprio_affine(
+            obs_space[PROPRIO_KEY], config.proprio_scaling, self.device
+        )
         state_dim = self.encoder.out_dim + proprio_dim
         self.critic = TwinQ(state_dim, self.action_dim, config.hidden_dim, config.hidden_depth)
         self.actor = Actor(
@@ -326,7 +329,8 @@ class DrQSACAgent:
         low_precision = self.encoder_dtype != torch.float32
         with torch.autocast(self.device.type, self.encoder_dtype, enabled=low_precision):
             embedding = encoder(seg, tac)
-        return torch.cat((embedding.float(), proprio.flatten(1).float()), dim=1)
+        proprio = (proprio.flatten(1).float() - self._proprio_offset) * self._proprio_scale
+        return torch.cat((embedding.float(), proprio), dim=1)
 
     def _to_unit(self, action: np.ndarray) -> np.ndarray:
         span = self._action_high - self._action_low
@@ -379,6 +383,21 @@ def _float_tensors(*modules: nn.Module) -> list[Tensor]:
 def _as_batch(x: np.ndarray, ndim: int) -> np.ndarray:
     x = np.ascontiguousarray(x)
     return x[None] if x.ndim == ndim - 1 else x
+
+
+def _proprio_affine(space: spaces.Box, scaling: str, device: torch.device) -> tuple[Tensor, Tensor]:
+    """``(offset, scale)`` with ``(x - offset) * scale`` in [-1, 1] on finite-bounded dims."""
+    low = np.asarray(space.low, dtype=np.float64).reshape(-1)
+    high = np.asarray(space.high, dtype=np.float64).reshape(-1)
+    offset, scale = np.zeros_like(low), np.ones_like(low)
+    if scaling == "bounds":
+        finite = np.isfinite(low) & np.isfinite(high) & (high > low)
+        offset[finite] = 0.5 * (high[finite] + low[finite])
+        scale[finite] = 2.0 / (high[finite] - low[finite])
+    elif scaling != "none":
+        raise ValueError(f"TrainConfig.proprio_scaling={scaling!r} is not one of bounds, none")
+    pair = torch.as_tensor(np.stack((offset, scale)), dtype=torch.float32, device=device)
+    return pair[0], pair[1]
 
 
 def _check_spaces(

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 from fake_envs import ENV_ID, TactileSignEnv
+from gymnasium import spaces
 
 from agents import DrQSACAgent, ReplayBuffer, TrainConfig, load_checkpoint
 from agents.evaluate import main as evaluate_main
@@ -330,3 +331,30 @@ def test_random_action_repeat_holds_each_exploration_action(tmp_path: Path) -> N
         assert len(set(actions.tolist())) == -(-len(actions) // 4)  # a fresh draw per block
     iid = np.concatenate(random_phase_actions(1))
     assert len(set(iid.tolist())) == 24
+
+
+def test_proprio_scaling_maps_finite_bounds_to_unit_range() -> None:
+    env = TactileSignEnv(image_size=64)
+
+    low = np.array([0.0, -np.inf, -2.0, 1.0, 1.0, 1.0, 1.0], np.float32)
+    high = np.array([0.0425, np.inf, 2.0, 1.0, 1.0, 1.0, 1.0], np.float32)  # last four: empty
+    obs_space = spaces.Dict(
+        {
+            **{k: env.observation_space[k] for k in ("segmentation", "tactile")},
+            "proprio": spaces.Box(low, high, dtype=np.float32),
+        }
+    )
+    obs, _ = env.reset(seed=0)
+    seg = torch.from_numpy(obs["segmentation"][None])
+    tac = torch.from_numpy(obs["tactile"][None])
+    raw = torch.tensor([[0.0425, 5.0, -1.0, 1.0, 1.0, 1.0, 1.0]])
+    states = {}
+    for scaling in ("bounds", "none"):
+        agent = DrQSACAgent(obs_space, env.action_space, tiny_config(proprio_scaling=scaling))
+        with torch.no_grad():
+            states[scaling] = agent._state(agent.encoder, seg, tac, raw)[0, -7:]
+    # Finite dims onto [-1, 1]; infinite or zero-width dims pass through unchanged.
+    assert torch.allclose(states["bounds"], torch.tensor([1.0, 5.0, -0.5, 1, 1, 1, 1]))
+    assert torch.equal(states["none"], raw[0])
+    with pytest.raises(ValueError, match="proprio_scaling"):
+        tiny_config(proprio_scaling="minmax")
