@@ -257,19 +257,27 @@ def _check_range(where: str, value: float, meta: Any) -> None:
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper: 128x128 images, batch 216, AdamW 1e-4, 20k random steps. Meant for a GPU.
     "paper": {},
-    # A few thousand env steps at 64x64: a first learning curve on a CPU in well under an hour.
+    # 3,000 env steps at 64x64: a first learning curve on a CPU in well under an hour (CSCA on
+    # PyBullet basic: ~40 min on one core, see benchmarks/results/agent_csca_pybullet_basic).
+    # With 2,500 updates instead of the paper's ~10^5, three settings matter: a lower initial
+    # temperature (at 0.1 the entropy bonus over an episode outweighs the gap between a drop
+    # and a break, and the policy stays near-random), a higher learning rate and 3-step returns.
     "cpu-small": {
         "image_size": 64,
         "pad": 4,
         "hidden_dim": 256,
         "batch_size": 64,
-        "random_steps": 1_000,
-        "total_steps": 5_000,
+        "lr": 3e-4,
+        "alpha_lr": 3e-4,
+        "init_temperature": 0.01,
+        "n_step": 3,
+        "random_steps": 500,
+        "total_steps": 3_000,
         "replay_capacity": 20_000,
-        "eval_every": 1_000,
-        "eval_episodes": 5,
-        "log_every": 250,
-        "checkpoint_every": 1_000,
+        "eval_every": 500,
+        "eval_episodes": 4,
+        "log_every": 100,
+        "checkpoint_every": 500,
         "out": "runs/cpu-small",
     },
     # Seconds-long smoke run (CLI checks, debugging); it does not learn anything useful.
