@@ -16,7 +16,8 @@ One update (:meth:`DrQSACAgent.update`):
 
 With ``TrainConfig.precision`` ``"bf16"`` (or ``"auto"`` on hardware with native bfloat16) the
 encoder forwards run under bfloat16 autocast; the embedding is cast back to float32 before the
-heads, and all weights, gradients, optimiser states and losses stay float32.
+heads, and all weights, gradients, optimiser states and losses stay float32. Proprio enters the
+state mapped onto [-1, 1] on every dimension whose space is bounded (``proprio_scaling``).
 
 All randomness inside the agent (augmentation, action sampling) comes from its own
 ``torch.Generator``, so a checkpoint that stores it resumes the same run.
