@@ -2,10 +2,11 @@
 
 A DrQ update at batch 216 allocates and frees activations of ~100 MB each, several times per
 update. glibc serves blocks that large with ``mmap`` and returns them with ``munmap`` on free, so
-every update page-faults all of that memory in again, zero-filled by the kernel: measured on a
-2-core CPU, 3.6 M minor page faults and a quarter of the process's time in the kernel over 10 EF
-updates. Raising the mmap and trim thresholds keeps freed blocks in the heap for reuse (0.4 M
-faults; the update ~1.35x faster).
+every update page-faults all of that memory in again, zero-filled by the kernel. Measured on a
+2-core CPU, a script timing 6 EF and 6 SB3 updates at batch 216 took 3.6 M minor page faults and
+spent 5.8 s of its 30.5 s in the kernel; raising the mmap and trim thresholds, which keeps freed
+blocks in the heap for reuse, cut that to 0.4 M faults and 0.9 s, and the EF update went from
+2.49 s to 1.82 s (1.37x).
 
 This changes the whole process's allocator, so library code never calls it on import; the
 ``agents.train`` and benchmark command lines do, and so can a user's own training script. The
