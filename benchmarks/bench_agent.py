@@ -49,8 +49,6 @@ from agents import DrQSACAgent, ReplayBuffer, get_preset
 from agents.config import resolve_device, resolve_precision
 from agents.malloc import tune_malloc
 
-_DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
-
 ENCODERS = ("csca", "ef", "lf", "so")
 EPISODE_LENGTH = 50  # for the per-transition cost of our one extra frame per episode
 
@@ -226,10 +224,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     methods: dict[str, Callable[[int], None]] = {}
     replay_bytes: dict[str, float] = {}
     precisions = [p for p in args.precisions.split(",") if p]
-    for precision in list(precisions):
-        if resolve_precision(precision, resolve_device("auto")) != _DTYPES[precision]:
-            print(f"skipping precision {precision}: not native on this device", flush=True)
-            precisions.remove(precision)
+    # "auto" resolves to bf16 only where it is native; emulated bf16 would time nothing useful.
+    if "bf16" in precisions and resolve_precision("auto", resolve_device("auto")) != torch.bfloat16:
+        print("skipping precision bf16: not native on this device", flush=True)
+        precisions.remove("bf16")
     for enc in [e for e in args.encoders.split(",") if e]:
         for precision in precisions:
             name = f"ours-{enc}" + ("" if precision == "fp32" else f"-{precision}")

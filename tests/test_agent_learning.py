@@ -12,9 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from fake_envs import ENV_ID
+from test_agent_drq import tiny_config
 
-from agents import TrainConfig
 from agents.train import Trainer
 
 EPISODE_LENGTH = 8
@@ -24,26 +23,18 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def learn(encoder: str, out: Path, total_steps: int, **overrides: object) -> dict[str, float]:
-    config = TrainConfig(
-        env_id=ENV_ID,
-        env_module="",
+    config = tiny_config(
+        out,
         encoder=encoder,
-        image_size=64,
-        pad=4,
         hidden_dim=256,
         batch_size=32,
         random_steps=200,
         total_steps=total_steps,
         replay_capacity=5_000,
-        eval_every=0,
         log_every=100,
         checkpoint_every=10**9,
         save_replay=False,
-        tensorboard=False,
-        progress=False,
-        device="cpu",
         seed=0,
-        out=str(out),
         **overrides,
     )
     trainer = Trainer(config)
