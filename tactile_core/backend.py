@@ -98,6 +98,11 @@ class PhysicsBackend(Protocol):
         """Robot geometry for rendering (constant after :meth:`load`)."""
         ...
 
+    def link_names(self) -> list[str]:
+        """URDF name of every row of :attr:`BackendState.link_poses` (constant after
+        :meth:`load`); link-mounted sensors find their link by it."""
+        ...
+
     def close(self) -> None:
         """Release the engine; the backend may be loaded again afterwards."""
         ...

@@ -18,6 +18,7 @@ GL context can be made.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any, ClassVar, Literal
 
@@ -29,10 +30,12 @@ from .backend import GripperCommand, PhysicsBackend, backend_names, make_backend
 from .catalogue import OBJECTS, ROBOTS
 from .geometry import pose_from_rpy
 from .meshing import TetMesh, tetrahedralize
-from .observation import ObservationRenderer
-from .sensors import SegmentationCamera
+from .observation import SensorSuite, scene_geometry
+from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, SegmentationSpec, SensorSpec
+from .sensors.base import SensorContext
 from .specs import CameraSpec, ObjectSpec, SceneSpec, SimulationSpec, TactileSensorSpec
 from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, step_reward
+from .urdf import robot_link_names
 from .validation import require_choice, require_int_range
 
 SCENE_VIEW_COLOURS = np.array([[235, 235, 240], [90, 90, 100], [200, 60, 60]], dtype=np.uint8)
@@ -58,6 +61,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         sensor: TactileSensorSpec | None = None,
         camera: CameraSpec | None = None,
         render_mode: str | None = None,
+        sensors: Sequence[str | SensorSpec] | None = None,
     ) -> None:
         require_choice("backend", backend, backend_names())
         self.scenario = SCENARIOS.get(scenario)
@@ -72,13 +76,36 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.task = task or GraspTaskConfig()
         self.simulation = simulation or SimulationSpec()
         self.image_size = image_size
-        sensor = replace(sensor or TactileSensorSpec(), resolution_px=(image_size, image_size // 2))
-        camera = replace(camera or CameraSpec(), image_size_px=image_size)
-        self.renderer = ObservationRenderer(
-            sensor, camera, renderer, tactile_dtype, seed, self.robot.gripper.max_finger_travel_m
+        contact = GelDepthSpec.from_tactile_spec(sensor or TactileSensorSpec())
+        if sensors is None:
+            sensors = (
+                SegmentationSpec(camera=camera or CameraSpec()),
+                replace(contact, dtype=tactile_dtype),
+                ProprioSpec(),
+            )
+        else:
+            if camera is not None or tactile_dtype != "float32":
+                raise ValueError(
+                    "camera and tactile_dtype configure the default sensors only; with "
+                    "sensors=... put them in the specs (SegmentationSpec(camera=...), "
+                    "GelDepthSpec(dtype=...))"
+                )
+            if isinstance(sensors, str | SensorSpec):
+                sensors = (sensors,)
+            sensors = tuple(sensors)
+        self.sensor_specs = tuple(sensors)
+        context = SensorContext(
+            image_size_px=image_size,
+            renderer=renderer,
+            robot=self.robot,
+            link_names=robot_link_names(self.robot),
+            seed=seed,
         )
+        self.sensors = SensorSuite(sensors, context, contact=contact)
         self._scene_camera = (
-            SegmentationCamera(replace(camera, image_size_px=256), renderer=renderer)
+            SegmentationCamera(
+                replace(camera or CameraSpec(), image_size_px=256), renderer=renderer
+            )
             if render_mode == "rgb_array"
             else None
         )
@@ -86,19 +113,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self._backend: PhysicsBackend | None = None
         self._default_seed = seed
         self._meshes: dict[str, TetMesh] = {}
-
-        tactile_space = (
-            gym.spaces.Box(0.0, 1.0, (1, image_size, image_size), np.float32)
-            if tactile_dtype == "float32"
-            else gym.spaces.Box(0, 255, (1, image_size, image_size), np.uint8)
-        )
-        self.observation_space = gym.spaces.Dict(
-            {
-                "segmentation": gym.spaces.Box(0, 2, (1, image_size, image_size), np.uint8),
-                "tactile": tactile_space,
-                "proprio": self.renderer.proprio_space,
-            }
-        )
+        self.observation_space = self.sensors.observation_space
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
         self._step_count = 0
         self._last_state = None
@@ -159,13 +174,17 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         for k in range(1, cfg.descent_steps + 1):
             target = start + (grasp - start) * min(1.0, k / max(1, cfg.descent_steps - 1))
             self._backend.step(GripperCommand(pose_from_rpy(target, (0, 0, 0)), 0.0))
-        self.renderer.bind(self._backend.robot_visuals(), mesh)
+        self.sensors.bind(
+            scene_geometry(
+                self._backend.robot_visuals(), mesh, obj, self._backend.link_names(), self.robot
+            )
+        )
         self._object = obj
         self._monitor = EpisodeMonitor(cfg, obj, mesh)
         self._step_count = 0
         state = self._backend.state()
         self._last_state = state
-        obs, tactile = self.renderer.observe(state)
+        obs, tactile = self.sensors.observe(state)
         info = self._info(contact_fraction(tactile, cfg.reward.tactile_threshold), None)
         return obs, info
 
@@ -181,7 +200,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self._step_count = k
         state = self._backend.state()
         self._last_state = state
-        obs, tactile = self.renderer.observe(state)
+        obs, tactile = self.sensors.observe(state)
         outcome = self._monitor.judge(state, k)
         terminated = outcome.terminal
         truncated = not terminated and k >= self.max_steps
@@ -236,7 +255,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             return None
         if self._last_state is None:
             return np.zeros((256, 256, 3), dtype=np.uint8)
-        labels = self._scene_camera.render(self.renderer.layers(self._last_state))
+        labels = self._scene_camera.render(self.sensors.layers(self._last_state))
         colours = SCENE_VIEW_COLOURS.copy()
         colours[2] = np.round(np.asarray(self._object.color_rgba[:3]) * 255).astype(np.uint8)
         return colours[labels]
@@ -245,4 +264,5 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         if self._backend is not None:
             self._backend.close()
             self._backend = None
+        self.sensors.close()
         super().close()

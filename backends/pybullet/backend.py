@@ -272,6 +272,12 @@ class PyBulletBackend:
         self._require_loaded()
         return list(self._visuals)
 
+    def link_names(self) -> list[str]:
+        """Base link, then every link in PyBullet order (the rows of ``link_poses``)."""
+        c, _ = self._require_loaded()
+        _, links = joint_and_link_indices(self._robot, c)
+        return [name for name, _ in sorted(links.items(), key=lambda item: item[1])]
+
     # ------------------------------------------------------------------ extras
     @property
     def client_id(self) -> int:

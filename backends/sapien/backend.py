@@ -235,6 +235,11 @@ class SapienBackend:
         self._require_loaded()
         return list(self._visuals)
 
+    def link_names(self) -> list[str]:
+        """The URDF links in ``link_poses`` order."""
+        self._require_loaded()
+        return [link.name for link in self._gripper.visual_links]
+
     def close(self) -> None:
         """Drop the scene (PhysX frees it with the last reference)."""
         self._scene = None

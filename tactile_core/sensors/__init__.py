@@ -1,20 +1,70 @@
-"""Observation sensors rendered by the core from backend geometry (no physics engine needed).
+"""Sensors: each turns what every backend reports into one observation, with no engine call.
 
-- :class:`TactileSensor`: a gel pad's penetration-depth image, from surfaces in the pad frame.
-- :class:`SegmentationCamera`: a fixed scene camera's label image (background / robot / object).
+The interface (:mod:`tactile_core.sensors.base`): a frozen :class:`SensorSpec` per sensor, the
+:class:`Sensor` protocol (``key``, ``observation_space``, ``bind``, ``reset``, ``observe``,
+``close``), and the :data:`SENSORS` registry filled by ``@register_sensor``. The env is built
+from a tuple of specs or registered names.
 
-Both take ``renderer="auto" | "numpy" | "pyrender" | <registered name>``; see
-:mod:`tactile_core.render`.
+Built in, each in its own module:
+
+- ``gel_depth`` (:mod:`.gel_depth`): the paper's penetration-depth pads (key ``tactile``);
+- ``segmentation`` (:mod:`.cameras`): the paper's label camera;
+- ``proprio`` (:mod:`.proprio`): TCP pose and jaw travel.
+
+Lower-level renderers: :class:`TactileSensor` (one pad's depth image from surfaces in the pad
+frame) and :class:`SegmentationCamera` (a label image of world-frame layers). Both take
+``renderer="auto" | "numpy" | "pyrender" | <registered name>``; see :mod:`tactile_core.render`.
 """
 
+from .base import (
+    SENSORS,
+    SceneGeometry,
+    Sensor,
+    SensorBase,
+    SensorContext,
+    SensorEntry,
+    SensorSpec,
+    build_sensors,
+    register_sensor,
+    resolve_spec,
+    sensor_class_for,
+    sensor_names,
+)
 from .camera import BACKGROUND_LABEL, OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera, look_at
 from .tactile import TactileSensor
+
+# Built-in sensors register themselves on import (after the names above exist).
+from .gel_depth import GelDepthSensor, GelDepthSpec, GelPadSpec  # isort: skip
+from .cameras import CameraSensorBase, CameraSensorSpec, SegmentationSensor, SegmentationSpec  # isort: skip
+from .proprio import PROPRIO_FIELDS, ProprioSensor, ProprioSpec  # isort: skip
 
 __all__ = [
     "BACKGROUND_LABEL",
     "OBJECT_LABEL",
+    "PROPRIO_FIELDS",
     "ROBOT_LABEL",
+    "SENSORS",
+    "CameraSensorBase",
+    "CameraSensorSpec",
+    "GelDepthSensor",
+    "GelDepthSpec",
+    "GelPadSpec",
+    "ProprioSensor",
+    "ProprioSpec",
+    "SceneGeometry",
     "SegmentationCamera",
+    "SegmentationSensor",
+    "SegmentationSpec",
+    "Sensor",
+    "SensorBase",
+    "SensorContext",
+    "SensorEntry",
+    "SensorSpec",
     "TactileSensor",
+    "build_sensors",
     "look_at",
+    "register_sensor",
+    "resolve_spec",
+    "sensor_class_for",
+    "sensor_names",
 ]

@@ -49,4 +49,6 @@ def run_episode(backend: str, **env_kwargs: object) -> list[dict[str, str]]:
 if __name__ == "__main__":
     record = {"episode": EPISODE, "steps": {b: run_episode(b) for b in ("pybullet", "sapien")}}
     GOLDEN.write_text(json.dumps(record, indent=1) + "\n")
-    print(f"wrote {GOLDEN}: " + ", ".join(f"{b} {len(s)} frames" for b, s in record["steps"].items()))
+    print(
+        f"wrote {GOLDEN}: " + ", ".join(f"{b} {len(s)} frames" for b, s in record["steps"].items())
+    )

@@ -1,0 +1,121 @@
+"""Camera sensors: fixed in the world or mounted on a robot link. This module holds their
+shared spec and mounting, and the ``segmentation`` label camera (the paper's observation).
+
+A camera's ``camera.position_m`` / ``target_m`` / ``up`` are given in the frame of what it is
+attached to: the world (``attach_to="world"``) or a robot link (``attach_to="link:NAME"``, e.g.
+a wrist camera that moves with the hand). A mounted camera renders the scene moved into the
+link's frame, so every renderer works unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import ClassVar
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from ..backend import BackendState
+from ..geometry import invert
+from ..render import Layer
+from ..specs import CameraSpec
+from ..validation import require_int_range
+from .base import (
+    LINK_PREFIX,
+    WORLD,
+    SceneGeometry,
+    SensorBase,
+    SensorContext,
+    SensorSpec,
+    register_sensor,
+)
+from .camera import OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera
+
+CAMERA_ATTACHMENTS: tuple[str, ...] = (WORLD, LINK_PREFIX)
+
+
+@dataclass(frozen=True)
+class CameraSensorSpec(SensorSpec):
+    """Fields shared by every camera sensor."""
+
+    key: str = "camera"
+    attach_to: str = WORLD
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    """Pose (in the attachment's frame), field of view and clip range; its ``image_size_px``
+    is replaced by ``image_size_px`` below (or the env's image size)."""
+    image_size_px: int | None = None
+    """Square image side (px) in [16, 1024]; None: the env's ``image_size``."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.camera, CameraSpec):
+            raise ValueError(
+                f"{type(self).__name__}.camera must be a CameraSpec, got {type(self.camera)}"
+            )
+        if self.image_size_px is not None:
+            require_int_range("image_size_px", self.image_size_px, 16, 1024)
+
+
+class CameraSensorBase(SensorBase):
+    """Mounting and scene layers shared by the camera sensors."""
+
+    attachments: ClassVar[tuple[str, ...]] = CAMERA_ATTACHMENTS
+    spec: CameraSensorSpec
+
+    def __init__(self, spec: SensorSpec, context: SensorContext) -> None:
+        super().__init__(spec, context)
+        side = context.image_size_px if self.spec.image_size_px is None else self.spec.image_size_px
+        self.side_px = side
+        self.camera_spec = replace(self.spec.camera, image_size_px=side)
+        self._link_row: int | None = None
+
+    def bind(self, scene: SceneGeometry) -> None:
+        super().bind(scene)
+        link = self.spec.link
+        self._link_row = None if link is None else scene.link_index(link)
+
+    def mount_pose(self, state: BackendState) -> NDArray[np.float64]:
+        """World pose of the frame the camera pose is given in (identity for the world)."""
+        if self._link_row is None:
+            return np.eye(4)
+        return state.link_poses[self._link_row]
+
+    def layers(self, state: BackendState) -> list[Layer]:
+        """(label, vertices, faces) of the robot and the object, in the mount frame."""
+        scene = self._bound()
+        robot = scene.robot_world_vertices(state)
+        obj = state.object_vertices
+        if self._link_row is not None:
+            inv = invert(self.mount_pose(state))
+            robot = robot @ inv[:3, :3].T + inv[:3, 3]
+            obj = obj @ inv[:3, :3].T + inv[:3, 3]
+        return [(ROBOT_LABEL, robot, scene.robot_faces), (OBJECT_LABEL, obj, scene.object_faces)]
+
+
+@dataclass(frozen=True)
+class SegmentationSpec(CameraSensorSpec):
+    """Label image: 0 background, 1 robot, 2 object (the paper's ``segmentation``)."""
+
+    key: str = "segmentation"
+
+
+@register_sensor("segmentation")
+class SegmentationSensor(CameraSensorBase):
+    """(1, S, S) uint8 labels from a pinhole camera, nearest surface wins."""
+
+    spec_type: ClassVar[type[SensorSpec]] = SegmentationSpec
+
+    def __init__(self, spec: SensorSpec, context: SensorContext) -> None:
+        super().__init__(spec, context)
+        self.camera = SegmentationCamera(self.camera_spec, renderer=context.renderer)
+
+    @property
+    def observation_space(self) -> gym.spaces.Box:
+        return gym.spaces.Box(0, OBJECT_LABEL, (1, self.side_px, self.side_px), np.uint8)
+
+    def observe(self, state: BackendState) -> NDArray[np.uint8]:
+        return self.camera.render(self.layers(state))[None]
+
+    def close(self) -> None:
+        self.camera.close()

@@ -1,0 +1,163 @@
+"""``gel_depth``: the paper's tactile observation, the penetration depth of the object into a
+virtual gel on each pad (:class:`tactile_core.sensors.tactile.TactileSensor` renders it).
+
+Observation (``attach_to="pads"``): (1, S, S), the left and right pad images side by side, each
+(S, S/2); float32 in [0, 1] or uint8 (x255, rounded). ``"left_pad"`` / ``"right_pad"``: one pad,
+(1, S, S/2). Pixel value and orientation: see :class:`tactile_core.specs.TactileSensorSpec`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Literal
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from ..backend import BackendState
+from ..geometry import invert
+from ..specs import TactileSensorSpec
+from ..validation import require_choice, require_int_range, require_positive
+from .base import PAD_ATTACHMENTS, SensorBase, SensorContext, SensorSpec, register_sensor
+from .tactile import TactileSensor
+
+PAD_INDEX = {"left_pad": (0,), "right_pad": (1,), "pads": (0, 1)}
+
+
+def image_side_px(spec_size: int | None, context: SensorContext) -> int:
+    """An image sensor's side: its spec's, else the env's."""
+    return context.image_size_px if spec_size is None else spec_size
+
+
+@dataclass(frozen=True)
+class GelPadSpec(SensorSpec):
+    """Fields shared by the gel-pad sensors (depth, optical RGB, markers, pressure)."""
+
+    key: str = "tactile"
+    attach_to: str = "pads"
+    pad_size_m: tuple[float, float] = (0.02, 0.04)
+    """Sensing area (width along pad x, length along pad y), metres, each > 0."""
+    gel_depth_m: float = 0.003
+    """Virtual gel thickness (m), > 0: a surface this close to the pad starts to touch."""
+    image_size_px: int | None = None
+    """Image rows S (each pad is S x S/2); None: the env's ``image_size``. Even, in [16, 1024]."""
+    max_penetration_m: float = 0.01
+    """How far behind the pad surface an object surface still counts as touching (m), > 0."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.attach_to not in PAD_ATTACHMENTS:
+            raise ValueError(
+                f"{type(self).__name__}.attach_to must be one of {', '.join(PAD_ATTACHMENTS)}, "
+                f"got {self.attach_to!r}"
+            )
+        # Validated through the pad spec, so the messages name the same fields.
+        TactileSensorSpec(pad_size_m=self.pad_size_m, gel_depth_m=self.gel_depth_m)
+        object.__setattr__(self, "pad_size_m", tuple(float(v) for v in self.pad_size_m))
+        if self.image_size_px is not None:
+            require_int_range("image_size_px", self.image_size_px, 16, 1024)
+            if self.image_size_px % 2:
+                raise ValueError(f"image_size_px must be even, got {self.image_size_px}")
+        require_positive("max_penetration_m", self.max_penetration_m)
+
+    @property
+    def pads(self) -> tuple[int, ...]:
+        """Indices of the observed pads (0 left, 1 right), in image order."""
+        return PAD_INDEX[self.attach_to]
+
+    def pad_spec(self, side_px: int, noise_std: float = 0.0) -> TactileSensorSpec:
+        """The per-pad depth sensor spec at ``side_px`` rows."""
+        return TactileSensorSpec(
+            pad_size_m=self.pad_size_m,
+            resolution_px=(side_px, side_px // 2),
+            gel_depth_m=self.gel_depth_m,
+            noise_std=noise_std,
+        )
+
+
+def object_in_pad_frames(state: BackendState, pads: tuple[int, ...]) -> list[NDArray[np.float64]]:
+    """The object's deformed nodes in the frame of each listed pad."""
+    out = []
+    for i in pads:
+        inv = invert(state.pad_poses[i])
+        out.append(state.object_vertices @ inv[:3, :3].T + inv[:3, 3])
+    return out
+
+
+@dataclass(frozen=True)
+class GelDepthSpec(GelPadSpec):
+    """The paper's penetration-depth pads."""
+
+    noise_std: float = 0.0
+    """Std of additive Gaussian noise on the normalised image, >= 0 (0 = deterministic)."""
+    dtype: Literal["float32", "uint8"] = "float32"
+    """Storage: float32 in [0, 1], or uint8 = round(255 x value)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        TactileSensorSpec(noise_std=self.noise_std)
+        require_choice("dtype", self.dtype, ("float32", "uint8"))
+
+    @classmethod
+    def from_tactile_spec(
+        cls, spec: TactileSensorSpec, *, key: str = "tactile", dtype: str = "float32"
+    ) -> GelDepthSpec:
+        """The sensor spec of a :class:`TactileSensorSpec` (its resolution is ignored: the
+        env's image size sets it)."""
+        return cls(
+            key=key,
+            pad_size_m=spec.pad_size_m,
+            gel_depth_m=spec.gel_depth_m,
+            noise_std=spec.noise_std,
+            dtype=dtype,  # type: ignore[arg-type]
+        )
+
+
+@register_sensor("gel_depth")
+class GelDepthSensor(SensorBase):
+    """Penetration-depth image of each observed pad (the paper's ``tactile``)."""
+
+    spec_type: ClassVar[type[SensorSpec]] = GelDepthSpec
+    attachments: ClassVar[tuple[str, ...]] = PAD_ATTACHMENTS
+    spec: GelDepthSpec
+
+    def __init__(self, spec: SensorSpec, context: SensorContext) -> None:
+        super().__init__(spec, context)
+        side = image_side_px(self.spec.image_size_px, context)
+        if side % 2:
+            raise ValueError(f"gel_depth needs an even image size, got {side}")
+        self.side_px = side
+        self.pad_sensor = TactileSensor(
+            self.spec.pad_spec(side, self.spec.noise_std),
+            renderer=context.renderer,
+            seed=context.seed,
+            max_penetration_m=self.spec.max_penetration_m,
+        )
+        self.last_image: NDArray[np.float32] | None = None
+        """The float image of the last ``observe`` (rows, cols), before any uint8 storage."""
+
+    @property
+    def observation_space(self) -> gym.spaces.Box:
+        shape = (1, self.side_px, self.side_px // 2 * len(self.spec.pads))
+        if self.spec.dtype == "float32":
+            return gym.spaces.Box(0.0, 1.0, shape, np.float32)
+        return gym.spaces.Box(0, 255, shape, np.uint8)
+
+    def float_image(self, state: BackendState) -> NDArray[np.float32]:
+        """(rows, cols) float32 in [0, 1]: the pads side by side."""
+        faces = self._bound().object_faces
+        pads = object_in_pad_frames(state, self.spec.pads)
+        if len(pads) == 2:
+            return self.pad_sensor.render_pair(pads[0], pads[1], faces)
+        return self.pad_sensor.render_arrays(pads[0], faces)
+
+    def observe(self, state: BackendState) -> NDArray[np.float32] | NDArray[np.uint8]:
+        image = self.float_image(state)
+        self.last_image = image
+        if self.spec.dtype == "uint8":
+            return np.round(image * 255.0).astype(np.uint8)[None]
+        return image[None]
+
+    def close(self) -> None:
+        self.pad_sensor.close()
