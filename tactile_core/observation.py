@@ -103,7 +103,7 @@ class SensorSuite:
         shared = [
             s
             for s in self.sensors
-            if isinstance(s, GelDepthSensor)
+            if type(s) is GelDepthSensor  # a subclass may observe something else
             and _same_pads(s.spec, contact)
             and s.side_px == contact_side
         ]

@@ -256,6 +256,56 @@ def clip_near(
     return np.concatenate(out_t), np.concatenate(out_l)
 
 
+def perspective_fragments(
+    view: PinholeView,
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    face_ids: NDArray[np.int64],
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Every (triangle, pixel) sample of a perspective view, before any depth test.
+
+    Culls triangles outside [near, far], clips those crossing the near plane, projects them and
+    scan-converts them with perspective-correct depth; samples beyond the far plane (or a hair
+    nearer than the near plane) are dropped.
+
+    Args:
+        view: the camera.
+        vertices: (N, 3) points in the frame that ``view.world_to_camera`` maps from.
+        faces: (F, 3) triangles indexing ``vertices``.
+        face_ids: (F,) an integer carried by each face (a label, or its own index); the
+            pieces of a clipped face keep it.
+
+    Returns:
+        (flat pixel index, depth z along the camera axis (m), id of the sampled face), one
+        entry per covered (triangle, pixel) pair; all empty when nothing is in view.
+    """
+    empty = (np.empty(0, np.int64), np.empty(0, np.float64), np.empty(0, np.int64))
+    if len(faces) == 0:
+        return empty
+    cam = view.to_camera(vertices)
+    tris = cam[faces]
+    keep = cull_depth_range(tris[:, :, 2], view.near_m, view.far_m)
+    tris, ids = clip_near(tris[keep], face_ids[keep], view.near_m)
+    if len(tris) == 0:
+        return empty
+    inv_z = 1.0 / tris[:, :, 2]
+    # Screen coordinates with pixel centres at integers (u = c + 0.5 is the centre of column c).
+    px = view.fx * tris[:, :, 0] * inv_z + (view.cx - 0.5)
+    py = view.fy * tris[:, :, 1] * inv_z + (view.cy - 0.5)
+    flat, inv_depth, tri = scan_triangles(px, py, inv_z, view.height, view.width)
+    z = 1.0 / inv_depth
+    # Far plane per pixel (the surface beyond it is not drawn); the tolerance keeps points on
+    # the near plane that rounding put a hair in front of it.
+    ok = (z <= view.far_m) & (z >= view.near_m * (1.0 - 1e-9))
+    return flat[ok], z[ok], ids[tri[ok]]
+
+
+def _depth_steps(view: PinholeView, z: NDArray[np.float64]) -> NDArray[np.float64]:
+    # Depth quantised to _DEPTH_LEVELS steps of [near, far]: the leading part of a z-buffer key.
+    t = np.clip((z - view.near_m) / (view.far_m - view.near_m), 0.0, 1.0)
+    return np.floor(t * _DEPTH_LEVELS)
+
+
 def perspective_labels(
     view: PinholeView,
     vertices: NDArray[np.float64],
@@ -264,33 +314,53 @@ def perspective_labels(
 ) -> NDArray[np.uint8]:
     """Label of the nearest surface at every pixel centre (0 where none), (height, width)."""
     h, w = view.height, view.width
-    if len(faces) == 0:
+    flat, z, labels = perspective_fragments(view, vertices, faces, face_labels)
+    if len(flat) == 0:
         return np.zeros((h, w), np.uint8)
-    cam = view.to_camera(vertices)
-    tris = cam[faces]
-    keep = cull_depth_range(tris[:, :, 2], view.near_m, view.far_m)
-    tris, labels = clip_near(tris[keep], face_labels[keep], view.near_m)
-    if len(tris) == 0:
-        return np.zeros((h, w), np.uint8)
-    inv_z = 1.0 / tris[:, :, 2]
-    # Screen coordinates with pixel centres at integers (u = c + 0.5 is the centre of column c).
-    px = view.fx * tris[:, :, 0] * inv_z + (view.cx - 0.5)
-    py = view.fy * tris[:, :, 1] * inv_z + (view.cy - 0.5)
-    flat, inv_depth, tri = scan_triangles(px, py, inv_z, h, w)
-    z = 1.0 / inv_depth
-    # Far plane per pixel (the surface beyond it is not drawn); the tolerance keeps points on
-    # the near plane that rounding put a hair in front of it.
-    ok = (z <= view.far_m) & (z >= view.near_m * (1.0 - 1e-9))
-    flat, z, tri = flat[ok], z[ok], tri[ok]
     # One z-buffer pass for depth and label together: the packed key orders by depth first.
-    q = np.floor(np.clip((z - view.near_m) / (view.far_m - view.near_m), 0.0, 1.0) * _DEPTH_LEVELS)
-    key = q * 256.0 + labels[tri]
+    key = _depth_steps(view, z) * 256.0 + labels
     kbuf = np.full(h * w, np.inf)
     np.minimum.at(kbuf, flat, key)
     hit = np.isfinite(kbuf)
     out = np.zeros(h * w, np.uint8)
     out[hit] = np.mod(kbuf[hit], 256.0).astype(np.uint8)
     return out.reshape(h, w)
+
+
+def perspective_surface(
+    view: PinholeView, vertices: NDArray[np.float64], faces: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The nearest surface at every pixel centre: its depth and which face it is.
+
+    Same sampling, clipping and depth test as :func:`perspective_labels` (depths equal to
+    within 1 / 2**44 of the clip range tie, and the lower face index wins them, as the lower
+    label does there), so a label image made from the returned face indices is the one
+    :func:`perspective_labels` gives when face labels grow with the face index.
+
+    Returns:
+        (depth, face), each (height, width): ``depth`` is the z of the surface along the
+        camera axis (m, float64, exact, in [near, far]; ``+inf`` where no surface is drawn);
+        ``face`` indexes ``faces`` (int64, -1 where no surface is drawn).
+    """
+    h, w = view.height, view.width
+    depth = np.full(h * w, np.inf)
+    face = np.full(h * w, -1, np.int64)
+    n = len(faces)
+    flat, z, ids = perspective_fragments(view, vertices, faces, np.arange(n, dtype=np.int64))
+    if len(flat) == 0:
+        return depth.reshape(h, w), face.reshape(h, w)
+    # Packed int64 key (depth step, face): exact for up to 2**18 faces with the depth steps of
+    # perspective_labels; more faces share fewer, coarser steps (still nearest first).
+    coarsen = max(1, -(-(n << 44) // (1 << 62)))
+    key = (_depth_steps(view, z).astype(np.int64) // coarsen) * n + ids
+    kbuf = np.full(h * w, np.iinfo(np.int64).max)
+    np.minimum.at(kbuf, flat, key)
+    # Each (pixel, face) pair is sampled once, so exactly one sample per covered pixel matches
+    # its winning key: take the exact depth from it.
+    won = kbuf[flat] == key
+    depth[flat[won]] = z[won]
+    face[flat[won]] = ids[won]
+    return depth.reshape(h, w), face.reshape(h, w)
 
 
 class NumpyTactileRenderer:

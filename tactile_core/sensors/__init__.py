@@ -9,7 +9,9 @@ Built in, each in its own module:
 
 - ``gel_depth`` (:mod:`.gel_depth`): the paper's penetration-depth pads (key ``tactile``);
 - ``segmentation`` (:mod:`.cameras`): the paper's label camera;
-- ``proprio`` (:mod:`.proprio`): TCP pose and jaw travel.
+- ``proprio`` (:mod:`.proprio`): TCP pose and jaw travel;
+- ``pad_force`` (:mod:`.template`): the pad normal forces, and the file to copy for a new
+  sensor.
 
 Lower-level renderers: :class:`TactileSensor` (one pad's depth image from surfaces in the pad
 frame) and :class:`SegmentationCamera` (a label image of world-frame layers). Both take
@@ -37,6 +39,7 @@ from .tactile import TactileSensor
 from .gel_depth import GelDepthSensor, GelDepthSpec, GelPadSpec  # isort: skip
 from .cameras import CameraSensorBase, CameraSensorSpec, SegmentationSensor, SegmentationSpec  # isort: skip
 from .proprio import PROPRIO_FIELDS, ProprioSensor, ProprioSpec  # isort: skip
+from .template import PadForceSensor, PadForceSpec  # isort: skip
 
 __all__ = [
     "BACKGROUND_LABEL",
@@ -49,6 +52,8 @@ __all__ = [
     "GelDepthSensor",
     "GelDepthSpec",
     "GelPadSpec",
+    "PadForceSensor",
+    "PadForceSpec",
     "ProprioSensor",
     "ProprioSpec",
     "SceneGeometry",
