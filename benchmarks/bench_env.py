@@ -1,23 +1,26 @@
-"""Env steps per second with full observations, against the bare physics of the same backend.
+"""Env step cost: the backend's physics, the core, and each sensor, measured in one run.
 
-Every env step is timed twice over: in total, and inside the backend (``step`` + ``state``),
-through a timing proxy around the backend, in the same run. The difference is what the core adds:
-rendering the segmentation and both tactile pads, judging the outcome, the reward. The ratio of
-that overhead to the env step is the figure the README reports (target <= 25%).
+Every env step is timed in total, inside the backend (``step`` + ``state``, through a timing
+proxy), and inside each sensor's ``observe`` (through a timing wrapper), so every figure is a
+share of the same env steps. Two sensor sets run alternately, episode by episode, on the same
+seeds: the paper's default set and ``--sensors`` (default: every registered sensor), so their
+cost ratio is measured under the same machine load.
 
-    python -m benchmarks.bench_env --backends pybullet sapien --episodes 2 --image-size 128
+    python -m benchmarks.bench_env --backends sapien --episodes 2 --image-size 128
+    python -m benchmarks.bench_env --backends pybullet sapien --sensors default
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 from typing import Any
-
-import numpy as np
 
 import tactile_core as tc
 from tactile_core.env import TactileGraspEnv
+from tactile_core.observation import DEFAULT_SENSORS
+from tactile_core.sensors import resolve_spec, sensor_names
 
 from .common import markdown_table, write_outputs
 
@@ -46,80 +49,182 @@ class TimedBackend:
         return getattr(self.inner, name)
 
 
-def measure(backend: str, episodes: int, image_size: int, renderer: str) -> dict[str, Any]:
-    env = TactileGraspEnv(backend=backend, image_size=image_size, renderer=renderer, seed=0)
-    policy = tc.ScriptedGraspPolicy()
-    env.reset(seed=0)
-    timed = TimedBackend(env._backend)
-    env._backend = timed  # type: ignore[assignment]
-    env_seconds, env_steps = 0.0, 0
-    backend_seconds, backend_steps = 0.0, 0
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=ep)
-        timed.seconds, timed.steps = 0.0, 0  # count agent steps only, not reset's descent
-        done = False
-        while not done:
+class TimedSensor:
+    """Wraps one sensor's ``observe``, adding up its seconds."""
+
+    def __init__(self, sensor: Any) -> None:
+        self.sensor = sensor
+        self.seconds = 0.0
+        self.inner_observe = sensor.observe
+        sensor.observe = self.observe
+
+    def observe(self, state: tc.BackendState) -> Any:
+        t = time.perf_counter()
+        out = self.inner_observe(state)
+        self.seconds += time.perf_counter() - t
+        return out
+
+
+def all_sensors() -> list[str]:
+    """Every registered sensor whose default key is not taken by an earlier one."""
+    names, keys = [], set()
+    for name in sensor_names():
+        key = resolve_spec(name).key
+        if key not in keys:
+            names.append(name)
+            keys.add(key)
+    return names
+
+
+class Run:
+    """One env with one sensor set, its timers, and the totals over its episodes."""
+
+    def __init__(self, backend: str, sensors: Sequence[str], image_size: int, renderer: str):
+        self.env = TactileGraspEnv(
+            backend=backend, image_size=image_size, renderer=renderer, seed=0, sensors=sensors
+        )
+        self.env.reset(seed=0)
+        self.timed = TimedBackend(self.env._backend)
+        self.env._backend = self.timed  # type: ignore[assignment]
+        self.sensor_timers = {s.key: TimedSensor(s) for s in self.env.sensors.sensors}
+        self.env_seconds = 0.0
+        self.env_steps = 0
+        self.backend_seconds = 0.0
+        self.backend_steps = 0
+
+    def episode(self, seed: int, max_steps: int | None) -> None:
+        policy = tc.ScriptedGraspPolicy()
+        before = {k: t.seconds for k, t in self.sensor_timers.items()}
+        obs, _ = self.env.reset(seed=seed)
+        self.timed.seconds, self.timed.steps = 0.0, 0  # agent steps only, not reset's descent
+        for key, timer in self.sensor_timers.items():
+            timer.seconds = before[key]  # the observation at reset is not an env step
+        done, steps = False, 0
+        while not done and (max_steps is None or steps < max_steps):
             action = policy(obs)
             t = time.perf_counter()
-            obs, _, terminated, truncated, _ = env.step(action)
-            env_seconds += time.perf_counter() - t
-            env_steps += 1
+            obs, _, terminated, truncated, _ = self.env.step(action)
+            self.env_seconds += time.perf_counter() - t
+            self.env_steps += 1
+            steps += 1
             done = terminated or truncated
-        backend_seconds += timed.seconds
-        backend_steps += timed.steps
-    control_dt = env.simulation.control_dt_s
-    env.close()
-    per_step = env_seconds / env_steps
-    per_backend = backend_seconds / max(1, backend_steps)
-    overhead = max(0.0, per_step - per_backend)
-    return {
-        "backend": backend,
-        "renderer": renderer,
-        "image_size": image_size,
-        "env_steps_per_s": 1.0 / per_step,
-        "physics_real_time_factor": control_dt / per_backend,
-        "env_real_time_factor": control_dt / per_step,
-        "backend_ms_per_env_step": 1e3 * per_backend,
-        "core_ms_per_env_step": 1e3 * overhead,
-        "core_fraction_of_env_step": overhead / per_step,
+        self.backend_seconds += self.timed.seconds
+        self.backend_steps += self.timed.steps
+
+    def summary(self) -> dict[str, Any]:
+        per_step = self.env_seconds / max(1, self.env_steps)
+        per_backend = self.backend_seconds / max(1, self.backend_steps)
+        control_dt = self.env.simulation.control_dt_s
+        sensors = {
+            key: 1e3 * timer.seconds / max(1, self.env_steps)
+            for key, timer in self.sensor_timers.items()
+        }
+        return {
+            "env_steps": self.env_steps,
+            "env_steps_per_s": 1.0 / per_step,
+            "env_ms_per_step": 1e3 * per_step,
+            "backend_ms_per_env_step": 1e3 * per_backend,
+            "physics_real_time_factor": control_dt / per_backend,
+            "core_ms_per_env_step": 1e3 * max(0.0, per_step - per_backend),
+            "core_fraction_of_env_step": max(0.0, per_step - per_backend) / per_step,
+            "sensor_ms_per_env_step": sensors,
+        }
+
+
+def measure(
+    backend: str,
+    episodes: int,
+    image_size: int,
+    renderer: str,
+    sensors: Sequence[str],
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """Default set and ``sensors`` alternately over the same seeds; both summaries."""
+    runs = {
+        "default": Run(backend, DEFAULT_SENSORS, image_size, renderer),
+        "selected": Run(backend, sensors, image_size, renderer),
     }
+    for ep in range(episodes):
+        for run in runs.values():
+            run.episode(ep, max_steps)
+    out = {"backend": backend, "renderer": renderer, "image_size": image_size}
+    for name, run in runs.items():
+        out[name] = run.summary()
+        run.env.close()
+    out["selected_sensors"] = list(sensors)
+    out["cost_ratio_selected_to_default"] = (
+        out["selected"]["env_ms_per_step"] / out["default"]["env_ms_per_step"]
+    )
+    return out
 
 
-def main(argv: list[str] | None = None) -> None:
+def tables(rows: list[dict[str, Any]]) -> str:
+    steps = markdown_table(
+        ["backend", "sensor set", "env steps/s", "env ms/step", "backend ms/step", "core share"],
+        [
+            [
+                r["backend"],
+                name,
+                r[name]["env_steps_per_s"],
+                r[name]["env_ms_per_step"],
+                r[name]["backend_ms_per_env_step"],
+                f"{100 * r[name]['core_fraction_of_env_step']:.1f}%",
+            ]
+            for r in rows
+            for name in ("default", "selected")
+        ],
+    )
+    sensor_rows = []
+    for r in rows:
+        env_ms = r["selected"]["env_ms_per_step"]
+        for key, ms in r["selected"]["sensor_ms_per_env_step"].items():
+            sensor_rows.append([r["backend"], key, ms, f"{100 * ms / env_ms:.1f}%"])
+        sensor_rows.append(
+            [
+                r["backend"],
+                "all selected / default (env step)",
+                "",
+                f"{r['cost_ratio_selected_to_default']:.2f}x",
+            ]
+        )
+    per_sensor = markdown_table(["backend", "sensor", "ms/step", "share of env step"], sensor_rows)
+    return steps + "\n\n" + per_sensor
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backends", nargs="+", default=tc.backend_names())
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--image-size", type=int, default=128)
-    parser.add_argument("--renderer", default="auto")
+    parser.add_argument("--renderer", default="numpy")
+    parser.add_argument(
+        "--sensors",
+        default="all",
+        help="comma-separated sensor names, 'all' (every registered sensor) or 'default'",
+    )
+    parser.add_argument("--max-steps", type=int, default=None, help="cap steps per episode")
     parser.add_argument("--out", default="benchmarks/out")
     args = parser.parse_args(argv)
-    rows = [measure(b, args.episodes, args.image_size, args.renderer) for b in args.backends]
-    headers = [
-        "backend",
-        "env steps/s",
-        "physics steps/s",
-        "backend ms/step",
-        "core ms/step",
-        "core share of env step",
-    ]
-    table = markdown_table(
-        headers,
-        [
-            [
-                r["backend"],
-                r["env_steps_per_s"],
-                r["physics_steps_per_s"],
-                r["backend_ms_per_env_step"],
-                r["core_ms_per_env_step"],
-                f"{100 * r['core_fraction_of_env_step']:.1f}%",
-            ]
-            for r in rows
-        ],
-    )
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.sensors == "all":
+        sensors = all_sensors()
+    elif args.sensors == "default":
+        sensors = list(DEFAULT_SENSORS)
+    else:
+        sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
+    try:
+        rows = [
+            measure(b, args.episodes, args.image_size, args.renderer, sensors, args.max_steps)
+            for b in args.backends
+        ]
+    except ValueError as err:
+        parser.error(str(err))
+    table = tables(rows)
     print(table)
     write_outputs(args.out, "bench_env", rows, table)
+    return 0
 
 
 if __name__ == "__main__":
-    np.set_printoptions(precision=3)
-    main()
+    raise SystemExit(main())

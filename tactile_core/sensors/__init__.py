@@ -39,6 +39,7 @@ from .tactile import TactileSensor
 from .gel_depth import GelDepthSensor, GelDepthSpec, GelPadSpec  # isort: skip
 from .cameras import CameraSensorBase, CameraSensorSpec, SegmentationSensor, SegmentationSpec  # isort: skip
 from .proprio import PROPRIO_FIELDS, ProprioSensor, ProprioSpec  # isort: skip
+from .camera_rgbd import DepthCameraSensor, DepthCameraSpec, RGBCameraSensor, RGBCameraSpec  # isort: skip
 from .template import PadForceSensor, PadForceSpec  # isort: skip
 
 __all__ = [
@@ -49,6 +50,8 @@ __all__ = [
     "SENSORS",
     "CameraSensorBase",
     "CameraSensorSpec",
+    "DepthCameraSensor",
+    "DepthCameraSpec",
     "GelDepthSensor",
     "GelDepthSpec",
     "GelPadSpec",
@@ -56,6 +59,8 @@ __all__ = [
     "PadForceSpec",
     "ProprioSensor",
     "ProprioSpec",
+    "RGBCameraSensor",
+    "RGBCameraSpec",
     "SceneGeometry",
     "SegmentationCamera",
     "SegmentationSensor",

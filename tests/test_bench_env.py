@@ -1,0 +1,32 @@
+"""``benchmarks.bench_env`` runs to the end and reports every sensor's share (one step)."""
+
+from __future__ import annotations
+
+import json
+
+from benchmarks import bench_env
+
+
+def test_bench_env_runs_one_step_and_reports_each_sensor(tmp_path, capsys) -> None:
+    code = bench_env.main(
+        [
+            "--backends",
+            "sapien",
+            "--episodes",
+            "1",
+            "--image-size",
+            "32",
+            "--max-steps",
+            "1",
+            "--sensors",
+            "pad_force,gel_depth,proprio",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    rows = json.loads((tmp_path / "bench_env.json").read_text())
+    assert rows[0]["selected"]["env_steps"] == 1 and rows[0]["default"]["env_steps"] == 1
+    assert set(rows[0]["selected"]["sensor_ms_per_env_step"]) == {"pad_force", "tactile", "proprio"}
+    assert rows[0]["cost_ratio_selected_to_default"] > 0
+    assert "share of env step" in capsys.readouterr().out
