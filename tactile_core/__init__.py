@@ -8,6 +8,7 @@ from .backend import (
     BackendState,
     GripperCommand,
     PhysicsBackend,
+    SimulationError,
     VisualMesh,
     backend_names,
     make_backend,
@@ -45,6 +46,7 @@ __all__ = [
     "Registry",
     "RobotSpec",
     "SceneSpec",
+    "SimulationError",
     "SimulationSpec",
     "TactileSensorSpec",
     "TetMesh",
@@ -65,6 +67,13 @@ from .task import SCENARIOS, GraspTaskConfig
 ENV_ID = "TactileGrasp-v0"
 if ENV_ID not in _gym.registry:
     # Registration is gymnasium's documented plug-in mechanism; it touches only its registry.
-    _gym.register(id=ENV_ID, entry_point="tactile_core.env:TactileGraspEnv")
+    _gym.register(
+        id=ENV_ID,
+        entry_point="tactile_core.env:TactileGraspEnv",
+        # The default task's horizon, so time-limit-aware tools see it. gymnasium hides the
+        # limit from the env itself: a task of another horizon needs
+        # gym.make(..., max_episode_steps=task.max_steps) (documented in the env).
+        max_episode_steps=GraspTaskConfig().max_steps,
+    )
 
 __all__ += ["ENV_ID", "SCENARIOS", "ConstantPolicy", "GraspTaskConfig", "ScriptedGraspPolicy"]

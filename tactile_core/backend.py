@@ -26,6 +26,16 @@ from .registry import Registry
 from .specs import SceneSpec
 
 
+class SimulationError(RuntimeError):
+    """The engine failed to advance (a solver or engine error).
+
+    The divergence contract: a backend never raises for a numerical blow-up. It either reports
+    it through the state (non-finite or far-flung values, which the core detects) or, when the
+    engine itself fails, raises this error from :meth:`PhysicsBackend.step`. The env catches it
+    and ends the episode with ``sim_error=True``; the next ``reset()`` reloads the world.
+    """
+
+
 @dataclass(frozen=True)
 class GripperCommand:
     """What the task asks of the robot for one control period."""
@@ -87,7 +97,10 @@ class PhysicsBackend(Protocol):
         ...
 
     def step(self, command: GripperCommand) -> None:
-        """Advance one control period (``scene.simulation.control_dt_s``)."""
+        """Advance one control period (``scene.simulation.control_dt_s``).
+
+        Never raises for a numerical blow-up: a diverged simulation shows in :meth:`state`
+        (NaN, inf or far-flung values); an engine failure raises :class:`SimulationError`."""
         ...
 
     def state(self) -> BackendState:
@@ -117,9 +130,37 @@ _LAZY_BACKENDS: dict[str, str] = {
 }
 
 
+PROTOCOL_METHODS: tuple[str, ...] = (
+    "load",
+    "step",
+    "state",
+    "robot_visuals",
+    "link_names",
+    "close",
+)
+
+
 def register_backend(name: str) -> Callable[[type[PhysicsBackend]], type[PhysicsBackend]]:
-    """Class decorator: ``@register_backend("myengine")`` makes ``backend="myengine"`` work."""
-    return BACKENDS.register(name)
+    """Class decorator: ``@register_backend("myengine")`` makes ``backend="myengine"`` work.
+
+    The class must define every method of :class:`PhysicsBackend`; anything else is refused.
+    """
+
+    def decorator(cls: type[PhysicsBackend]) -> type[PhysicsBackend]:
+        if not isinstance(cls, type):
+            raise ValueError(
+                f"register_backend({name!r}) decorates a class implementing PhysicsBackend, "
+                f"got {type(cls).__name__} {cls!r}"
+            )
+        missing = [m for m in PROTOCOL_METHODS if not callable(getattr(cls, m, None))]
+        if missing:
+            raise ValueError(
+                f"backend {name!r}: {cls.__name__} lacks PhysicsBackend methods {missing}"
+            )
+        BACKENDS.add(name, cls)
+        return cls
+
+    return decorator
 
 
 def backend_names() -> list[str]:

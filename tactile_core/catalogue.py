@@ -17,8 +17,8 @@ from .specs import ArmSpec, GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
 ASSETS_DIR = Path(__file__).resolve().parent / "assets"
 ROBOTS_DIR = ASSETS_DIR / "robots"
 
-OBJECTS: Registry[ObjectSpec] = Registry("object")
-ROBOTS: Registry[RobotSpec] = Registry("robot")
+OBJECTS: Registry[ObjectSpec] = Registry("object", ObjectSpec)
+ROBOTS: Registry[RobotSpec] = Registry("robot", RobotSpec)
 
 # Neo-Hookean mu ~3e4 Pa, lambda ~4.5e4 Pa: the soft material that PyBullet's FEM holds stably.
 SOFT_SHELL = MaterialSpec(

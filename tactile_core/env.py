@@ -3,12 +3,59 @@
 >>> import gymnasium, tactile_core  # doctest: +SKIP
 >>> env = gymnasium.make("TactileGrasp-v0", backend="pybullet", scenario="basic")  # doctest: +SKIP
 
-Action: ``Box(-1, 1, (1,))``, the jaw speed as a fraction of the gripper's maximum closing speed
-(> 0 closes, < 0 opens, 0 holds). Out-of-range actions are clipped to [-1, 1]; a NaN or infinite
-action raises ``ValueError``. Observation: see :mod:`tactile_core.observation`. ``info`` holds
-the outcome flags ``success``, ``dropped``, ``broken``, ``sim_error`` (and ``is_success``), the
-episode's ``peak_pad_force_n`` and ``peak_compression`` so far, the step's ``contact_fraction``,
+## Action space
+``Box(-1, 1, (1,), float32)``: the jaw speed as a fraction of the gripper's maximum closing
+speed (> 0 closes, < 0 opens, 0 holds). Out-of-range actions are clipped to [-1, 1]; a NaN or
+infinite action, or one of another shape, raises ``ValueError``.
+
+## Observation space
+A ``Dict`` with one entry per sensor (``sensors=``; see :mod:`tactile_core.sensors`). The
+default, the paper's three observations:
+
+| key | shape | dtype | bounds | meaning |
+|---|---|---|---|---|
+| ``segmentation`` | (1, S, S) | uint8 | [0, 2] | 0 background, 1 robot, 2 object |
+| ``tactile`` | (1, S, S) | float32 | [0, 1] | left and right pad gel depth |
+| ``proprio`` | (7,) | float32 | see below | TCP pose (world), jaw travel |
+
+``tactile`` is uint8 in [0, 255] with ``tactile_dtype="uint8"``. ``proprio`` bounds: x, y, z in
+[-10, 10] m; roll, pitch, yaw in [-pi, pi] rad; mean jaw travel in [0, stroke / 2] m.
+
+## Rewards
+r = r_s + r_f + r_c (:mod:`tactile_core.task.reward`): 1 on success; -0.3 when broken, -0.7
+when dropped; on every non-terminal step P / T (P: the fraction of gel-depth pixels >= 0.3, read
+from the gel-depth pads whatever the observed sensors are). A simulation fault pays
+:data:`SIM_ERROR_REWARD` (0) on the step that ends the episode.
+
+## Starting state
+``reset()`` loads the world, checks that the open fingertips clear the floor at the grasp pose
+(else ``ValueError`` with the numbers), descends the open gripper around the object while it
+settles (scripted), and refuses an object that collapsed under its own weight (``ValueError``).
+
+## Episode end
+- ``terminated``: success (the last step of the hold is reached with the object held), dropped,
+  broken, or a simulation fault (``info["sim_error"]``, with ``info["sim_error_reason"]``).
+- ``truncated``: the env judges its last step (T = ``task.max_steps``, 64 by default) as
+  success or failure, so that step is *terminated*; ``truncated`` comes only from a
+  ``TimeLimit`` wrapper. ``gym.make`` adds one of T (the registered horizon), so a task of
+  another horizon needs ``gym.make(..., max_episode_steps=task.max_steps)``.
+- After the end, ``step()`` raises ``RuntimeError`` until ``reset()``.
+
+## The fault contract
+Every backend report is checked (:func:`tactile_core.task.state_check.state_fault`) before
+anything is rendered: a non-finite or malformed field, a negative force or gap, an object node
+flung beyond ``task.blowup_distance_m``, or a :class:`~tactile_core.backend.SimulationError`
+from the engine ends the episode with ``sim_error=True``, the last valid observation (inside the
+space) and reward 0; the next ``reset()`` reloads the world.
+
+## Info
+``success``, ``dropped``, ``broken``, ``sim_error`` (and ``is_success``), the episode's
+``peak_pad_force_n`` and ``peak_compression`` so far, the step's ``contact_fraction``,
 ``object`` and ``phase``.
+
+## Arguments
+See :class:`TactileGraspEnv`. ``reset(seed=..., options={"object": NAME})``: a seed is None or
+an int >= 0; ``object`` picks a registered object for this episode; other keys are refused.
 
 Rendering defaults to the numpy rasteriser: on a CPU it was measured 3-4x faster than pyrender
 through EGL for these small images (``benchmarks/bench_render.py``), and gives the same images.
@@ -18,7 +65,7 @@ GL context can be made.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import Any, ClassVar, Literal
 
@@ -26,7 +73,14 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from .backend import GripperCommand, PhysicsBackend, backend_names, make_backend
+from .backend import (
+    BackendState,
+    GripperCommand,
+    PhysicsBackend,
+    SimulationError,
+    backend_names,
+    make_backend,
+)
 from .catalogue import OBJECTS, ROBOTS
 from .geometry import pose_from_rpy
 from .meshing import TetMesh, tetrahedralize
@@ -35,10 +89,44 @@ from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, Segmentation
 from .sensors.base import SensorContext
 from .specs import CameraSpec, ObjectSpec, SceneSpec, SimulationSpec, TactileSensorSpec
 from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, step_reward
-from .urdf import robot_link_names
+from .task.grasp import Outcome
+from .task.state_check import state_fault
+from .urdf import finger_link_names, robot_link_names
 from .validation import require_choice, require_int_range
 
+SIM_ERROR_REWARD = 0.0
+"""Reward of the step on which a simulation fault ends the episode."""
+FLOOR_CLEARANCE_M = 0.001
+"""Least height of the open fingertips above the floor at the grasp pose (m)."""
+RESET_OPTIONS: tuple[str, ...] = ("object",)
+"""Keys that ``reset(options=...)`` accepts."""
+
 SCENE_VIEW_COLOURS = np.array([[235, 235, 240], [90, 90, 100], [200, 60, 60]], dtype=np.uint8)
+
+
+def check_seed(field: str, seed: object) -> int | None:
+    """None or a non-negative int (numpy's seeding range), else ValueError naming ``field``."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(f"{field} must be None or an int >= 0, got {type(seed).__name__} {seed!r}")
+    if seed < 0:
+        raise ValueError(f"{field} must be None or an int >= 0, got {seed}")
+    return int(seed)
+
+
+def check_reset_options(options: object) -> dict[str, Any]:
+    """``reset`` options as a dict; unknown keys are refused with the valid ones listed."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(str(k) for k in options if k not in RESET_OPTIONS)
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {unknown}; valid options: {', '.join(RESET_OPTIONS)}"
+        )
+    return dict(options)
 
 
 class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
@@ -64,6 +152,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         sensors: Sequence[str | SensorSpec] | None = None,
     ) -> None:
         require_choice("backend", backend, backend_names())
+        check_seed("seed", seed)
         self.scenario = SCENARIOS.get(scenario)
         self.fixed_object = OBJECTS.get(object) if object is not None else None
         self.robot = ROBOTS.get(robot)
@@ -116,8 +205,11 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.observation_space = self.sensors.observation_space
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
         self._step_count = 0
-        self._last_state = None
+        self._last_state: BackendState | None = None
+        self._last_obs: dict[str, NDArray] = {}
+        self._episode_over = False
         self._last_info: dict[str, Any] = {}
+        self._finger_links = finger_link_names(self.robot)
 
     # -- episode -------------------------------------------------------------------------
     @property
@@ -138,10 +230,11 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray], dict[str, Any]]:
+        seed = check_seed("seed", seed)
+        options = check_reset_options(options)
         if seed is None and self._default_seed is not None and self._backend is None:
             seed = self._default_seed
         super().reset(seed=seed)
-        options = options or {}
         obj = self.fixed_object
         if "object" in options:
             obj = OBJECTS.get(options["object"])
@@ -169,22 +262,37 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         )
         if self._backend is None:
             self._backend = make_backend(self.backend_name)
+        self._last_state = None  # no episode runs until this reset has succeeded
         self._backend.load(scene)
-        # Scripted descent to the aligned pose while the object settles, fingers held open.
-        for k in range(1, cfg.descent_steps + 1):
-            target = start + (grasp - start) * min(1.0, k / max(1, cfg.descent_steps - 1))
-            self._backend.step(GripperCommand(pose_from_rpy(target, (0, 0, 0)), 0.0))
         self.sensors.bind(
             scene_geometry(
                 self._backend.robot_visuals(), mesh, obj, self._backend.link_names(), self.robot
             )
         )
+        self._check_reach(obj, float(grasp[2]))
+        # Scripted descent to the aligned pose while the object settles, fingers held open.
+        for k in range(1, cfg.descent_steps + 1):
+            target = start + (grasp - start) * min(1.0, k / max(1, cfg.descent_steps - 1))
+            try:
+                self._backend.step(GripperCommand(pose_from_rpy(target, (0, 0, 0)), 0.0))
+            except SimulationError as err:
+                raise SimulationError(
+                    f"reset(): the simulation failed while object {obj.name!r} settled: {err}"
+                ) from err
         self._object = obj
         self._monitor = EpisodeMonitor(cfg, obj, mesh)
         self._step_count = 0
+        self._episode_over = False
         state = self._backend.state()
+        fault = self._fault(state, mesh)
+        if fault is not None:
+            raise SimulationError(
+                f"reset(): the scene of object {obj.name!r} blew up while settling: {fault}"
+            )
+        self._check_settled(obj, mesh, state)
         self._last_state = state
         obs, tactile = self.sensors.observe(state)
+        self._last_obs = obs
         info = self._info(contact_fraction(tactile, cfg.reward.tactile_threshold), None)
         return obs, info
 
@@ -193,17 +301,30 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     ) -> tuple[dict[str, NDArray], float, bool, bool, dict[str, Any]]:
         if self._backend is None or self._last_state is None:
             raise RuntimeError("call reset() before step()")
+        if self._episode_over:
+            raise RuntimeError(
+                "the episode has ended (terminated or truncated); call reset() before step()"
+            )
         speed = self._action_to_speed(action)
         k = self._step_count + 1
         target = pose_from_rpy(self._targets[min(k, self.max_steps) - 1], (0, 0, 0))
-        self._backend.step(GripperCommand(target, speed))
         self._step_count = k
-        state = self._backend.state()
+        fault: str | None
+        try:
+            self._backend.step(GripperCommand(target, speed))
+            state = self._backend.state()
+            fault = self._fault(state, self._monitor.mesh)
+        except SimulationError as err:
+            fault = f"engine error: {err}"
+        if fault is not None:
+            return self._end_with_sim_error(fault)
         self._last_state = state
         obs, tactile = self.sensors.observe(state)
+        self._last_obs = obs
         outcome = self._monitor.judge(state, k)
         terminated = outcome.terminal
         truncated = not terminated and k >= self.max_steps
+        self._episode_over = terminated or truncated
         frac = contact_fraction(tactile, self.task.reward.tactile_threshold)
         reward = step_reward(
             self.task.reward,
@@ -215,6 +336,58 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             max_steps=self.max_steps,
         )
         return obs, float(reward), terminated, truncated, self._info(frac, outcome)
+
+    def _fault(self, state: object, mesh: TetMesh) -> str | None:
+        assert self.sensors.scene is not None
+        return state_fault(
+            state,
+            len(mesh.vertices),
+            len(self.sensors.scene.link_names),
+            self.task.blowup_distance_m,
+        )
+
+    def _end_with_sim_error(
+        self, reason: str
+    ) -> tuple[dict[str, NDArray], float, bool, bool, dict[str, Any]]:
+        """The fault contract: terminated, the last valid observation, reward 0."""
+        self._episode_over = True
+        info = self._info(0.0, Outcome(sim_error=True))
+        info["sim_error_reason"] = reason
+        obs = {key: np.array(value, copy=True) for key, value in self._last_obs.items()}
+        return obs, SIM_ERROR_REWARD, True, False, info
+
+    def _check_reach(self, obj: ObjectSpec, grasp_z_m: float) -> None:
+        """Refuse an object so low that the open fingers would reach into the floor."""
+        scene = self.sensors.scene
+        assert scene is not None and self._backend is not None
+        state = self._backend.state()
+        rows = [scene.link_names.index(n) for n in self._finger_links if n in scene.link_names]
+        if not rows:
+            return
+        on_fingers = np.isin(scene.robot_vertex_links, rows)
+        vertices = scene.robot_world_vertices(state)[on_fingers]
+        reach_m = float(state.tcp_pose[2, 3] - vertices[:, 2].min())
+        tip_z_m = grasp_z_m - reach_m
+        if tip_z_m < FLOOR_CLEARANCE_M:
+            raise ValueError(
+                f"object {obj.name!r} is too low for robot {self.robot.name!r}: its height is "
+                f"{obj.size_m[2]:.4g} m, the grasp puts the TCP at {grasp_z_m:.4g} m and the "
+                f"fingertips reach {reach_m:.4g} m below it, to z = {tip_z_m:.4g} m; they "
+                f"need >= {FLOOR_CLEARANCE_M} m above the floor"
+            )
+
+    def _check_settled(self, obj: ObjectSpec, mesh: TetMesh, state: BackendState) -> None:
+        """Refuse an object that collapsed under its own weight while settling."""
+        volume = mesh.volume(state.object_vertices) / mesh.volume()
+        height = float(np.ptp(state.object_vertices[:, 2])) / obj.size_m[2]
+        limit = self.task.collapse_volume_fraction
+        if volume < limit or height < limit:
+            e = obj.material.youngs_modulus_pa
+            raise ValueError(
+                f"object {obj.name!r} collapsed under its own weight while settling: volume "
+                f"{volume:.0%} and height {height:.0%} of rest (limit {limit:.0%}) with mass "
+                f"{obj.mass_kg} kg and youngs_modulus_pa {e:.3g}; make it stiffer or lighter"
+            )
 
     def _action_to_speed(self, action: NDArray[np.float32]) -> float:
         a = np.asarray(action, dtype=np.float64).reshape(-1)

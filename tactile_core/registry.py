@@ -19,10 +19,20 @@ T = TypeVar("T")
 
 
 class Registry(Generic[T]):
-    """A mapping from names to entries that refuses silent overwrites."""
+    """A mapping from names to entries that refuses silent overwrites.
 
-    def __init__(self, kind: str) -> None:
+    Args:
+        kind: what the entries are, for error messages ("backend", "object", ...).
+        entry_type: when given, entries must be instances of it (or, with ``subclass=True``,
+            classes derived from it); others are refused with the kind named.
+    """
+
+    def __init__(
+        self, kind: str, entry_type: type | None = None, *, subclass: bool = False
+    ) -> None:
         self.kind = kind
+        self.entry_type = entry_type
+        self.subclass = subclass
         self._entries: dict[str, T] = {}
 
     def register(self, name: str, *, overwrite: bool = False) -> Callable[[T], T]:
@@ -37,11 +47,27 @@ class Registry(Generic[T]):
     def add(self, name: str, entry: T, *, overwrite: bool = False) -> None:
         if not isinstance(name, str) or not name:
             raise ValueError(f"{self.kind} name must be a non-empty string, got {name!r}")
+        self._check_entry(name, entry)
         if name in self._entries and not overwrite:
             raise ValueError(
                 f"{self.kind} {name!r} is already registered; pass overwrite=True to replace it"
             )
         self._entries[name] = entry
+
+    def _check_entry(self, name: str, entry: object) -> None:
+        expected = self.entry_type
+        if expected is None:
+            return
+        if self.subclass:
+            ok = isinstance(entry, type) and issubclass(entry, expected)
+            want = f"a subclass of {expected.__name__}"
+        else:
+            ok = isinstance(entry, expected)
+            want = f"a {expected.__name__}"
+        if not ok:
+            raise ValueError(
+                f"{self.kind} {name!r} must be {want}, got {type(entry).__name__} {entry!r}"
+            )
 
     def get(self, name: str) -> T:
         try:

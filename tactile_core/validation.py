@@ -7,11 +7,19 @@ construction time with a readable message instead of deep inside a physics engin
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable, Sequence
 
 
+def require_real(field: str, value: object) -> float:
+    """A real number (int, float or numpy scalar) as float; bools, strings and None refused."""
+    if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{field} must be a real number, got {type(value).__name__} {value!r}")
+    return float(value)
+
+
 def require_finite(field: str, value: float) -> float:
-    value = float(value)
+    value = require_real(field, value)
     if not math.isfinite(value):
         raise ValueError(f"{field} must be a finite number, got {value!r}")
     return value
@@ -51,8 +59,9 @@ def require_range(
 
 
 def require_int_range(field: str, value: int, low: int, high: int | None = None) -> int:
-    if isinstance(value, bool) or int(value) != value:
-        raise ValueError(f"{field} must be an integer, got {value!r}")
+    # Integral only: 64.0 or "64" is refused (a float where an int belongs is usually a bug).
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{field} must be an integer, got {type(value).__name__} {value!r}")
     value = int(value)
     if value < low or (high is not None and value > high):
         upper = "inf" if high is None else str(high)
@@ -61,16 +70,16 @@ def require_int_range(field: str, value: int, low: int, high: int | None = None)
 
 
 def require_vector(field: str, value: Sequence[float], length: int) -> tuple[float, ...]:
-    values = tuple(float(v) for v in value)
-    if len(values) != length:
-        raise ValueError(f"{field} must have {length} elements, got {len(values)}")
-    for i, v in enumerate(values):
-        require_finite(f"{field}[{i}]", v)
-    return values
+    if isinstance(value, str | bytes) or not isinstance(value, Iterable):
+        raise ValueError(f"{field} must be a sequence of {length} numbers, got {value!r}")
+    items = tuple(value)
+    if len(items) != length:
+        raise ValueError(f"{field} must have {length} elements, got {len(items)}")
+    return tuple(require_finite(f"{field}[{i}]", v) for i, v in enumerate(items))
 
 
 def require_choice(field: str, value: str, choices: Iterable[str]) -> str:
     options = sorted(choices)
-    if value not in options:
+    if not isinstance(value, str) or value not in options:
         raise ValueError(f"unknown {field} {value!r}; valid names: {', '.join(options)}")
     return value

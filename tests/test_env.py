@@ -94,7 +94,9 @@ def test_observation_layout() -> None:
     env = make("pybullet", seed=0, tactile_dtype="uint8")
     obs, _ = env.reset(seed=0)
     for _ in range(15):
-        obs, *_ = env.step(np.array([0.6], np.float32))
+        obs, _, terminated, truncated, _ = env.step(np.array([0.6], np.float32))
+        if terminated or truncated:
+            break
     env.close()
     seg, tactile, proprio = obs["segmentation"], obs["tactile"], obs["proprio"]
     assert seg.dtype == np.uint8 and seg.shape == (1, 64, 64)

@@ -14,7 +14,13 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation, Slerp
 
-from tactile_core.backend import BackendState, GripperCommand, VisualMesh, register_backend
+from tactile_core.backend import (
+    BackendState,
+    GripperCommand,
+    SimulationError,
+    VisualMesh,
+    register_backend,
+)
 from tactile_core.catalogue import resolve_robot_file
 from tactile_core.geometry import pose_from_rpy
 from tactile_core.specs import SceneSpec
@@ -222,7 +228,7 @@ class PyBulletBackend:
             try:
                 p.stepSimulation(physicsClientId=c)
             except p.error as err:
-                raise RuntimeError(f"PyBullet stepSimulation failed: {err}") from err
+                raise SimulationError(f"PyBullet stepSimulation failed: {err}") from err
             if k >= n - window:
                 force_sum += self._jaws.force
         self._forces = force_sum / window

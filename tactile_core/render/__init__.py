@@ -87,7 +87,7 @@ def _gl_camera(view: PinholeView) -> CameraRenderer:
     return PyrenderCameraRenderer(view)
 
 
-RENDERERS: Registry[RendererBackend] = Registry("renderer")
+RENDERERS: Registry[RendererBackend] = Registry("renderer", RendererBackend)
 RENDERERS.add("numpy", RendererBackend(tactile=NumpyTactileRenderer, camera=NumpyCameraRenderer))
 RENDERERS.add("pyrender", RendererBackend(tactile=_gl_tactile, camera=_gl_camera))
 

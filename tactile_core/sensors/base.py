@@ -239,7 +239,7 @@ class SensorEntry:
     default_spec: SensorSpec
 
 
-SENSORS: Registry[SensorEntry] = Registry("sensor")
+SENSORS: Registry[SensorEntry] = Registry("sensor", SensorEntry)
 """Registered sensors by name; ``env(sensors=("name", ...))`` uses their default specs."""
 
 

@@ -42,7 +42,7 @@ class Scenario:
         return straight_lift(start, height_m, steps)
 
 
-SCENARIOS: Registry[Scenario] = Registry("scenario")
+SCENARIOS: Registry[Scenario] = Registry("scenario", Scenario)
 SCENARIOS.add("basic", Scenario("basic", TRAIN_OBJECTS, "straight"))
 SCENARIOS.add("random_move", Scenario("random_move", TRAIN_OBJECTS, "zigzag"))
 SCENARIOS.add("more_objects", Scenario("more_objects", tuple(OBJECTS.names()), "straight"))
