@@ -104,11 +104,14 @@ def test_env_observes_only_the_requested_sensors_and_the_reward_still_reads_the_
     obs, _ = env.reset(seed=0)
     full_obs, _ = full.reset(seed=0)
     rewards, full_rewards = [], []
-    for _ in range(20):
-        obs, r, *_ = env.step(np.array([0.4], np.float32))
-        full_obs, fr, *_ = full.step(np.array([0.4], np.float32))
+    for _ in range(25):
+        obs, r, terminated, *_ = env.step(np.array([0.4], np.float32))
+        full_obs, fr, full_terminated, *_ = full.step(np.array([0.4], np.float32))
         rewards.append(r)
         full_rewards.append(fr)
+        assert terminated == full_terminated
+        if terminated:
+            break
     assert set(obs) == {"pad_force", "proprio"}
     assert rewards == full_rewards and max(rewards) > 0.0
     assert obs["pad_force"].max() > 0.5  # the closing jaws press on the object

@@ -41,6 +41,9 @@ from .cameras import CameraSensorBase, CameraSensorSpec, SegmentationSensor, Seg
 from .proprio import PROPRIO_FIELDS, ProprioSensor, ProprioSpec  # isort: skip
 from .camera_rgbd import DepthCameraSensor, DepthCameraSpec, RGBCameraSensor, RGBCameraSpec  # isort: skip
 from .template import PadForceSensor, PadForceSpec  # isort: skip
+from .gel_markers import GelMarkersSensor, GelMarkersSpec  # isort: skip
+from .pad_pressure import PadPressureSensor, PadPressureSpec  # isort: skip
+from .gel_rgb import GelRGBSensor, GelRGBSpec  # isort: skip
 
 __all__ = [
     "BACKGROUND_LABEL",
@@ -54,9 +57,15 @@ __all__ = [
     "DepthCameraSpec",
     "GelDepthSensor",
     "GelDepthSpec",
+    "GelMarkersSensor",
+    "GelMarkersSpec",
     "GelPadSpec",
+    "GelRGBSensor",
+    "GelRGBSpec",
     "PadForceSensor",
     "PadForceSpec",
+    "PadPressureSensor",
+    "PadPressureSpec",
     "ProprioSensor",
     "ProprioSpec",
     "RGBCameraSensor",

@@ -2,11 +2,11 @@
 ``wrist_rgb``, ``wrist_depth`` (mounted on the palm, moving with the hand).
 
 They see what the ``segmentation`` camera sees (the robot's visual meshes and the object's
-deformed surface, posed by the backend state), plus the floor: the plane z = 0 of the world,
-drawn as one quad centred under the camera that reaches past everything the camera can see
-before its far plane (``include_floor=False`` leaves it out). A link-mounted camera renders the
-scene moved into the link's frame (see :mod:`tactile_core.sensors.cameras`); the floor and the
-light stay fixed in the world.
+deformed surface, posed by the backend state), plus the floor: the whole plane z = 0 of the
+world, intersected exactly with every pixel's ray (as a quad larger than the view would be
+rasterised; ``include_floor=False`` leaves it out). A link-mounted camera renders the scene
+moved into the link's frame (see :mod:`tactile_core.sensors.cameras`); the floor and the light
+stay fixed in the world.
 
 Observations, for an image side S:
 
@@ -31,6 +31,10 @@ the segmentation camera (:func:`tactile_core.render.raster.perspective_surface`)
 and robot pixels of an RGB or depth camera are those that a segmentation camera with the same
 pose labels (the floor aside, which may hide what lies below z = 0).
 
+Cost (numpy, one CPU core, the 2F-85 and a ~150-triangle object): about 0.8 ms (RGB) and
+0.7 ms (depth) per 128 px scene image, 1.5 and 1.3 ms for the wrist view, which the object
+fills; about 0.6 to 0.8 ms at 64 px.
+
 Renderer: these cameras always render with the numpy rasteriser, whatever the env's
 ``renderer`` (``"numpy"``, ``"pyrender"`` or ``"auto"``; an unknown name is still refused):
 it is the faster one for these small scenes on a CPU, and the images do not depend on a GL
@@ -40,7 +44,7 @@ driver's lighting. The ``segmentation`` sensor follows ``renderer`` as before.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
 import gymnasium as gym
@@ -61,19 +65,22 @@ FLOOR_LABEL = 3
 """Label of the floor in :attr:`CameraSurface.labels` (after robot 1 and object 2)."""
 
 WRIST_CAMERA = CameraSpec(
-    position_m=(0.0, 0.05, 0.075),
-    target_m=(0.0, 0.0, -0.01),
+    position_m=(0.0, -0.08, 0.09),
+    target_m=(0.0, 0.0, -0.005),
     up=(0.0, 0.0, 1.0),
-    fov_y_deg=80.0,
+    fov_y_deg=70.0,
     near_m=0.01,
     far_m=1.0,
 )
-"""Default pose of the wrist cameras, in the palm (= TCP) frame of the floating 2F-85: just
-off the palm's +y side, 30 mm above the palm's underside, looking down between the open jaws
-at a point 10 mm below the TCP; the palm is at the top of the image, the fingertips towards
-the bottom, the jaws close left-right. The object, once aligned, fills the middle."""
+"""Default pose of the wrist cameras, in the palm (= TCP) frame of the 2F-85 (both robots): on
+a bracket 80 mm out along -y (across the jaws' closing axis x) and 90 mm above the TCP (45 mm
+above the palm's underside), looking down at 50 degrees between the jaws at a point 5 mm below
+the TCP. The palm's side is a band at the top of the image, the jaws come in from the left and
+right edges (left jaw on the image's left), and an aligned object fills the middle; the floor
+lies behind it. Depth up to 1 m."""
 
-_FLOOR_FACES = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int64)
+WRIST_MOUNT = "link:palm"
+"""Where the wrist cameras are attached."""
 
 
 def _require_bool(field_name: str, value: object) -> bool:
@@ -82,20 +89,23 @@ def _require_bool(field_name: str, value: object) -> bool:
     return bool(value)
 
 
-def _require_rgb(field_name: str, value: object) -> tuple[float, float, float]:
+def _require_triple(field_name: str, value: object, meaning: str) -> tuple[float, float, float]:
+    message = f"{field_name} must be {meaning}, got {value!r}"
     if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
-        raise ValueError(f"{field_name} must be 3 numbers in [0, 1] (R, G, B), got {value!r}")
+        raise ValueError(message)
     try:
-        rgb = require_vector(field_name, value, 3)  # type: ignore[arg-type]
+        return require_vector(field_name, value, 3)  # type: ignore[arg-type, return-value]
     except (TypeError, ValueError) as exc:
-        if field_name in str(exc):
+        if field_name in str(exc):  # already names the field (length, finiteness)
             raise
-        raise ValueError(
-            f"{field_name} must be 3 numbers in [0, 1] (R, G, B), got {value!r}"
-        ) from exc
+        raise ValueError(message) from exc
+
+
+def _require_rgb(field_name: str, value: object) -> tuple[float, float, float]:
+    rgb = _require_triple(field_name, value, "3 numbers in [0, 1] (R, G, B)")
     for i, channel in enumerate(rgb):
         require_range(f"{field_name}[{i}]", channel, 0.0, 1.0)
-    return rgb  # type: ignore[return-value]
+    return rgb
 
 
 def _require_number(field_name: str, value: object, low: float, high: float) -> float:
@@ -113,7 +123,8 @@ class SurfaceCameraSpec(CameraSensorSpec):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _require_bool(f"{type(self).__name__}.include_floor", self.include_floor)
+        floor = _require_bool(f"{type(self).__name__}.include_floor", self.include_floor)
+        object.__setattr__(self, "include_floor", floor)
 
 
 @dataclass(frozen=True)
@@ -127,10 +138,10 @@ class RGBCameraSpec(SurfaceCameraSpec):
     """Colour of the floor, each channel in [0, 1]."""
     background_rgb: tuple[float, float, float] = (0.82, 0.88, 0.95)
     """Colour where no surface is seen (unshaded), each channel in [0, 1]."""
-    light_direction: tuple[float, float, float] = (-0.5, 0.2, -1.0)
+    light_direction: tuple[float, float, float] = (-0.4, 0.5, -1.0)
     """Direction in which the light travels, in the world frame (need not be unit length,
-    must not be zero): the default comes down from above, from +x and slightly -y (the side of
-    the default scene camera), so the faces of an object that it sees are lit differently."""
+    must not be zero): the default comes down from above, from the +x and -y side (where the
+    scene and wrist cameras are), so the top, +x and -y faces of a box are lit differently."""
     ambient_intensity: float = 0.3
     """Share of the albedo that every surface shows, lit or not, in [0, 1]."""
     diffuse_intensity: float = 0.7
@@ -143,18 +154,7 @@ class RGBCameraSpec(SurfaceCameraSpec):
         for attr in ("robot_rgb", "floor_rgb", "background_rgb"):
             object.__setattr__(self, attr, _require_rgb(f"{name}.{attr}", getattr(self, attr)))
         light_field = f"{name}.light_direction"
-        if isinstance(self.light_direction, str | bytes) or not hasattr(
-            self.light_direction, "__len__"
-        ):
-            raise ValueError(f"{light_field} must be 3 numbers, got {self.light_direction!r}")
-        try:
-            light = require_vector(light_field, self.light_direction, 3)
-        except (TypeError, ValueError) as exc:
-            if light_field in str(exc):
-                raise
-            raise ValueError(
-                f"{light_field} must be 3 numbers, got {self.light_direction!r}"
-            ) from exc
+        light = _require_triple(light_field, self.light_direction, "3 numbers (x, y, z)")
         if math.hypot(*light) < 1e-9:
             raise ValueError(f"{light_field} must not be the zero vector, got {light}")
         object.__setattr__(self, "light_direction", light)
@@ -179,11 +179,17 @@ class CameraSurface(NamedTuple):
     labels: NDArray[np.uint8]
     """0 background, 1 robot, 2 object, 3 floor (:data:`FLOOR_LABEL`)."""
     face: NDArray[np.int64]
-    """Row of the frame's triangle list (robot, then object, then floor), -1 where none."""
+    """Row of the frame's triangle list (:meth:`SurfaceCameraBase.scene_triangles`: the
+    robot's, then the object's), F (the number of triangles) for the floor, -1 for none."""
 
 
 class SurfaceCameraBase(CameraSensorBase):
-    """Rasterises robot, object and floor in the mount frame: shared by RGB and depth."""
+    """Robot and object rasterised in the mount frame, plus the floor: shared by RGB and depth.
+
+    The floor is the whole plane z = 0 of the world, intersected with each pixel's ray (what
+    rasterising a quad reaching beyond the far plane gives, without its fragments); where it
+    and a mesh are equally near, the mesh wins (an object resting on the floor).
+    """
 
     spec: SurfaceCameraSpec
 
@@ -195,49 +201,59 @@ class SurfaceCameraBase(CameraSensorBase):
             )
         # Only its view and projection are used: RGB and depth always rasterise with numpy.
         self.camera = SegmentationCamera(self.camera_spec, renderer="numpy")
-        half_fov = math.radians(self.camera_spec.fov_y_deg) / 2.0
-        # Everything the camera can draw lies within this horizontal distance of it.
-        self._floor_half_m = (
-            1.01 * self.camera_spec.far_m * math.sqrt(1 + 2 * math.tan(half_fov) ** 2)
+        view = self.camera.view
+        # Camera-frame ray through every pixel centre, scaled to z = 1 (so t along it is depth).
+        v, u = np.mgrid[0 : view.height, 0 : view.width] + 0.5
+        self._rays = np.stack(
+            [((u - view.cx) / view.fx).ravel(), ((v - view.cy) / view.fy).ravel()], axis=1
         )
-        self._floor_colour_rows = 0
 
     def scene_triangles(
         self, state: BackendState
     ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-        """(vertices, faces, face labels) of the frame in the mount frame: the robot's
-        triangles first, then the object's, then the floor's two (if drawn)."""
+        """(vertices, faces, face labels) in the mount frame: the robot's triangles, then the
+        object's (the floor is not a triangle; see the class docstring)."""
         (_, robot, robot_faces), (_, obj, obj_faces) = self.layers(state)
-        parts_v = [robot, obj]
-        parts_f = [robot_faces, obj_faces + len(robot)]
-        counts = [len(robot_faces), len(obj_faces)]
-        if self.spec.include_floor:
-            parts_v.append(self._floor_corners(state))
-            parts_f.append(_FLOOR_FACES + len(robot) + len(obj))
-            counts.append(2)
         labels = np.repeat(
-            np.array([ROBOT_LABEL, OBJECT_LABEL, FLOOR_LABEL][: len(counts)], np.int64), counts
+            np.array([ROBOT_LABEL, OBJECT_LABEL], np.int64), [len(robot_faces), len(obj_faces)]
         )
-        return np.concatenate(parts_v), np.concatenate(parts_f), labels
+        return (
+            np.concatenate([robot, obj]),
+            np.concatenate([robot_faces, obj_faces + len(robot)]),
+            labels,
+        )
 
-    def _floor_corners(self, state: BackendState) -> NDArray[np.float64]:
+    def floor_plane(self, state: BackendState) -> tuple[NDArray[np.float64], float]:
+        """The floor in the camera frame: unit normal n (world +z) and offset d, n . x = d."""
         mount = self.mount_pose(state)
-        eye = mount[:3, :3] @ np.asarray(self.camera_spec.position_m) + mount[:3, 3]
-        h = self._floor_half_m
-        corners = np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
-        corners[:, :2] += eye[:2]
-        if self._link_row is None:
-            return corners
-        inv = invert(mount)
-        return corners @ inv[:3, :3].T + inv[:3, 3]
+        to_camera = self.camera.view.world_to_camera @ invert(mount)
+        normal = to_camera[:3, :3] @ np.array([0.0, 0.0, 1.0])
+        return normal, float(normal @ to_camera[:3, 3])
+
+    def floor_depth(self, state: BackendState) -> NDArray[np.float64]:
+        """(S * S,) depth of the floor at every pixel centre (m), +inf where it is not drawn
+        (behind the camera, or outside [near, far])."""
+        normal, offset = self.floor_plane(state)
+        denom = self._rays @ normal[:2] + normal[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = offset / denom
+        view = self.camera.view
+        ok = (t >= view.near_m * (1.0 - 1e-9)) & (t <= view.far_m)
+        return np.where(ok, t, np.inf)
 
     def _surface(
         self, state: BackendState
     ) -> tuple[CameraSurface, NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         vertices, faces, face_labels = self.scene_triangles(state)
         depth, face = perspective_surface(self.camera.view, vertices, faces)
-        labels = np.where(face >= 0, face_labels[np.maximum(face, 0)], BACKGROUND_LABEL)
-        return CameraSurface(depth, labels.astype(np.uint8), face), vertices, faces, face_labels
+        if self.spec.include_floor:
+            floor = self.floor_depth(state).reshape(depth.shape)
+            below = floor < depth
+            np.copyto(depth, floor, where=below)
+            np.copyto(face, len(faces), where=below)
+        # Rows F (floor) and F + 1 (background, also picked by face == -1) follow the faces.
+        table = np.concatenate([face_labels, [FLOOR_LABEL, BACKGROUND_LABEL]]).astype(np.uint8)
+        return CameraSurface(depth, np.take(table, face), face), vertices, faces, face_labels
 
     def surface(self, state: BackendState) -> CameraSurface:
         """Depth, label and triangle of the nearest surface at every pixel of this frame."""
@@ -246,7 +262,7 @@ class SurfaceCameraBase(CameraSensorBase):
 
 @register_sensor("scene_rgb", RGBCameraSpec())
 @register_sensor(
-    "wrist_rgb", RGBCameraSpec(key="wrist_rgb", attach_to="link:palm", camera=WRIST_CAMERA)
+    "wrist_rgb", RGBCameraSpec(key="wrist_rgb", attach_to=WRIST_MOUNT, camera=WRIST_CAMERA)
 )
 class RGBCameraSensor(SurfaceCameraBase):
     """(3, S, S) uint8 lit colour image; see the module docstring."""
@@ -264,6 +280,16 @@ class RGBCameraSensor(SurfaceCameraBase):
     def observation_space(self) -> gym.spaces.Box:
         return gym.spaces.Box(0, 255, (3, self.side_px, self.side_px), np.uint8)
 
+    def _shade(
+        self,
+        albedo: NDArray[np.float64],
+        normal: NDArray[np.float64],
+        to_light: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        lambert = np.maximum(normal @ to_light, 0.0)
+        shade = self.spec.ambient_intensity + self.spec.diffuse_intensity * lambert
+        return np.minimum(albedo * shade[..., None], 1.0)
+
     def face_colours(
         self,
         state: BackendState,
@@ -271,46 +297,50 @@ class RGBCameraSensor(SurfaceCameraBase):
         faces: NDArray[np.int64],
         face_labels: NDArray[np.int64],
     ) -> NDArray[np.float64]:
-        """(F, 3) shaded colour in [0, 1] of each mount-frame triangle."""
+        """(F + 2, 3) colours in [0, 1]: each shaded mount-frame triangle, then the shaded
+        floor, then the background (the rows that :attr:`CameraSurface.face` picks)."""
         scene = self._bound()
-        albedo = np.array(
-            [
-                self._background,  # unused: label 0 has no triangles
-                self.spec.robot_rgb,
-                scene.object.color_rgba[:3],
-                self.spec.floor_rgb,
-            ]
-        )[face_labels]
+        # Albedo by label (0, the background, has no triangles).
+        palette = np.array([self._background, self.spec.robot_rgb, scene.object.color_rgba[:3]])
         tri = vertices[faces]
-        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        normal = e1[:, [1, 2, 0]] * e2[:, [2, 0, 1]] - e1[:, [2, 0, 1]] * e2[:, [1, 2, 0]]
         length = np.linalg.norm(normal, axis=1)
         normal /= np.where(length > 0.0, length, 1.0)[:, None]
         # Turn each normal towards the camera, so a surface is lit as it is seen.
         eye = np.asarray(self.camera_spec.position_m)
         facing = np.einsum("ij,ij->i", normal, eye - tri[:, 0])
         normal *= np.where(facing < 0.0, -1.0, 1.0)[:, None]
-        to_light = self.mount_pose(state)[:3, :3].T @ self._to_light_world
-        lambert = np.maximum(normal @ to_light, 0.0)
-        shade = self.spec.ambient_intensity + self.spec.diffuse_intensity * lambert
-        return np.minimum(albedo * shade[:, None], 1.0)
+        mount = self.mount_pose(state)
+        meshes = self._shade(palette[face_labels], normal, mount[:3, :3].T @ self._to_light_world)
+        # The floor's normal in the world: up, or down for a camera below it.
+        eye_z = mount[2, :3] @ eye + mount[2, 3]
+        floor_up = np.array([0.0, 0.0, 1.0 if eye_z >= 0.0 else -1.0])
+        floor = self._shade(np.asarray(self.spec.floor_rgb), floor_up, self._to_light_world)
+        return np.vstack([meshes, floor, self._background])
+
+    def _palette(
+        self, state: BackendState
+    ) -> tuple[NDArray[np.uint8], NDArray[np.int64], CameraSurface]:
+        # uint8 colour table, the row of it that every pixel shows, and the surface.
+        surface, vertices, faces, face_labels = self._surface(state)
+        table = self.face_colours(state, vertices, faces, face_labels)
+        # face == -1 picks the last row, the background.
+        return np.rint(table * 255.0).astype(np.uint8), surface.face, surface
 
     def render(self, state: BackendState) -> tuple[NDArray[np.uint8], CameraSurface]:
         """(S, S, 3) uint8 colour image of this frame, and the surface it shows."""
-        surface, vertices, faces, face_labels = self._surface(state)
-        colours = self.face_colours(state, vertices, faces, face_labels)
-        # Row F of the table is the background, picked by face == -1.
-        table = np.vstack([colours, self._background])
-        rgb = table[surface.face]
-        return np.rint(rgb * 255.0).astype(np.uint8), surface
+        table, rows, surface = self._palette(state)
+        return np.take(table, rows, axis=0), surface
 
     def observe(self, state: BackendState) -> NDArray[np.uint8]:
-        rgb, _ = self.render(state)
-        return np.ascontiguousarray(rgb.transpose(2, 0, 1))
+        table, rows, _ = self._palette(state)
+        return np.take(np.ascontiguousarray(table.T), rows, axis=1)  # (3, S, S); fast gather
 
 
 @register_sensor("scene_depth", DepthCameraSpec())
 @register_sensor(
-    "wrist_depth", DepthCameraSpec(key="wrist_depth", attach_to="link:palm", camera=WRIST_CAMERA)
+    "wrist_depth", DepthCameraSpec(key="wrist_depth", attach_to=WRIST_MOUNT, camera=WRIST_CAMERA)
 )
 class DepthCameraSensor(SurfaceCameraBase):
     """(1, S, S) float32 depth along the optical axis (m); see the module docstring."""
@@ -324,8 +354,7 @@ class DepthCameraSensor(SurfaceCameraBase):
         return gym.spaces.Box(near, far, (1, self.side_px, self.side_px), np.float32)
 
     def observe(self, state: BackendState) -> NDArray[np.float32]:
-        depth = self.surface(state).depth_m
+        depth = self.surface(state).depth_m.astype(np.float32)
         near, far = self.camera_spec.near_m, self.camera_spec.far_m
-        out = np.clip(np.where(np.isfinite(depth), depth, far), near, far).astype(np.float32)
-        # float32 rounding must not leave the observation space.
-        return np.clip(out, np.float32(near), np.float32(far))[None]
+        # No surface (+inf) becomes far; clipped in float32, so rounding never leaves the space.
+        return np.clip(depth, np.float32(near), np.float32(far))[None]
