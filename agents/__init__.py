@@ -2,7 +2,8 @@
 
 Main entry points:
 
-* :class:`DrQSACAgent`: the agent (``act``, ``update``, ``state_dict``/``load_state_dict``);
+* :class:`DrQSACAgent`: the agent (``act``, ``update``, ``state_dict``/``load_state_dict``); it
+  reads the observation keys ``TrainConfig.vision_key``, ``tactile_key`` and ``proprio_key``;
 * :class:`TrainConfig` / :func:`get_preset`: validated configuration and named presets;
 * :class:`ReplayBuffer`: uint8, frame-deduplicated n-step replay;
 * :func:`random_shift`: DrQ augmentation that keeps label values exact;
@@ -15,6 +16,7 @@ Command line::
 
     python -m agents.train --preset cpu-small --encoder csca --seed 0 --out runs/x
     python -m agents.train --resume runs/x/checkpoint.pt --total-steps 10000
+    python -m agents.train --preset cpu-small --sensors gel_rgb,wrist_rgb,proprio --frame-stack 3
     python -m agents.evaluate --checkpoint runs/x/checkpoint.pt --episodes 20 \
         --scenario basic --backend pybullet
 

@@ -16,7 +16,9 @@ from dataclasses import dataclass, field
 from typing import Any, get_args, get_origin, get_type_hints
 
 __all__ = [
+    "DEFAULT_SENSORS",
     "ENCODER_NAMES",
+    "KEY_FIELDS",
     "PRESETS",
     "TrainConfig",
     "add_config_arguments",
@@ -28,6 +30,10 @@ __all__ = [
 
 #: Encoder registry names accepted by ``TrainConfig.encoder``.
 ENCODER_NAMES: tuple[str, ...] = ("csca", "ef", "lf", "so")
+#: The paper's sensors (the TactileGrasp env's default set): label camera, gel depth, proprio.
+DEFAULT_SENSORS: tuple[str, ...] = ("segmentation", "gel_depth", "proprio")
+#: The TrainConfig fields naming the observation keys the agent reads.
+KEY_FIELDS: tuple[str, ...] = ("vision_key", "tactile_key", "proprio_key")
 
 
 def _f(default: Any, help: str, **limits: Any) -> Any:
@@ -54,18 +60,51 @@ class TrainConfig:
     )
     backend: str = _f("pybullet", "Physics backend passed to the environment as backend=.")
     scenario: str = _f("basic", "Task scenario passed to the environment as scenario=.")
-    image_size: int = _f(
-        128, "Square size of the segmentation and tactile images (pixels).", low=64, high=128
+    image_size: int = _f(128, "Square size of the image observations (pixels).", low=64, high=128)
+    sensors: tuple[str, ...] = _f(
+        DEFAULT_SENSORS,
+        "Registered sensor names the environment is built from (comma-separated on the command "
+        "line, e.g. gel_rgb,wrist_rgb,proprio; see tactile_core.sensors.SENSORS). The paper's set "
+        "is the env's own default and is not passed to gymnasium.make (so envs without a "
+        "sensors argument work); any other set is passed as sensors=. On the command line, "
+        "--sensors without --vision-key/--tactile-key/--proprio-key picks each missing key from "
+        "the env's sensors: a camera image for vision, an image on the gel pads for tactile, a "
+        "1-D vector for proprio (the preset's key if it is one of them, else the first in "
+        "--sensors order).",
+    )
+    frame_stack: int = _f(
+        1,
+        "Wrap the env in gymnasium's FrameStackObservation with this many frames: images "
+        "become (k, C, S, S) and are folded into k*C encoder channels, proprio (k, D) is "
+        "flattened; the replay stores the stacks. 1 = no wrapper.",
+        low=1,
+        high=16,
     )
     env_kwargs: dict[str, Any] = field(
         default_factory=dict,
         metadata={
             "help": "Extra keyword arguments for gymnasium.make, as JSON. They override backend, "
-            "scenario, image_size and seed; a null value removes that key (for envs that do not "
-            "take it)."
+            "scenario, image_size, sensors and seed; a null value removes that key (for envs "
+            "that do not take it)."
         },
     )
     # --- agent -------------------------------------------------------------------------------
+    vision_key: str = _f(
+        "segmentation",
+        "Observation key of the camera image for the encoder's vision branch: (C, S, S) or a "
+        "(k, C, S, S) frame stack, scaled to [0, 1] by its space (integer labels and uint8 RGB "
+        "by the space's high, float images such as depth in metres by their bounds).",
+    )
+    tactile_key: str = _f(
+        "tactile",
+        "Observation key of the image for the encoder's tactile branch (gel depth, gel RGB...), "
+        "same shapes and scaling as vision_key.",
+    )
+    proprio_key: str = _f(
+        "proprio",
+        "Observation key of the vector appended to the image embedding (any shape, flattened; "
+        "see proprio_scaling).",
+    )
     encoder: str = _f("csca", "Visuo-tactile encoder (registry name).", choices=ENCODER_NAMES)
     encoder_kwargs: dict[str, Any] = field(
         default_factory=dict,
@@ -153,6 +192,8 @@ class TrainConfig:
     progress: bool = _f(True, "Show a tqdm progress bar.")
 
     def __post_init__(self) -> None:
+        if isinstance(self.sensors, list):
+            self.sensors = tuple(self.sensors)
         self.validate()
 
     def validate(self) -> None:
@@ -183,10 +224,36 @@ class TrainConfig:
         for name in ("env_kwargs", "encoder_kwargs"):
             if not all(isinstance(k, str) for k in getattr(self, name)):
                 raise ValueError(f"TrainConfig.{name} keys must be strings")
+        self._validate_sensors_and_keys()
         if not self.device or not (
             self.device in ("auto", "cpu") or self.device.startswith("cuda")
         ):
             raise ValueError(f"TrainConfig.device={self.device!r}: use auto, cpu, cuda or cuda:i")
+
+    def _validate_sensors_and_keys(self) -> None:
+        if not self.sensors:
+            raise ValueError("TrainConfig.sensors must name at least one sensor")
+        for name in self.sensors:
+            if not isinstance(name, str) or not name or name != name.strip() or "," in name:
+                raise ValueError(
+                    f"TrainConfig.sensors entries must be non-empty sensor names without spaces "
+                    f"or commas, got {name!r} in {self.sensors!r}"
+                )
+        duplicates = sorted({n for n in self.sensors if self.sensors.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"TrainConfig.sensors names {duplicates} more than once")
+        for name in KEY_FIELDS:
+            key = getattr(self, name)
+            if not key.isidentifier():
+                raise ValueError(
+                    f"TrainConfig.{name}={key!r} must be a non-empty identifier (an observation "
+                    f"key such as 'segmentation', 'tactile' or 'proprio')"
+                )
+        if self.proprio_key in (self.vision_key, self.tactile_key):
+            raise ValueError(
+                f"TrainConfig.proprio_key={self.proprio_key!r} must differ from vision_key="
+                f"{self.vision_key!r} and tactile_key={self.tactile_key!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-python copy (JSON- and ``torch.load(weights_only=True)``-safe)."""
@@ -199,7 +266,7 @@ class TrainConfig:
         unknown = sorted(set(data) - names)
         if unknown:
             raise ValueError(f"unknown TrainConfig fields: {unknown}")
-        return cls(**data)
+        return cls(**data)  # a JSON list of sensors becomes a tuple in __post_init__
 
     def env_make_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``gymnasium.make(self.env_id, **kwargs)``."""
@@ -209,6 +276,8 @@ class TrainConfig:
             "image_size": self.image_size,
             "seed": self.seed,
         }
+        if self.sensors != DEFAULT_SENSORS:
+            kwargs["sensors"] = self.sensors
         kwargs.update(self.env_kwargs)
         return {k: v for k, v in kwargs.items() if v is not None}
 
@@ -216,8 +285,8 @@ class TrainConfig:
 def _check_type(name: str, value: Any, hint: Any) -> None:
     """Reject values of the wrong type early (e.g. a float batch size from a JSON file)."""
     allowed = get_args(hint) if get_origin(hint) is not None else (hint,)
-    if get_origin(hint) is dict:
-        allowed = (dict,)
+    if get_origin(hint) in (dict, tuple):
+        allowed = (get_origin(hint),)
     allowed = tuple(get_origin(a) or a for a in allowed)
     if type(None) in allowed and value is None:
         return
@@ -347,6 +416,13 @@ def _parse_optional_float(text: str) -> float | None:
     return None if text.lower() in ("none", "auto", "null") else float(text)
 
 
+def _parse_names(text: str) -> tuple[str, ...]:
+    names = tuple(part.strip() for part in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
+    return names
+
+
 def _parse_json_dict(text: str) -> dict[str, Any]:
     try:
         value = json.loads(text)
@@ -369,12 +445,15 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         flag = "--" + f.name.replace("_", "-")
         hint = hints[f.name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        help_text = f"{f.metadata['help']} (paper default: {default!r})"
+        shown = ",".join(default) if isinstance(default, tuple) else repr(default)
+        help_text = f"{f.metadata['help']} (paper default: {shown})"
         kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": help_text}
         if hint is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif get_origin(hint) is dict:
             kwargs.update(type=_parse_json_dict, metavar="JSON")
+        elif get_origin(hint) is tuple:
+            kwargs.update(type=_parse_names, metavar="NAME,NAME,...")
         elif hint == (float | None):
             kwargs.update(type=_parse_optional_float, metavar="FLOAT|none")
         else:

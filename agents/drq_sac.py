@@ -2,8 +2,9 @@
 
 One update (:meth:`DrQSACAgent.update`):
 
-1. both images of ``obs`` and ``next_obs`` are randomly shifted (independent offsets per image
-   key and per sample, integer shifts on the uint8 pixels);
+1. both images of ``obs`` and ``next_obs`` (the ``vision_key`` and ``tactile_key`` observations
+   of the config) are randomly shifted (independent offsets per image key and per sample,
+   integer shifts on the uint8 pixels; all frames of a frame stack move together);
 2. critic target ``y = R + discount * (min(Q'_1, Q'_2)(s', a') - alpha log pi(a'|s'))`` with
    ``a' ~ pi(.|s')``; the state is ``[embedding, proprio]`` and ``s'`` comes from the target
    encoder (for the actor too, unless ``next_action_from_target`` is off: then the actor sees
@@ -18,6 +19,11 @@ With ``TrainConfig.precision`` ``"bf16"`` (or ``"auto"`` on hardware with native
 encoder forwards run under bfloat16 autocast; the embedding is cast back to float32 before the
 heads, and all weights, gradients, optimiser states and losses stay float32. Proprio enters the
 state mapped onto [-1, 1] on every dimension whose space is bounded (``proprio_scaling``).
+
+Images reach the encoder as uint8 (float ones quantised over their space's bounds, see
+:func:`agents.replay.uint8_bounds`); the encoder's ``seg_max_label`` and ``tactile_max_value``
+come from the spaces (:func:`image_max_value`: labels ``Box(0, 2)`` -> /2, RGB -> /255) unless
+``encoder_kwargs`` sets them. Frame stacks ``(k, C, S, S)`` are folded into ``k * C`` channels.
 
 All randomness inside the agent (augmentation, action sampling) comes from its own
 ``torch.Generator``, so a checkpoint that stores it resumes the same run.
@@ -38,13 +44,9 @@ from torch import Tensor, nn
 
 from agents.augment import random_shift
 from agents.config import TrainConfig, resolve_device, resolve_precision
-from agents.replay import Batch, to_uint8_image
+from agents.replay import Batch, to_uint8_image, uint8_bounds
 
-__all__ = ["Actor", "DrQSACAgent", "TwinQ", "mlp"]
-
-#: Observation keys the agent reads (the environment's Dict layout).
-SEG_KEY, TACTILE_KEY, PROPRIO_KEY = "segmentation", "tactile", "proprio"
-IMAGE_KEYS = (SEG_KEY, TACTILE_KEY)
+__all__ = ["Actor", "DrQSACAgent", "TwinQ", "image_max_value", "mlp"]
 
 
 def mlp(in_dim: int, hidden_dim: int, out_dim: int, depth: int) -> nn.Sequential:
@@ -117,7 +119,9 @@ class Actor(nn.Module):
 
 
 class DrQSACAgent:
-    """DrQ-SAC on a Dict observation with ``segmentation``, ``tactile`` and ``proprio``.
+    """DrQ-SAC on a Dict observation with a vision image, a tactile image and a proprio vector,
+    read from the keys ``config.vision_key``, ``config.tactile_key`` and ``config.proprio_key``
+    (by default ``segmentation``, ``tactile`` and ``proprio``).
 
     ``update`` returns the keys of :attr:`METRICS` (actor/alpha/entropy only on updates that
     step the actor, see ``TrainConfig.actor_update_every``).
@@ -151,20 +155,30 @@ class DrQSACAgent:
 
         self.config = config
         self.device = torch.device(resolve_device(device or config.device))
-        seg_shape, tac_shape, proprio_dim = _check_spaces(obs_space, action_space, config)
+        seg_channels, tac_channels, proprio_dim = _check_spaces(obs_space, action_space, config)
+        self.vision_key, self.tactile_key = config.vision_key, config.tactile_key
+        self.proprio_key = config.proprio_key
+        #: The image keys the agent reads (uint8 in the replay, see ReplayBuffer image_keys).
+        self.image_keys: tuple[str, ...] = tuple(dict.fromkeys((self.vision_key, self.tactile_key)))
+        self._image_bounds = {k: uint8_bounds(obs_space[k]) for k in self.image_keys}
+        self._image_ndim = {k: len(obs_space[k].shape) for k in self.image_keys}
         self.action_dim = int(np.prod(action_space.shape))
         self._action_low = np.asarray(action_space.low, dtype=np.float32).reshape(-1)
         self._action_high = np.asarray(action_space.high, dtype=np.float32).reshape(-1)
         self._action_shape = action_space.shape
 
         torch.manual_seed(config.seed)  # network initialisation
+        normalisation = {
+            "seg_max_label": image_max_value(obs_space[self.vision_key]),
+            "tactile_max_value": image_max_value(obs_space[self.tactile_key]),
+        }
         self.encoder = make_encoder(
             config.encoder,
-            seg_channels=seg_shape[0],
-            tactile_channels=tac_shape[0],
+            seg_channels=seg_channels,
+            tactile_channels=tac_channels,
             image_size=config.image_size,
             embed_dim=config.embed_dim,
-            **config.encoder_kwargs,
+            **{**normalisation, **config.encoder_kwargs},
         ).to(self.device)
         if config.channels_last:
             # Conv weights in NHWC make oneDNN/cuDNN pick their faster NHWC kernels (measured
@@ -172,7 +186,7 @@ class DrQSACAgent:
             self.encoder.to(memory_format=torch.channels_last)
         self.encoder_dtype = resolve_precision(config.precision, self.device)
         self._proprio_offset, self._proprio_scale = _proprio_affine(
-            obs_space[PROPRIO_KEY], config.proprio_scaling, self.device
+            obs_space[self.proprio_key], config.proprio_scaling, self.device
         )
         state_dim = self.encoder.out_dim + proprio_dim
         self.critic = TwinQ(state_dim, self.action_dim, config.hidden_dim, config.hidden_depth)
@@ -227,10 +241,9 @@ class DrQSACAgent:
 
         ``eval=True`` returns the deterministic ``tanh(mean)``; otherwise a policy sample.
         """
-        batched = np.ndim(obs[SEG_KEY]) == 4
-        seg = _as_batch(to_uint8_image(obs[SEG_KEY]), 4)
-        tac = _as_batch(to_uint8_image(obs[TACTILE_KEY]), 4)
-        proprio = np.asarray(obs[PROPRIO_KEY], dtype=np.float32)
+        batched = np.ndim(obs[self.vision_key]) == self._image_ndim[self.vision_key] + 1
+        seg, tac = (self._image_batch(obs[k], k) for k in (self.vision_key, self.tactile_key))
+        proprio = np.asarray(obs[self.proprio_key], dtype=np.float32)
         proprio = proprio.reshape(len(seg), -1)
         state = self._state(
             self.encoder,
@@ -252,27 +265,27 @@ class DrQSACAgent:
         """One critic, actor, temperature and target update on ``batch``; returns metrics."""
         cfg = self.config
         dev = self.device
-        obs = {k: torch.from_numpy(v).to(dev, non_blocking=True) for k, v in batch.obs.items()}
-        nxt = {k: torch.from_numpy(v).to(dev, non_blocking=True) for k, v in batch.next_obs.items()}
+        obs, nxt = self._to_device(batch.obs), self._to_device(batch.next_obs)
         # Actions are stored in env units; the critic sees them in the policy's [-1, 1].
         action = torch.from_numpy(self._to_unit(batch.action)).to(dev)
         reward = torch.from_numpy(batch.reward).to(dev)
         discount = torch.from_numpy(batch.discount).to(dev)
-        seg, tac = self._augment(obs[SEG_KEY]), self._augment(obs[TACTILE_KEY])
-        nseg, ntac = self._augment(nxt[SEG_KEY]), self._augment(nxt[TACTILE_KEY])
+        vis_key, tac_key, pro_key = self.vision_key, self.tactile_key, self.proprio_key
+        seg, tac = self._augment(obs[vis_key]), self._augment(obs[tac_key])
+        nseg, ntac = self._augment(nxt[vis_key]), self._augment(nxt[tac_key])
         alpha = self.log_alpha.detach().exp()
 
         with torch.no_grad():
-            target_state = self._state(self.encoder_target, nseg, ntac, nxt[PROPRIO_KEY])
+            target_state = self._state(self.encoder_target, nseg, ntac, nxt[pro_key])
             if cfg.next_action_from_target:
                 next_state = target_state  # the whole target from the target networks
             else:
-                next_state = self._state(self.encoder, nseg, ntac, nxt[PROPRIO_KEY])
+                next_state = self._state(self.encoder, nseg, ntac, nxt[pro_key])
             next_action, next_logp = self.actor.sample(next_state, self.generator)
             tq1, tq2 = self.critic_target(target_state, next_action)
             target = reward + discount * (torch.min(tq1, tq2) - alpha * next_logp)
 
-        state = self._state(self.encoder, seg, tac, obs[PROPRIO_KEY])
+        state = self._state(self.encoder, seg, tac, obs[pro_key])
         q1, q2 = self.critic(state, action)
         critic_loss = 0.5 * (F.mse_loss(q1, target) + F.mse_loss(q2, target))
         self.critic_opt.zero_grad(set_to_none=True)
@@ -321,6 +334,24 @@ class DrQSACAgent:
     @torch.no_grad()
     def _update_targets(self) -> None:
         torch._foreach_lerp_(self._target, self._online, self.config.tau)
+
+    def _image_batch(self, x: Any, key: str) -> np.ndarray:
+        """An observation's image as a uint8 ``(B, channels, S, S)`` batch (stacks folded)."""
+        x = _as_batch(to_uint8_image(x, self._image_bounds[key]), self._image_ndim[key] + 1)
+        return x if x.ndim == 4 else x.reshape(len(x), -1, *x.shape[-2:])
+
+    def _to_device(self, arrays: Mapping[str, np.ndarray]) -> dict[str, Tensor]:
+        """The batch arrays the agent reads, on its device; images uint8 with stacks folded."""
+        out = {}
+        for key in (*self.image_keys, self.proprio_key):
+            x = arrays[key]
+            if key in self._image_bounds:
+                # A replay that kept a float image (one not in its image_keys) is quantised here
+                # as the replay would have done it; uint8 arrays pass through.
+                x = to_uint8_image(x, self._image_bounds[key])
+            tensor = torch.from_numpy(x).to(self.device, non_blocking=True)
+            out[key] = tensor.flatten(1, 2) if key in self._image_bounds and x.ndim == 5 else tensor
+        return out
 
     def _augment(self, images: Tensor) -> Tensor:
         return random_shift(images, self.config.pad, self.generator)
@@ -401,31 +432,60 @@ def _proprio_affine(space: spaces.Box, scaling: str, device: torch.device) -> tu
     return pair[0], pair[1]
 
 
+def image_max_value(space: spaces.Box) -> float:
+    """The divisor that maps the agent's uint8 pixels of ``space`` onto [0, 1].
+
+    Integer spaces: their ``high`` (segmentation labels ``Box(0, 2)`` -> 2, RGB -> 255); float
+    spaces: 255, because they are quantised onto 0..255 over their bounds first
+    (:func:`agents.replay.uint8_bounds`).
+    """
+    if np.issubdtype(space.dtype, np.integer):
+        return float(max(np.max(space.high), 1))
+    return 255.0
+
+
 def _check_spaces(
     obs_space: spaces.Dict, action_space: spaces.Box, config: TrainConfig
-) -> tuple[tuple[int, ...], tuple[int, ...], int]:
-    """Validate the env layout against the config; return image shapes and proprio size."""
+) -> tuple[int, int, int]:
+    """Validate the env layout against the config; return image channels and proprio size.
+
+    Images are ``(C, S, S)`` or ``(k, C, S, S)`` frame stacks (``k * C`` channels).
+    """
     if not isinstance(obs_space, spaces.Dict):
         raise ValueError(f"observation space must be a gymnasium Dict, got {type(obs_space)}")
-    missing = [k for k in (*IMAGE_KEYS, PROPRIO_KEY) if k not in obs_space.spaces]
+    fields = {"vision_key": config.vision_key, "tactile_key": config.tactile_key}
+    fields["proprio_key"] = config.proprio_key
+    missing = [f"{f}={k!r}" for f, k in fields.items() if k not in obs_space.spaces]
     if missing:
         raise ValueError(
-            f"observation space lacks keys {missing}; it has {sorted(obs_space.spaces)}"
+            f"observation space lacks the keys TrainConfig.{', TrainConfig.'.join(missing)}; "
+            f"the env's keys are {sorted(obs_space.spaces)} (set --vision-key, --tactile-key, "
+            f"--proprio-key or TrainConfig fields to name them)"
         )
-    shapes = []
-    for key in IMAGE_KEYS:
-        shape = obs_space[key].shape
-        if len(shape) != 3 or shape[1] != shape[2]:
-            raise ValueError(f"observation {key!r} must be (C, H, H) images, got shape {shape}")
-        if shape[1] != config.image_size:
+    channels = []
+    for field in ("vision_key", "tactile_key"):
+        key = fields[field]
+        space = obs_space[key]
+        shape = getattr(space, "shape", None) or ()
+        if not isinstance(space, spaces.Box) or len(shape) not in (3, 4) or shape[-1] != shape[-2]:
             raise ValueError(
-                f"observation {key!r} is {shape[1]}x{shape[2]} but TrainConfig.image_size is "
+                f"observation {key!r} (TrainConfig.{field}) must be a Box of (C, H, H) images or "
+                f"(k, C, H, H) frame stacks, got {space}"
+            )
+        if shape[-1] != config.image_size:
+            raise ValueError(
+                f"observation {key!r} is {shape[-2]}x{shape[-1]} but TrainConfig.image_size is "
                 f"{config.image_size}; set image_size to the environment's image size"
             )
-        shapes.append(shape)
+        channels.append(math.prod(shape[:-2]))
+    if not isinstance(obs_space[config.proprio_key], spaces.Box):
+        raise ValueError(
+            f"observation {config.proprio_key!r} (TrainConfig.proprio_key) must be a Box, got "
+            f"{obs_space[config.proprio_key]}"
+        )
     if not isinstance(action_space, spaces.Box) or not (
         np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
     ):
         raise ValueError(f"action space must be a bounded gymnasium Box, got {action_space}")
-    proprio_dim = int(np.prod(obs_space[PROPRIO_KEY].shape))
-    return shapes[0], shapes[1], proprio_dim
+    proprio_dim = int(np.prod(obs_space[config.proprio_key].shape))
+    return channels[0], channels[1], proprio_dim

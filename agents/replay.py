@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,22 +26,62 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["Batch", "ReplayBuffer", "image_keys_of", "to_uint8_image"]
+__all__ = [
+    "Batch",
+    "ImageBounds",
+    "ReplayBuffer",
+    "image_keys_of",
+    "to_uint8_image",
+    "uint8_bounds",
+]
 
 
 def image_keys_of(obs_space: spaces.Dict) -> list[str]:
-    """Keys whose Box has 3 dims (C, H, W): these are stored as uint8 images."""
+    """Keys stored as uint8 images: every 3-D Box ``(C, H, W)``, and 4-D uint8 Boxes
+    ``(k, C, H, W)`` (frame stacks of uint8 images; for float stacks pass ``image_keys``)."""
     return [
-        k for k, s in obs_space.spaces.items() if isinstance(s, spaces.Box) and len(s.shape) == 3
+        k
+        for k, s in obs_space.spaces.items()
+        if isinstance(s, spaces.Box)
+        and (len(s.shape) == 3 or (len(s.shape) == 4 and s.dtype == np.uint8))
     ]
 
 
-def to_uint8_image(x: np.ndarray) -> np.ndarray:
-    """uint8 images pass through; float images in [0, 1] are rounded to uint8 (x 255)."""
+#: ``(low, high)`` of a float image space, scalars or arrays broadcasting against its samples.
+ImageBounds = tuple[Any, Any]
+
+
+def uint8_bounds(space: spaces.Box) -> ImageBounds | None:
+    """How :func:`to_uint8_image` maps a float image of ``space`` onto 0..255.
+
+    ``None`` (the ``x * 255`` of images in [0, 1]) for integer spaces, float spaces bounded by
+    [0, 1] and float spaces with infinite bounds (assumed to be in [0, 1]); otherwise the
+    space's ``(low, high)``, so that e.g. depth in metres is quantised over its range.
+    """
+    if not np.issubdtype(space.dtype, np.floating):
+        return None
+    low = np.asarray(space.low, dtype=np.float32)
+    high = np.asarray(space.high, dtype=np.float32)
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
+        return None
+    if np.all(low == 0.0) and np.all(high == 1.0):
+        return None
+    if np.all(low == low.flat[0]) and np.all(high == high.flat[0]):
+        return low.flat[0], high.flat[0]  # float32 scalars: one pass over the image
+    return low, high
+
+
+def to_uint8_image(x: np.ndarray, bounds: ImageBounds | None = None) -> np.ndarray:
+    """uint8 images pass through; float images are rounded to uint8: ``x * 255`` (images in
+    [0, 1]), or with ``bounds = (low, high)`` ``(x - low) / (high - low) * 255`` (see
+    :func:`uint8_bounds`); other integer images (labels) are clipped to 0..255."""
     x = np.asarray(x)
     if x.dtype == np.uint8:
         return x
     if np.issubdtype(x.dtype, np.floating):
+        if bounds is not None:
+            low, high = bounds
+            x = (x - low) / (high - low)
         return np.clip(np.rint(x * 255.0), 0, 255).astype(np.uint8)
     return np.clip(x, 0, 255).astype(np.uint8)  # other integer label images
 
@@ -75,6 +116,9 @@ class ReplayBuffer:
         n_step: length of the n-step return.
         gamma: discount used for the n-step return.
         seed: seed of the buffer's own numpy Generator (sampling order).
+        image_keys: keys stored as uint8 images (float ones quantised by
+            :func:`uint8_bounds`); default :func:`image_keys_of`. Other keys are stored as
+            float32. Frame stacks are stored as the env gives them.
     """
 
     def __init__(
@@ -85,6 +129,7 @@ class ReplayBuffer:
         n_step: int = 1,
         gamma: float = 0.99,
         seed: int = 0,
+        image_keys: Sequence[str] | None = None,
     ) -> None:
         if not isinstance(obs_space, spaces.Dict):
             raise ValueError(f"obs_space must be a gymnasium Dict space, got {type(obs_space)}")
@@ -95,7 +140,16 @@ class ReplayBuffer:
         self.capacity = int(capacity)
         self.n_step = int(n_step)
         self.gamma = float(gamma)
-        self.image_keys = image_keys_of(obs_space)
+        if image_keys is None:
+            image_keys = image_keys_of(obs_space)
+        for key in image_keys:
+            if not isinstance(obs_space.spaces.get(key), spaces.Box):
+                raise ValueError(
+                    f"image_keys: {key!r} is not a Box of the observation space; it has "
+                    f"{sorted(obs_space.spaces)}"
+                )
+        self.image_keys = list(image_keys)
+        self._bounds = {k: uint8_bounds(obs_space[k]) for k in self.image_keys}
         self.rng = np.random.default_rng(seed)
         self.obs: dict[str, np.ndarray] = {}
         for key, space in obs_space.spaces.items():
@@ -147,7 +201,10 @@ class ReplayBuffer:
         for key, store in self.obs.items():
             if key not in obs:
                 raise ValueError(f"observation lacks key {key!r} (has {sorted(obs)})")
-            value = to_uint8_image(obs[key]) if key in self.image_keys else obs[key]
+            if key in self._bounds:
+                value = to_uint8_image(obs[key], self._bounds[key])
+            else:
+                value = obs[key]
             store[h] = value
         self._head = h
         self._size = min(self._size + 1, self.capacity)

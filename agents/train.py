@@ -4,12 +4,18 @@ CLI::
 
     python -m agents.train --preset cpu-small --encoder csca --seed 0 --out runs/x
     python -m agents.train --resume runs/x/checkpoint.pt --total-steps 10000
+    python -m agents.train --preset cpu-small --sensors gel_rgb,wrist_rgb,proprio --frame-stack 3
 
 Resuming is exact: periodic checkpoints are taken at episode ends, every episode ``i`` is reset
 with a seed derived from ``(seed, i)``, and every random stream (agent generator, replay and
 exploration generators, global RNGs) is saved, so a resumed run makes the same updates as an
 uninterrupted one. Fields given on the command line override the preset, or with ``--resume``
 the checkpoint's config (e.g. a longer ``--total-steps``).
+
+``--sensors`` builds the env from other registered sensors; the observation keys the agent reads
+are ``--vision-key``, ``--tactile-key`` and ``--proprio-key``, and each one not given next to
+``--sensors`` is picked from the env (:func:`keys_from_sensors`). The chosen keys are part of the
+saved config.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from agents.checkpoint import (
     save_checkpoint,
 )
 from agents.config import (
+    KEY_FIELDS,
     PRESETS,
     TrainConfig,
     add_config_arguments,
@@ -48,9 +55,9 @@ from agents.drq_sac import DrQSACAgent
 from agents.evaluate import OUTCOME_FLAGS, evaluate_policy
 from agents.logger import MeanTracker, RunLogger
 from agents.malloc import tune_malloc
-from agents.replay import ReplayBuffer
+from agents.replay import ReplayBuffer, image_keys_of
 
-__all__ = ["Trainer", "episode_seed", "main", "make_env"]
+__all__ = ["Trainer", "episode_seed", "keys_from_sensors", "main", "make_env"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 #: Episodes in the moving window of the logged success / dropped / broken rates.
@@ -58,7 +65,8 @@ RATE_WINDOW = 20
 
 
 def make_env(config: TrainConfig) -> gym.Env:
-    """``gymnasium.make(config.env_id, **config.env_make_kwargs())`` after importing its module."""
+    """``gymnasium.make(config.env_id, **config.env_make_kwargs())`` after importing its module,
+    wrapped in ``FrameStackObservation`` when ``config.frame_stack > 1``."""
     if config.env_module:
         try:
             importlib.import_module(config.env_module)
@@ -67,9 +75,58 @@ def make_env(config: TrainConfig) -> gym.Env:
                 f"TrainConfig.env_module={config.env_module!r} cannot be imported: {exc}"
             ) from exc
     try:
-        return gym.make(config.env_id, **config.env_make_kwargs())
+        env = gym.make(config.env_id, **config.env_make_kwargs())
     except gym.error.Error as exc:
         raise ValueError(f"TrainConfig.env_id={config.env_id!r}: {exc}") from exc
+    if config.frame_stack > 1:
+        env = gym.wrappers.FrameStackObservation(env, config.frame_stack)
+    return env
+
+
+def keys_from_sensors(
+    sensors: Sequence[str],
+    observation_space: gym.spaces.Dict,
+    frame_stack: int = 1,
+    prefer: TrainConfig | None = None,
+) -> dict[str, str]:
+    """The observation keys of ``sensors`` (registered names) by role, as TrainConfig fields.
+
+    ``vision_key``: a sensor whose observation is a ``(C, S, S)`` image and that is not on the
+    gel pads (a camera); ``tactile_key``: an image sensor on the pads; ``proprio_key``: a 1-D
+    observation. Each role takes ``prefer``'s key (e.g. the default ``proprio``) when that is
+    one of its candidates, else the first candidate in ``sensors`` order. Roles without a
+    candidate, and names that are not registered sensors (another env's), are left out.
+    ``frame_stack`` is the leading stack axis of ``observation_space`` (1 = none).
+    """
+    try:  # deferred: keeps `import agents` light (and free of tactile_core)
+        from tactile_core.sensors import resolve_spec
+        from tactile_core.sensors.base import PAD_ATTACHMENTS
+    except ImportError:
+        return {}
+
+    candidates: dict[str, list[str]] = {field: [] for field in KEY_FIELDS}
+    for name in sensors:
+        try:
+            spec = resolve_spec(name)
+        except (KeyError, ValueError):
+            continue
+        space = observation_space.spaces.get(spec.key)
+        if not isinstance(space, gym.spaces.Box):
+            continue
+        shape = space.shape[1:] if frame_stack > 1 else space.shape
+        if len(shape) == 3 and shape[1] == shape[2]:
+            role = "tactile_key" if spec.attach_to in PAD_ATTACHMENTS else "vision_key"
+        elif len(shape) == 1:
+            role = "proprio_key"
+        else:
+            continue  # e.g. per-pad marker or pressure arrays
+        candidates[role].append(spec.key)
+    found = {}
+    for field, keys in candidates.items():
+        if keys:
+            preferred = getattr(prefer, field) if prefer is not None else None
+            found[field] = preferred if preferred in keys else keys[0]
+    return found
 
 
 def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
@@ -84,9 +141,20 @@ class Trainer:
         config: run configuration (ignored for the networks when resuming: the checkpoint's
             encoder must match, see :func:`agents.checkpoint.load_checkpoint`).
         resume: path of a checkpoint to continue from.
+        derive_keys: TrainConfig key fields (``vision_key``, ``tactile_key``, ``proprio_key``)
+            to pick from the env's sensors (:func:`keys_from_sensors`) instead of the config;
+            the resulting config is :attr:`config` (and is what checkpoints store).
     """
 
-    def __init__(self, config: TrainConfig, resume: str | os.PathLike[str] | None = None) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        resume: str | os.PathLike[str] | None = None,
+        derive_keys: Sequence[str] = (),
+    ) -> None:
+        unknown = sorted(set(derive_keys) - set(KEY_FIELDS))
+        if unknown:
+            raise ValueError(f"derive_keys: {unknown} are not among {list(KEY_FIELDS)}")
         self.config = config
         self.out = Path(config.out)
         ckpt = load_checkpoint(resume, expected_encoder=config.encoder) if resume else None
@@ -104,15 +172,25 @@ class Trainer:
                 os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
             torch.use_deterministic_algorithms(True, warn_only=True)
         self.env = make_env(config)
+        if derive_keys:
+            found = keys_from_sensors(
+                config.sensors, self.env.observation_space, config.frame_stack, prefer=config
+            )
+            config = dataclasses.replace(
+                config, **{k: v for k, v in found.items() if k in derive_keys}
+            )
+            self.config = config
         self.eval_env: gym.Env | None = None
-        self.agent = DrQSACAgent(self.env.observation_space, self.env.action_space, config)
+        obs_space = self.env.observation_space
+        self.agent = DrQSACAgent(obs_space, self.env.action_space, config)
         self.replay = ReplayBuffer(
-            self.env.observation_space,
+            obs_space,
             self.agent.action_dim,
             config.replay_capacity,
             n_step=config.n_step,
             gamma=config.gamma,
             seed=config.seed,
+            image_keys=list(dict.fromkeys((*image_keys_of(obs_space), *self.agent.image_keys))),
         )
         # Exploration actions come from our own generator (not action_space.sample()), so that
         # its state is part of the checkpoint.
@@ -318,13 +396,16 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         config = config_from_args(args, base)
     except ValueError as exc:
         parser.error(str(exc))
+    given = vars(args)
+    derive = [k for k in KEY_FIELDS if "sensors" in given and k not in given]
     if args.print_config:
         for f in dataclasses.fields(config):
-            print(f"{f.name} = {getattr(config, f.name)!r}")
+            note = "  # picked from the env's sensors at start" if f.name in derive else ""
+            print(f"{f.name} = {getattr(config, f.name)!r}{note}")
         return {}
     if not args.no_malloc_tuning:
         tune_malloc()  # a command line owns its process; see agents.malloc
-    trainer = Trainer(config, resume=args.resume)
+    trainer = Trainer(config, resume=args.resume, derive_keys=derive)
     try:
         return trainer.train()
     finally:

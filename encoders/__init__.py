@@ -8,12 +8,15 @@ Encoders map a segmentation image and a tactile image to a ``(B, embed_dim)`` em
 * ``"lf"`` :class:`LateFusionEncoder`: one CNN per image, features concatenated.
 * ``"so"`` :class:`SegmentationOnlyEncoder`: segmentation only.
 
-Inputs are ``(B, C, H, W)`` with any channel count (frame stacks), uint8 or float, and are
+Inputs are ``(B, C, H, W)`` with any channel count (RGB, frame stacks), or
+``(B, k, C, H, W)`` frame stacks folded into ``k * C`` channels, uint8 or float, and are
 normalised inside the encoder:
 
 * segmentation holds integer labels (0 background, 1 robot, 2 object) and is divided by
-  ``seg_max_label`` (default 2) so that it lies in [0, 1], for uint8 and float alike;
-* tactile uint8 (any integer dtype) is divided by 255; float tactile is assumed in [0, 1].
+  ``seg_max_label`` (default 2) so that it lies in [0, 1], for uint8 and float alike; any other
+  camera image goes through the same branch (``seg_max_label=255`` for uint8 RGB);
+* tactile uint8 (any integer dtype) is divided by ``tactile_max_value`` (default 255); float
+  tactile is assumed in [0, 1].
 
 Example:
     >>> import torch

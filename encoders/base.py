@@ -5,10 +5,15 @@ Input convention (all encoders):
 * ``segmentation``: ``(B, C_seg, H, W)`` small integer labels (0 background, 1 robot,
   2 object), uint8 or float. It is divided by ``seg_max_label`` (default 2) so that it lies in
   [0, 1], whatever the dtype.
-* ``tactile``: ``(B, C_tac, H, W)``. Integer tensors (uint8) are divided by 255; floating
-  tensors are assumed to be in [0, 1] already and are used as they are.
+* ``tactile``: ``(B, C_tac, H, W)``. Integer tensors (uint8) are divided by
+  ``tactile_max_value`` (default 255); floating tensors are assumed to be in [0, 1] already and
+  are used as they are.
 
-``C_seg``/``C_tac`` can be any count (frame stacks); ``H == W == image_size``.
+The "segmentation" branch takes any camera image: with ``seg_max_label=255`` a uint8 RGB image
+(3 channels) lies in [0, 1] too. ``C_seg``/``C_tac`` can be any count (RGB, frame stacks);
+``H == W == image_size``. A frame stack ``(B, k, C, H, W)`` (gymnasium's
+``FrameStackObservation`` adds the ``k`` axis) is folded into ``k * C`` channels, frame-major, so
+build the encoder with ``seg_channels=k * C`` (likewise for tactile).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ __all__ = [
     "VisuoTactileEncoder",
     "check_int",
     "flatten_features",
+    "fold_frames",
     "normalize_segmentation",
     "normalize_tactile",
 ]
@@ -59,11 +65,28 @@ def normalize_segmentation(segmentation: Tensor, max_label: float) -> Tensor:
     return segmentation.to(torch.float32) / max_label
 
 
-def normalize_tactile(tactile: Tensor) -> Tensor:
-    """uint8 (or other integer) images -> /255; float images are taken as already in [0, 1]."""
+def normalize_tactile(tactile: Tensor, max_value: float = 255.0) -> Tensor:
+    """uint8 (or other integer) images -> / ``max_value``; float images are taken as already in
+    [0, 1]."""
     if tactile.is_floating_point():
         return tactile.to(torch.float32)
-    return tactile.to(torch.float32) / 255.0
+    return tactile.to(torch.float32) / max_value
+
+
+def fold_frames(x: Tensor) -> Tensor:
+    """``(B, k, C, H, W)`` frame stacks -> ``(B, k * C, H, W)`` (frame-major); others unchanged."""
+    return x.flatten(1, 2) if isinstance(x, Tensor) and x.dim() == 5 else x
+
+
+def _check_positive(name: str, value: object) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
 
 
 class VisuoTactileEncoder(nn.Module, ABC):
@@ -89,6 +112,7 @@ class VisuoTactileEncoder(nn.Module, ABC):
         embed_dim: int = 50,
         num_filters: int = 32,
         seg_max_label: float = 2.0,
+        tactile_max_value: float = 255.0,
     ) -> None:
         super().__init__()
         self.seg_channels = check_int("seg_channels", seg_channels, 1)
@@ -96,14 +120,8 @@ class VisuoTactileEncoder(nn.Module, ABC):
         self.image_size = check_int("image_size", image_size, *IMAGE_SIZE_RANGE)
         self.embed_dim = check_int("embed_dim", embed_dim, 1)
         self.num_filters = check_int("num_filters", num_filters, 1)
-        if (
-            isinstance(seg_max_label, bool)
-            or not isinstance(seg_max_label, int | float)
-            or not math.isfinite(seg_max_label)
-            or seg_max_label <= 0
-        ):
-            raise ValueError(f"seg_max_label must be a finite number > 0, got {seg_max_label!r}")
-        self.seg_max_label = float(seg_max_label)
+        self.seg_max_label = _check_positive("seg_max_label", seg_max_label)
+        self.tactile_max_value = _check_positive("tactile_max_value", tactile_max_value)
         self.out_dim = self.embed_dim
         self.repr_dim = 0  # set by subclasses before calling _build_head()
         self.head: nn.Module = nn.Identity()
@@ -133,6 +151,7 @@ class VisuoTactileEncoder(nn.Module, ABC):
     def _prepare(
         self, segmentation: Tensor, tactile: Tensor | None
     ) -> tuple[Tensor, Tensor | None]:
+        segmentation, tactile = fold_frames(segmentation), fold_frames(tactile)
         self._check_image("segmentation", segmentation, self.seg_channels)
         seg = normalize_segmentation(segmentation, self.seg_max_label)
         if not self.uses_tactile:
@@ -145,7 +164,7 @@ class VisuoTactileEncoder(nn.Module, ABC):
                 f"tactile: batch size {tactile.shape[0]} != segmentation batch size "
                 f"{segmentation.shape[0]}"
             )
-        return seg, normalize_tactile(tactile)
+        return seg, normalize_tactile(tactile, self.tactile_max_value)
 
     def features(self, segmentation: Tensor, tactile: Tensor | None) -> Tensor:
         """Flattened conv feature map ``(B, repr_dim)``, before the linear head."""

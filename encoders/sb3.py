@@ -20,12 +20,23 @@ Image scaling. SB3's ``preprocess_obs`` divides a Box by 255 when it looks like 
 3-D, bounds exactly [0, 255]) and the policy has ``normalize_images=True`` (the default), and
 only casts to float otherwise. The extractor repeats the same test on its observation space (it
 cannot see the policy's flag, so pass ``normalize_images`` here too if you change it on the
-policy) and undoes or completes SB3's scaling per key, so the encoder always receives:
+policy), undoes or completes SB3's scaling per key and maps each image by its space:
 
-* segmentation as float labels ``0..seg_max_label`` (a ``Box(0, 2, ..., uint8)`` space is not an
-  SB3 image and arrives as labels; a ``Box(0, 255, ..., uint8)`` one is scaled back by 255);
-* tactile as float in [0, 1] (uint8 spaces SB3 did not scale are divided by 255 here; float
-  spaces are taken as already in [0, 1]).
+* vision (``segmentation_key``, any camera): integer spaces reach the encoder as raw values
+  ``0..high`` and, when the extractor builds the encoder and ``encoder_kwargs`` has no
+  ``seg_max_label``, it is the space's ``high`` (labels ``Box(0, 2)`` -> /2, uint8 RGB
+  ``Box(0, 255)`` -> /255); float spaces with finite bounds are mapped to
+  ``(x - low) / (high - low)`` (depth in metres, say) and the encoder divides by 1; other float
+  spaces go in raw and the encoder divides by its ``seg_max_label``;
+* tactile (``tactile_key``): float in [0, 1]: integer spaces SB3 did not scale are divided by the
+  encoder's ``tactile_max_value`` (derived from the space's ``high`` like ``seg_max_label``), float
+  spaces with finite bounds other than [0, 1] are mapped by their bounds, other float spaces are
+  taken as already in [0, 1].
+
+A user-built encoder (or a ``seg_max_label`` / ``tactile_max_value`` in ``encoder_kwargs``) keeps
+its own divisors: integer images reach it raw, bounded float vision as ``(x - low) / (high - low)
+* seg_max_label``. Images may be ``(C, S, S)`` (any C, e.g. RGB) or ``(k, C, S, S)`` frame stacks
+from gymnasium's ``FrameStackObservation``; stacks are folded into ``k * C`` encoder channels.
 
 A mismatched ``normalize_images`` is caught at the first forward (values above 1 where SB3
 scaling was expected) with a ValueError.
@@ -47,7 +58,7 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import Tensor
 
-from encoders.base import VisuoTactileEncoder
+from encoders.base import VisuoTactileEncoder, fold_frames
 from encoders.registry import make_encoder
 
 __all__ = ["VisuoTactileExtractor"]
@@ -62,14 +73,35 @@ def _image_space(observation_space: spaces.Dict, key: str, role: str) -> spaces.
     space = observation_space.spaces[key]
     if (
         not isinstance(space, spaces.Box)
-        or len(space.shape) != 3
-        or space.shape[1] != space.shape[2]
+        or len(space.shape) not in (3, 4)
+        or space.shape[-1] != space.shape[-2]
     ):
         raise ValueError(
-            f"observation_space[{key!r}]: expected a channel-first Box of shape (C, S, S), "
-            f"got {space}"
+            f"observation_space[{key!r}]: expected a channel-first Box of shape (C, S, S) or a "
+            f"(k, C, S, S) frame stack, got {space}"
         )
     return space
+
+
+def _channels(space: spaces.Box) -> int:
+    return math.prod(space.shape[:-2])
+
+
+def _float_bounds(space: spaces.Box) -> tuple[float, float] | None:
+    """``(low, high)`` of a float Box with finite, uniform, increasing bounds, else None."""
+    if not np.issubdtype(space.dtype, np.floating):
+        return None
+    low, high = np.asarray(space.low), np.asarray(space.high)
+    lo, hi = float(low.min()), float(high.max())
+    uniform = bool(np.all(low == lo) and np.all(high == hi))
+    return (lo, hi) if uniform and math.isfinite(lo) and math.isfinite(hi) and hi > lo else None
+
+
+def _integer_high(space: spaces.Box) -> float | None:
+    if not np.issubdtype(space.dtype, np.integer):
+        return None
+    high = float(np.max(space.high))
+    return high if high > 0 else None
 
 
 class VisuoTactileExtractor(BaseFeaturesExtractor):
@@ -78,10 +110,12 @@ class VisuoTactileExtractor(BaseFeaturesExtractor):
     Args:
         observation_space: gymnasium ``Dict`` space.
         encoder: registry name (``"csca"``, ``"ef"``, ``"lf"``, ``"so"``, ...) or a built encoder.
-        encoder_kwargs: extra constructor arguments when ``encoder`` is a name; channel counts
-            and image size are taken from the observation space.
-        segmentation_key: key of the ``(C, S, S)`` segmentation image.
-        tactile_key: key of the ``(C, S, S)`` tactile image.
+        encoder_kwargs: extra constructor arguments when ``encoder`` is a name; channel counts,
+            image size and (unless given here) ``seg_max_label`` / ``tactile_max_value`` are
+            taken from the observation space.
+        segmentation_key: key of the vision image (segmentation labels, RGB, depth...),
+            ``(C, S, S)`` or a ``(k, C, S, S)`` frame stack.
+        tactile_key: key of the tactile image, same shapes.
         vector_keys: keys concatenated after the embedding, in this order; default: every other
             key of the space, in the space's order. Each must be a Box.
         normalize_images: must equal the policy's ``normalize_images`` (SB3 default True).
@@ -104,18 +138,28 @@ class VisuoTactileExtractor(BaseFeaturesExtractor):
             )
         seg_space = _image_space(observation_space, segmentation_key, "segmentation")
         tac_space = _image_space(observation_space, tactile_key, "tactile")
-        if seg_space.shape[1:] != tac_space.shape[1:]:
+        if seg_space.shape[-2:] != tac_space.shape[-2:]:
             raise ValueError(
                 f"observation_space: {segmentation_key!r} and {tactile_key!r} must have the same "
                 f"image size, got {seg_space.shape} and {tac_space.shape}"
             )
+        seg_bounds, tac_bounds = _float_bounds(seg_space), _float_bounds(tac_space)
         if isinstance(encoder, str):
+            kwargs = dict(encoder_kwargs or {})
+            # Normalisation from the spaces, unless the caller chose it.
+            derive_seg = "seg_max_label" not in kwargs
+            if derive_seg and _integer_high(seg_space) is not None:
+                kwargs["seg_max_label"] = _integer_high(seg_space)
+            elif derive_seg and seg_bounds is not None:
+                kwargs["seg_max_label"] = 1.0  # mapped onto [0, 1] in forward
+            if "tactile_max_value" not in kwargs and _integer_high(tac_space) is not None:
+                kwargs["tactile_max_value"] = _integer_high(tac_space)
             model = make_encoder(
                 encoder,
-                seg_channels=int(seg_space.shape[0]),
-                tactile_channels=int(tac_space.shape[0]),
-                image_size=int(seg_space.shape[1]),
-                **dict(encoder_kwargs or {}),
+                seg_channels=_channels(seg_space),
+                tactile_channels=_channels(tac_space),
+                image_size=int(seg_space.shape[-1]),
+                **kwargs,
             )
         elif isinstance(encoder, VisuoTactileEncoder):
             if encoder_kwargs:
@@ -148,7 +192,10 @@ class VisuoTactileExtractor(BaseFeaturesExtractor):
         # Mirror SB3's preprocess_obs test to know which keys arrive divided by 255.
         self._seg_scaled = self.normalize_images and is_image_space(seg_space)
         self._tac_scaled = self.normalize_images and is_image_space(tac_space)
-        self._tac_raw_uint8 = not self._tac_scaled and np.issubdtype(tac_space.dtype, np.integer)
+        self._tac_raw_int = not self._tac_scaled and np.issubdtype(tac_space.dtype, np.integer)
+        # Float images with finite bounds: mapped onto [0, 1] (tactile: unless already [0, 1]).
+        self._seg_bounds = seg_bounds
+        self._tac_bounds = tac_bounds if tac_bounds not in (None, (0.0, 1.0)) else None
 
     def _check_scaled(self, key: str, x: Tensor) -> None:
         if x.numel() and float(x.max()) > 1.0 + 1e-6:
@@ -159,15 +206,21 @@ class VisuoTactileExtractor(BaseFeaturesExtractor):
             )
 
     def forward(self, observations: dict[str, Tensor]) -> Tensor:
-        seg = observations[self.segmentation_key].float()
-        tac = observations[self.tactile_key].float()
+        seg = fold_frames(observations[self.segmentation_key].float())
+        tac = fold_frames(observations[self.tactile_key].float())
         if self._seg_scaled:
             self._check_scaled(self.segmentation_key, seg)
-            seg = seg * 255.0  # back to integer labels; the encoder divides by seg_max_label
+            seg = seg * 255.0  # back to raw values; the encoder divides by seg_max_label
+        elif self._seg_bounds is not None:
+            low, high = self._seg_bounds
+            seg = (seg - low) / (high - low) * self.encoder.seg_max_label
         if self._tac_scaled:
             self._check_scaled(self.tactile_key, tac)
-        elif self._tac_raw_uint8:
-            tac = tac / 255.0  # SB3 only cast to float: still 0..255
+        elif self._tac_raw_int:
+            tac = tac / self.encoder.tactile_max_value  # SB3 only cast to float: still 0..high
+        elif self._tac_bounds is not None:
+            low, high = self._tac_bounds
+            tac = (tac - low) / (high - low)
         parts = [self.encoder(seg, tac)]
         parts += [observations[k].float().flatten(1) for k in self.vector_keys]
         return torch.cat(parts, dim=1) if len(parts) > 1 else parts[0]

@@ -241,6 +241,8 @@ def test_import_does_not_pull_simulators_or_sb3() -> None:
         ({"embed_dim": 0}, "embed_dim"),
         ({"num_filters": 0}, "num_filters"),
         ({"seg_max_label": 0}, "seg_max_label"),
+        ({"tactile_max_value": float("inf")}, "tactile_max_value"),
+        ({"tactile_max_value": -1}, "tactile_max_value"),
         ({"seg_channels": True}, "seg_channels"),
     ],
 )
@@ -288,6 +290,36 @@ def test_bad_forward_inputs(name: str) -> None:
         enc(seg, None)
     with pytest.raises(ValueError, match="batch size"):
         enc(seg, tac[:1])
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_rgb_images_and_frame_stacks(name: str) -> None:
+    """3-channel camera and gel images, and (B, k, C, H, W) stacks folded frame-major."""
+    torch.manual_seed(0)
+    enc = make_encoder(
+        name, image_size=64, seg_channels=6, tactile_channels=6, seg_max_label=255, num_filters=8
+    )
+    gen = torch.Generator().manual_seed(1)
+    rgb = torch.randint(0, 256, (2, 2, 3, 64, 64), generator=gen, dtype=torch.uint8)
+    gel = torch.randint(0, 256, (2, 2, 3, 64, 64), generator=gen, dtype=torch.uint8)
+    with torch.no_grad():
+        stacked = enc(rgb, gel)
+        folded = enc(rgb.reshape(2, 6, 64, 64), gel.reshape(2, 6, 64, 64))
+        as_float = enc(rgb.flatten(1, 2).float(), gel.flatten(1, 2).float() / 255)
+    assert stacked.shape == (2, enc.out_dim) and torch.isfinite(stacked).all()
+    torch.testing.assert_close(stacked, folded, rtol=0, atol=0)
+    torch.testing.assert_close(stacked, as_float)  # uint8 / 255 == the float image in [0, 1]
+    with pytest.raises(ValueError, match=r"segmentation: expected shape \(B, 6, 64, 64\)"):
+        enc(rgb[:, :1], gel)  # one frame where the encoder expects two
+
+
+def test_tactile_max_value_scales_integer_tactile() -> None:
+    torch.manual_seed(0)
+    enc = make_encoder("ef", image_size=64, tactile_max_value=2.0, num_filters=8)
+    seg, _ = _inputs()
+    labels = seg.clone()  # labels 0..2 as the "tactile" image
+    with torch.no_grad():
+        torch.testing.assert_close(enc(seg, labels), enc(seg, labels.float() / 2.0))
 
 
 def test_csca_block_rejects_mismatched_maps() -> None:

@@ -185,3 +185,103 @@ def test_extractor_rejects_bad_spaces() -> None:
     )
     with pytest.raises(ValueError, match="same image size"):
         VisuoTactileExtractor(mixed)
+
+
+def _rgb_depth_space(stack: int = 0) -> spaces.Dict:
+    def lead(*shape: int) -> tuple[int, ...]:
+        return (stack, *shape) if stack else shape
+
+    return spaces.Dict(
+        {
+            "rgb": spaces.Box(0, 255, lead(3, SIZE, SIZE), np.uint8),
+            "gel": spaces.Box(0, 255, lead(3, SIZE, SIZE), np.uint8),
+            "depth": spaces.Box(0.01, 3.0, lead(1, SIZE, SIZE), np.float32),
+            "seg": spaces.Box(0, 2, lead(1, SIZE, SIZE), np.uint8),
+            "proprio": spaces.Box(-1.0, 1.0, lead(7), np.float32),
+        }
+    )
+
+
+def _batch(space: spaces.Dict, n: int = 3) -> dict[str, torch.Tensor]:
+    space.seed(0)
+    return {k: torch.as_tensor(np.stack([s.sample() for _ in range(n)])) for k, s in space.items()}
+
+
+@pytest.mark.parametrize("normalize_images", [True, False])
+@pytest.mark.parametrize(
+    ("vision", "tactile", "seg_max_label"),
+    [("rgb", "gel", 255.0), ("seg", "gel", 2.0), ("depth", "gel", 1.0), ("rgb", "depth", 255.0)],
+)
+def test_extractor_normalises_each_image_by_its_space(
+    vision: str, tactile: str, seg_max_label: float, normalize_images: bool
+) -> None:
+    """RGB /255, labels /2, depth in metres by its bounds: the encoder sees [0, 1] images."""
+    space = _rgb_depth_space()
+    torch.manual_seed(0)
+    extractor = VisuoTactileExtractor(
+        space,
+        encoder="lf",
+        encoder_kwargs=dict(num_filters=8),
+        segmentation_key=vision,
+        tactile_key=tactile,
+        vector_keys=["proprio"],
+        normalize_images=normalize_images,
+    )
+    enc = extractor.encoder
+    assert enc.seg_max_label == seg_max_label
+    assert (enc.seg_channels, enc.tactile_channels) == (
+        space[vision].shape[0],
+        space[tactile].shape[0],
+    )
+    raw = _batch(space)
+
+    def unit(key: str) -> torch.Tensor:  # the image mapped onto [0, 1] by its space
+        s = space[key]
+        low, high = float(s.low.min()), float(s.high.max())
+        return (raw[key].float() - low) / (high - low)
+
+    with torch.no_grad():
+        out = extractor(preprocess_obs(raw, space, normalize_images=normalize_images))
+        # The encoder's own input scaling: vision / seg_max_label, integer tactile / 255.
+        expected = enc(unit(vision) * enc.seg_max_label, unit(tactile))
+    torch.testing.assert_close(out[:, : enc.out_dim], expected)
+
+
+def test_extractor_frame_stacks_and_sac() -> None:
+    space = _rgb_depth_space(stack=2)
+    torch.manual_seed(0)
+    kwargs = dict(segmentation_key="rgb", tactile_key="depth", vector_keys=["proprio"])
+    extractor = VisuoTactileExtractor(
+        space, encoder="ef", encoder_kwargs=dict(num_filters=8), **kwargs
+    )
+    enc = extractor.encoder
+    assert (enc.seg_channels, enc.tactile_channels, enc.seg_max_label) == (6, 2, 255.0)
+    assert extractor.features_dim == enc.out_dim + 2 * 7
+    raw = _batch(space)
+    with torch.no_grad():
+        out = extractor(preprocess_obs(raw, space))
+        depth = (raw["depth"].flatten(1, 2) - 0.01) / (3.0 - 0.01)
+        expected = enc(raw["rgb"].reshape(3, 6, SIZE, SIZE), depth)
+    torch.testing.assert_close(out[:, : enc.out_dim], expected)
+    torch.testing.assert_close(out[:, enc.out_dim :], raw["proprio"].flatten(1))
+
+    # SB3 end to end on gymnasium's FrameStackObservation.
+    env = gym.wrappers.FrameStackObservation(FakeVisuoTactileEnv(), 2)
+    model = SAC(
+        "MultiInputPolicy",
+        env,
+        buffer_size=50,
+        learning_starts=8,
+        batch_size=4,
+        policy_kwargs=dict(
+            features_extractor_class=VisuoTactileExtractor,
+            features_extractor_kwargs=dict(encoder="ef", encoder_kwargs=dict(num_filters=8)),
+            net_arch=[16],
+        ),
+        seed=0,
+        device="cpu",
+    )
+    assert model.critic.features_extractor.encoder.seg_channels == 2
+    model.learn(total_timesteps=12)
+    obs, _ = env.reset(seed=0)
+    assert model.predict(obs, deterministic=True)[0].shape == (1,)

@@ -122,3 +122,11 @@ def test_env_observes_only_the_requested_sensors_and_the_reward_still_reads_the_
 
 def test_sensor_names_include_the_paper_defaults() -> None:
     assert {"gel_depth", "segmentation", "proprio", "pad_force"} <= set(sensor_names())
+
+
+def test_agents_default_sensor_tuple_is_the_envs() -> None:
+    """agents stays importable without tactile_core, so it keeps its own copy: kept equal."""
+    from agents.config import DEFAULT_SENSORS as AGENT_DEFAULT
+    from tactile_core.observation import DEFAULT_SENSORS
+
+    assert AGENT_DEFAULT == DEFAULT_SENSORS

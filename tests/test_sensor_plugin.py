@@ -56,3 +56,40 @@ def test_plugin_sensor_works_in_the_env(plugin, backend: str) -> None:
         np.testing.assert_array_equal(obs["touch"][0], expected)
     env.close()
     assert touched[0] == 0 and touched[-1] > 50
+
+
+def test_agent_trains_on_the_plugin_sensor(plugin, tmp_path: Path) -> None:
+    """The plugin's image is the agent's tactile input: a few real updates run on it."""
+    import csv
+    import math
+
+    import torch
+    from test_agent_drq import tiny_config
+
+    from agents.train import Trainer
+
+    cfg = tiny_config(
+        tmp_path / "run",
+        env_id=tc.ENV_ID,
+        env_module="tactile_core",
+        env_kwargs={"backend": "sapien"},
+        sensors=("segmentation", "touch_mask", "proprio"),
+        tactile_key="touch",
+        encoder_kwargs={"num_filters": 8},
+        total_steps=20,
+        random_steps=12,
+        batch_size=4,
+        log_every=4,
+        checkpoint_every=1000,
+    )
+    torch.set_num_threads(1)
+    trainer = Trainer(cfg)
+    assert trainer.agent.image_keys == ("segmentation", "touch")
+    before = [p.detach().clone() for p in trainer.agent.encoder.parameters()]
+    trainer.train()
+    with open(tmp_path / "run" / "train.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert int(rows[-1]["updates"]) >= 8
+    assert all(math.isfinite(float(r["critic_loss"])) for r in rows if int(r["updates"]) > 0)
+    after = list(trainer.agent.encoder.parameters())
+    assert any(not torch.equal(a, b) for a, b in zip(after, before, strict=True))
