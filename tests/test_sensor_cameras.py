@@ -219,9 +219,14 @@ def test_rgb_object_has_its_hue_and_is_brighter_on_the_lit_side():
     lit_side = (cols + 0.5 - centre) * np.sign(u_plus - u_minus) > 4
     dark_side = (cols + 0.5 - centre) * np.sign(u_plus - u_minus) < -4
     assert brightness[obj & lit_side].mean() > 1.5 * brightness[obj & dark_side].mean()
-    # Either winding of the surface is lit as seen.
-    inverted = make(spec, scene_of(f[:, ::-1].copy())).observe(state_of(v))
+    # Back-face culling (the default) is exact for this closed outward mesh...
+    uncull = replace(spec, cull_back_faces=False)
+    np.testing.assert_array_equal(make(uncull, scene_of(f)).observe(state_of(v)), image)
+    # ...and without it either winding of the surface is lit as seen.
+    inverted = make(uncull, scene_of(f[:, ::-1].copy())).observe(state_of(v))
     np.testing.assert_array_equal(inverted, image)
+    # With it, an inside-out mesh shows its far side from within: culling does act.
+    assert not np.array_equal(make(spec, scene_of(f[:, ::-1].copy())).observe(state_of(v)), image)
     # The darkest object pixel is the ambient share of the albedo.
     ambient = np.rint(np.asarray(RED[:3]) * spec.ambient_intensity * 255)
     np.testing.assert_array_equal(image[:, obj & dark_side].min(axis=1), ambient)
@@ -486,3 +491,29 @@ def test_the_wrist_camera_sees_the_object_during_the_grasp(backend):
             break
     env.close()
     assert len(seen) >= 3 and min(seen) > 0.1
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "sapien"])
+def test_back_face_culling_is_exact_over_an_episode(backend: str) -> None:
+    """Culled and unculled surfaces agree on every pixel of a scripted grasp."""
+    from tactile_core.render.raster import perspective_surface
+
+    env = gym.make(
+        tc.ENV_ID,
+        backend=backend,
+        image_size=64,
+        seed=0,
+        sensors=("wrist_depth", "scene_depth", "gel_depth", "proprio"),
+    )
+    policy = tc.ScriptedGraspPolicy()
+    obs, _ = env.reset(seed=0)
+    cameras = [s for s in env.unwrapped.sensors.sensors if s.key.endswith("_depth")]
+    for _ in range(25):
+        obs, *_ = env.step(policy(obs))
+        state = env.unwrapped._last_state
+        for camera in cameras:
+            v, f, _ = camera.scene_triangles(state)
+            culled = perspective_surface(camera.camera.view, v, f, cull_back_faces=True)
+            full = perspective_surface(camera.camera.view, v, f)
+            np.testing.assert_array_equal(culled[1], full[1])
+    env.close()

@@ -92,7 +92,7 @@ def test_a_plate_sliding_across_the_pad_gives_its_offset_and_its_penetration() -
     sensor = bound(GelMarkersSensor, GelMarkersSpec(), mesh)
     rest = sensor.observe(state_of(mesh.vertices))
     assert in_space(sensor, rest)
-    assert rest.shape == (2, 14, 7, 3)
+    assert rest.shape == (2, 16, 8, 3)
     np.testing.assert_allclose(rest[0, ..., :2], 0.0, atol=1e-12)
     np.testing.assert_allclose(rest[0, ..., 2], -(GEL - 0.001), atol=1e-6)
     assert not rest[1].any()  # the right pad touches nothing
@@ -237,7 +237,7 @@ def test_readings_stay_in_their_spaces_at_the_extremes() -> None:
     pressure = bound(PadPressureSensor, PadPressureSpec(attach_to="left_pad"), mesh)
     state = state_of(mesh.vertices, forces=(1e4, 0.0))
     first_m, first_p = markers.observe(state), pressure.observe(state)
-    assert first_m.shape == (1, 14, 7, 3) and first_p.shape == (1, 16, 8, 3)
+    assert first_m.shape == (1, 16, 8, 3) and first_p.shape == (1, 16, 8, 3)
     np.testing.assert_allclose(first_m[0, ..., 2], -GEL)  # full gel depth at most
     slid = state_of(mesh.vertices, forces=(1e4, 0.0), offset=(0.012, 0.0, 0.0))
     m, p = markers.observe(slid), pressure.observe(slid)

@@ -261,6 +261,7 @@ def perspective_fragments(
     vertices: NDArray[np.float64],
     faces: NDArray[np.int64],
     face_ids: NDArray[np.int64],
+    cull_back_faces: bool = False,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
     """Every (triangle, pixel) sample of a perspective view, before any depth test.
 
@@ -274,6 +275,10 @@ def perspective_fragments(
         faces: (F, 3) triangles indexing ``vertices``.
         face_ids: (F,) an integer carried by each face (a label, or its own index); the
             pieces of a clipped face keep it.
+        cull_back_faces: drop triangles whose front (counter-clockwise seen from outside)
+            faces away from the camera. Exact for closed, outward-wound meshes seen from
+            outside (a back face there is always behind a front face) and about halves the
+            samples; leave it off for open or inconsistently wound geometry.
 
     Returns:
         (flat pixel index, depth z along the camera axis (m), id of the sampled face), one
@@ -292,6 +297,13 @@ def perspective_fragments(
     # Screen coordinates with pixel centres at integers (u = c + 0.5 is the centre of column c).
     px = view.fx * tris[:, :, 0] * inv_z + (view.cx - 0.5)
     py = view.fy * tris[:, :, 1] * inv_z + (view.cy - 0.5)
+    if cull_back_faces:
+        # A front face (counter-clockwise seen from outside) gives area2 < 0 on this screen.
+        area2 = (px[:, 1] - px[:, 0]) * (py[:, 2] - py[:, 0]) - (px[:, 2] - px[:, 0]) * (
+            py[:, 1] - py[:, 0]
+        )
+        front = area2 < 0.0
+        px, py, inv_z, ids = px[front], py[front], inv_z[front], ids[front]
     flat, inv_depth, tri = scan_triangles(px, py, inv_z, view.height, view.width)
     z = 1.0 / inv_depth
     # Far plane per pixel (the surface beyond it is not drawn); the tolerance keeps points on
@@ -328,7 +340,10 @@ def perspective_labels(
 
 
 def perspective_surface(
-    view: PinholeView, vertices: NDArray[np.float64], faces: NDArray[np.int64]
+    view: PinholeView,
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    cull_back_faces: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """The nearest surface at every pixel centre: its depth and which face it is.
 
@@ -346,7 +361,9 @@ def perspective_surface(
     depth = np.full(h * w, np.inf)
     face = np.full(h * w, -1, np.int64)
     n = len(faces)
-    flat, z, ids = perspective_fragments(view, vertices, faces, np.arange(n, dtype=np.int64))
+    flat, z, ids = perspective_fragments(
+        view, vertices, faces, np.arange(n, dtype=np.int64), cull_back_faces
+    )
     if len(flat) == 0:
         return depth.reshape(h, w), face.reshape(h, w)
     # Packed int64 key (depth step, face): exact for up to 2**18 faces with the depth steps of

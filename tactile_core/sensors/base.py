@@ -32,8 +32,8 @@ Adding one (see ``tactile_core/sensors/template.py``)::
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Hashable, Iterable, Sequence
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import gymnasium as gym
@@ -110,6 +110,26 @@ class SensorContext:
         require_int_range("image_size_px", self.image_size_px, 16, 1024)
 
 
+class StateCache:
+    """Results computed from one :class:`BackendState`, shared by the sensors of a scene.
+
+    Sensors that need the same intermediate (the same camera's surface, the same pad's depth)
+    compute it once per state: the first asks, the rest reuse. It holds one state at a time.
+    """
+
+    def __init__(self) -> None:
+        self._state: BackendState | None = None
+        self._values: dict[Hashable, Any] = {}
+
+    def get(self, state: BackendState, key: Hashable, compute: Callable[[], Any]) -> Any:
+        """``compute()`` for ``state`` under ``key``, computed at most once per state."""
+        if state is not self._state:
+            self._state, self._values = state, {}
+        if key not in self._values:
+            self._values[key] = compute()
+        return self._values[key]
+
+
 @dataclass(frozen=True)
 class SceneGeometry:
     """The geometry of a freshly loaded scene, constant over an episode (what ``bind`` gets)."""
@@ -126,6 +146,8 @@ class SceneGeometry:
     link_names: tuple[str, ...]
     """Name of every row of ``BackendState.link_poses``."""
     robot: RobotSpec | None = None
+    cache: StateCache = field(default_factory=StateCache, compare=False, repr=False)
+    """Per-state results shared by the sensors bound to this scene."""
 
     def link_index(self, name: str) -> int:
         """Row of ``link_poses`` of the link ``name``; ValueError naming the robot if absent."""

@@ -120,11 +120,18 @@ class SurfaceCameraSpec(CameraSensorSpec):
 
     include_floor: bool = True
     """Draw the world's floor (the plane z = 0) as well as the robot and the object."""
+    cull_back_faces: bool = True
+    """Skip triangles facing away from the camera: exact for closed, outward-wound meshes (the
+    object's surface, primitive robot visuals) and about 1.5x faster; off by itself in a frame
+    where the near plane cuts a mesh open. Turn it off for a robot with open or inconsistently
+    wound mesh visuals."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         floor = _require_bool(f"{type(self).__name__}.include_floor", self.include_floor)
         object.__setattr__(self, "include_floor", floor)
+        cull = _require_bool(f"{type(self).__name__}.cull_back_faces", self.cull_back_faces)
+        object.__setattr__(self, "cull_back_faces", cull)
 
 
 @dataclass(frozen=True)
@@ -244,8 +251,21 @@ class SurfaceCameraBase(CameraSensorBase):
     def _surface(
         self, state: BackendState
     ) -> tuple[CameraSurface, NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        # An RGB and a depth camera with one pose rasterise the scene once per state.
+        s = self.spec
+        key = ("camera_surface", self.camera_spec, s.attach_to, s.include_floor, s.cull_back_faces)
+        return self._bound().cache.get(state, key, lambda: self._compute_surface(state))
+
+    def _compute_surface(
+        self, state: BackendState
+    ) -> tuple[CameraSurface, NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
         vertices, faces, face_labels = self.scene_triangles(state)
-        depth, face = perspective_surface(self.camera.view, vertices, faces)
+        view = self.camera.view
+        # A mesh cut open by the near plane shows its inside, where culling is not exact.
+        cull = self.spec.cull_back_faces and bool(
+            (view.to_camera(vertices)[:, 2] >= view.near_m).all()
+        )
+        depth, face = perspective_surface(view, vertices, faces, cull_back_faces=cull)
         if self.spec.include_floor:
             floor = self.floor_depth(state).reshape(depth.shape)
             below = floor < depth

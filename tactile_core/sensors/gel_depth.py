@@ -19,7 +19,14 @@ from ..backend import BackendState
 from ..geometry import invert
 from ..specs import TactileSensorSpec
 from ..validation import require_choice, require_int_range, require_positive
-from .base import PAD_ATTACHMENTS, SensorBase, SensorContext, SensorSpec, register_sensor
+from .base import (
+    PAD_ATTACHMENTS,
+    SceneGeometry,
+    SensorBase,
+    SensorContext,
+    SensorSpec,
+    register_sensor,
+)
 from .tactile import TactileSensor
 
 PAD_INDEX = {"left_pad": (0,), "right_pad": (1,), "pads": (0, 1)}
@@ -85,6 +92,22 @@ def object_in_pad_frames(state: BackendState, pads: tuple[int, ...]) -> list[NDA
     return out
 
 
+def pad_depths_m(
+    scene: SceneGeometry, state: BackendState, pads: tuple[int, ...], sensor: TactileSensor
+) -> list[NDArray[np.float64]]:
+    """Raw depth (m, +inf where nothing) of each listed pad, as ``sensor`` renders it;
+    computed once per state for every sensor with the same view and renderer."""
+
+    def render(i: int, vertices: NDArray[np.float64]) -> NDArray[np.float64]:
+        key = ("pad_depth", i, sensor.view, sensor.renderer_name)
+        return scene.cache.get(state, key, lambda: sensor.depth_m(vertices, scene.object_faces))
+
+    vertices = scene.cache.get(
+        state, ("pad_vertices", pads), lambda: object_in_pad_frames(state, pads)
+    )
+    return [render(i, v) for i, v in zip(pads, vertices, strict=True)]
+
+
 @dataclass(frozen=True)
 class GelDepthSpec(GelPadSpec):
     """The paper's penetration-depth pads."""
@@ -146,11 +169,9 @@ class GelDepthSensor(SensorBase):
 
     def float_image(self, state: BackendState) -> NDArray[np.float32]:
         """(rows, cols) float32 in [0, 1]: the pads side by side."""
-        faces = self._bound().object_faces
-        pads = object_in_pad_frames(state, self.spec.pads)
-        if len(pads) == 2:
-            return self.pad_sensor.render_pair(pads[0], pads[1], faces)
-        return self.pad_sensor.render_arrays(pads[0], faces)
+        depths = pad_depths_m(self._bound(), state, self.spec.pads, self.pad_sensor)
+        # Noise (if any) is drawn left pad first, as TactileSensor.render_pair does.
+        return np.hstack([self.pad_sensor.normalise(d) for d in depths])
 
     def observe(self, state: BackendState) -> NDArray[np.float32] | NDArray[np.uint8]:
         image = self.float_image(state)

@@ -72,9 +72,10 @@ class GelMarkersSpec(TrackedPadSpec):
     """A marker grid on each pad's gel (see the module doc)."""
 
     key: str = "gel_markers"
-    marker_rows: int = 14
+    # 2.5 mm pitch; the same 16 x 8 grid as pad_pressure's taxels, so the two share one render.
+    marker_rows: int = 16
     """Markers along the pad's length (y), in [1, 128]."""
-    marker_cols: int = 7
+    marker_cols: int = 8
     """Markers across the pad's width (x), in [1, 128]."""
     output: Literal["field", "image"] = "field"
     """``"field"``: (P, rows, cols, 3) float32 displacements (m); ``"image"``: (1, S, S/2 x P)
@@ -158,7 +159,7 @@ class GelMarkersSensor(SensorBase):
                     contact.displacement_m[:, :2],
                     s.interpolation_radius_m,
                 )
-                penetration, _ = self.penetration(frame.nodes_in_pads[pad], scene.object_faces)
+                penetration, _ = self.penetration(scene, state, pad)
                 out[k, ..., 2] = -penetration
         return np.clip(out, self._low, self._high).astype(np.float32)
 

@@ -92,7 +92,7 @@ from ..validation import (
     require_vector,
 )
 from .base import PAD_ATTACHMENTS, SensorBase, SensorContext, SensorSpec, register_sensor
-from .gel_depth import GelPadSpec, image_side_px, object_in_pad_frames
+from .gel_depth import GelPadSpec, image_side_px, pad_depths_m
 from .tactile import TactileSensor
 
 MAX_LIGHTS = 16
@@ -631,9 +631,8 @@ class GelRGBSensor(SensorBase):
     def heightmap_m(self, state: BackendState, *, smoothed: bool = True) -> NDArray[np.float64]:
         """(P, S, S/2) gel indentation (m) of each observed pad (image order), blurred by
         ``gel_blur_sigma_m`` unless ``smoothed`` is False."""
-        faces = self._bound().object_faces
-        pads = object_in_pad_frames(state, self.spec.pads)
-        depth = np.stack([self.pad_sensor.render_arrays(v, faces) for v in pads])
+        raw = pad_depths_m(self._bound(), state, self.spec.pads, self.pad_sensor)
+        depth = np.stack([self.pad_sensor.normalise(d) for d in raw])
         h = depth.astype(np.float64) * self.height_scale_m
         if smoothed:
             h = smooth_heightmap(h, self.spec.gel_blur_sigma_m, self.pixel_size_m)

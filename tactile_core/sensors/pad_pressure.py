@@ -158,7 +158,7 @@ class PadPressureSensor(SensorBase):
             return out.astype(np.float32)
         area = s.taxel_area_m2
         for k, pad in enumerate(s.pads):
-            penetration, touched = self.penetration(frame.nodes_in_pads[pad], scene.object_faces)
+            penetration, touched = self.penetration(scene, state, pad)
             force = min(max(float(forces[pad]), 0.0), s.max_force_n)
             total = float(penetration.sum())
             if force > 0.0:

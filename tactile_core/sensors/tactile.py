@@ -186,6 +186,17 @@ class TactileSensor:
         f = check_faces("faces", faces, len(left))
         return np.hstack([self._render_checked(left, f, rng), self._render_checked(right, f, rng)])
 
+    def depth_m(self, vertices_pad: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray:
+        """Raw nearest-surface z per pixel (m, +inf where none) of checked pad-frame arrays:
+        what :meth:`normalise` turns into the image (sensors share it between them)."""
+        return self._renderer.depth(vertices_pad, faces)
+
+    def normalise(
+        self, depth_m: NDArray[np.float64], rng: np.random.Generator | None = None
+    ) -> NDArray[np.float32]:
+        """The image (values in [0, 1], noise added) of a :meth:`depth_m` result."""
+        return self._finish(depth_m, rng)
+
     def close(self) -> None:
         """Release the renderer's resources (its GL context, if any)."""
         self._renderer.close()

@@ -46,7 +46,7 @@ from ..geometry import invert
 from ..specs import TactileSensorSpec
 from ..validation import require_int_range, require_range
 from .base import SceneGeometry
-from .gel_depth import GelPadSpec
+from .gel_depth import GelPadSpec, pad_depths_m
 from .tactile import TactileSensor
 
 MAX_LATTICE_STEPS = 64
@@ -346,10 +346,13 @@ class CellPenetration:
         )
 
     def __call__(
-        self, nodes_pad: NDArray[np.float64], faces: NDArray[np.int64]
+        self, scene: SceneGeometry, state: BackendState, pad: int
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(mean penetration (m), touched fraction) per cell, each (rows, cols)."""
-        image = self.sensor.render_arrays(nodes_pad, faces).astype(np.float64)
+        """(mean penetration (m), touched fraction) per cell of pad ``pad``, each (rows, cols).
+
+        The render is shared (per state) with every sensor that renders the same pad view."""
+        depth = pad_depths_m(scene, state, (pad,), self.sensor)[0]
+        image = self.sensor.normalise(depth).astype(np.float64)
         blocks = image.reshape(self.rows, self.k, self.cols, self.k)
         penetration = blocks.mean(axis=(1, 3)) * self.gel_depth_m
         touched = (blocks > 0.0).mean(axis=(1, 3))
