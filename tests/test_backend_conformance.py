@@ -19,6 +19,7 @@ from tactile_core import (
     make_backend,
     tetrahedralize,
 )
+from tactile_core.backend import PROTOCOL_METHODS
 from tactile_core.geometry import pose_from_rpy
 
 ROBOT = get_robot("floating_2f85")
@@ -58,6 +59,9 @@ def squeeze(backend: PhysicsBackend, tcp_xyz, force_n: float, max_steps: int = 6
 def test_backend_implements_protocol(backend: PhysicsBackend) -> None:
     assert isinstance(backend, PhysicsBackend)
     assert backend.name in backend_names()
+    # runtime_checkable only checks that the names exist: check they are methods.
+    for method in PROTOCOL_METHODS:
+        assert callable(getattr(type(backend), method, None)), method
 
 
 def test_load_reports_a_consistent_state(backend: PhysicsBackend) -> None:
@@ -90,6 +94,15 @@ def test_load_reports_a_consistent_state(backend: PhysicsBackend) -> None:
     assert visuals, "the robot must be renderable"
     assert all(0 <= v.link_index < len(state.link_poses) for v in visuals)
     assert state.link_poses.shape[1:] == (4, 4)
+
+    # Link names: one per row of link_poses; the pad rows are the pad frames.
+    names = backend.link_names()
+    assert len(names) == len(state.link_poses) and len(set(names)) == len(names)
+    for i, pad in enumerate(ROBOT.gripper.pad_links):
+        np.testing.assert_allclose(
+            state.link_poses[names.index(pad)], state.pad_poses[i], atol=1e-6
+        )
+    assert ROBOT.gripper.base_link in names
 
 
 def test_object_rests_stably(backend: PhysicsBackend) -> None:
