@@ -1,0 +1,167 @@
+"""Soak: many episodes and make/close cycles; memory, file handles and threads over time.
+
+Runs episodes with random, always-close and scripted actions in turn (one env per backend),
+checks every observation (inside its space, no NaN) and reports the resident memory, open file
+descriptors and threads after a warm-up and at the end, then as many make / reset / close
+cycles. Growth is measured from the end of the warm-up, so one-off allocations (engine start,
+first meshes, caches) are not counted as a leak.
+
+    python -m benchmarks.soak --backend sapien --episodes 1000 --cycles 200
+    python -m benchmarks.soak --backend pybullet --episodes 100 --cycles 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import threading
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import tactile_core as tc
+
+from .common import markdown_table, write_outputs
+
+POLICIES = ("random", "close", "scripted")
+
+
+def resources() -> dict[str, float]:
+    """Resident memory (MB), open file descriptors and threads of this process."""
+    gc.collect()
+    rss_kb = 0.0
+    threads = float(threading.active_count())
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                rss_kb = float(line.split()[1])
+            elif line.startswith("Threads:"):
+                threads = float(line.split()[1])
+    return {
+        "rss_mb": rss_kb / 1024.0,
+        "fds": float(len(os.listdir("/proc/self/fd"))),
+        "threads": threads,
+    }
+
+
+def run_episode(env: gym.Env, policy: str, seed: int) -> dict[str, Any]:
+    """One episode; every observation checked. Returns its outcome and length."""
+    rng = np.random.default_rng(seed)
+    scripted = tc.ScriptedGraspPolicy()
+    obs, info = env.reset(seed=seed)
+    space = env.observation_space
+    steps, bad = 0, 0
+    done = False
+    while not done:
+        if policy == "random":
+            action = rng.uniform(-1.0, 1.0, (1,)).astype(np.float32)
+        elif policy == "close":
+            action = np.ones(1, np.float32)
+        else:
+            action = scripted(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        finite = all(np.isfinite(v).all() for v in obs.values() if v.dtype.kind == "f")
+        bad += int(not (finite and space.contains(obs)))
+        done = terminated or truncated
+    outcome = next((k for k in ("success", "broken", "dropped", "sim_error") if info[k]), "none")
+    return {"steps": steps, "bad_observations": bad, "outcome": outcome}
+
+
+def soak(backend: str, episodes: int, cycles: int, image_size: int, warmup: int) -> dict[str, Any]:
+    env = gym.make(tc.ENV_ID, backend=backend, image_size=image_size, scenario="more_objects")
+    outcomes: dict[str, int] = {}
+    bad, steps = 0, 0
+    start = time.perf_counter()
+    before: dict[str, float] = {}
+    for ep in range(episodes):
+        if ep == warmup:
+            before = resources()
+        result = run_episode(env, POLICIES[ep % len(POLICIES)], seed=ep)
+        outcomes[result["outcome"]] = outcomes.get(result["outcome"], 0) + 1
+        bad += result["bad_observations"]
+        steps += result["steps"]
+    after = resources()
+    env.close()
+    episode_s = time.perf_counter() - start
+    cycle_before = resources()
+    for k in range(cycles):
+        e = gym.make(tc.ENV_ID, backend=backend, image_size=image_size)
+        e.reset(seed=k)
+        e.step(np.zeros(1, np.float32))
+        e.close()
+    cycle_after = resources()
+    measured = max(1, episodes - warmup)
+    return {
+        "backend": backend,
+        "episodes": episodes,
+        "warmup_episodes": warmup,
+        "env_steps": steps,
+        "bad_observations": bad,
+        "outcomes": outcomes,
+        "episode_seconds": episode_s,
+        "rss_mb": [before.get("rss_mb", 0.0), after["rss_mb"]],
+        "rss_growth_mb_per_1000_episodes": (after["rss_mb"] - before.get("rss_mb", after["rss_mb"]))
+        * 1000.0
+        / measured,
+        "fds": [before.get("fds", 0.0), after["fds"]],
+        "threads": [before.get("threads", 0.0), after["threads"]],
+        "cycles": cycles,
+        "cycle_rss_growth_mb": cycle_after["rss_mb"] - cycle_before["rss_mb"],
+        "cycle_fd_growth": cycle_after["fds"] - cycle_before["fds"],
+        "cycle_thread_growth": cycle_after["threads"] - cycle_before["threads"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backend", default="sapien")
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--cycles", type=int, default=200)
+    parser.add_argument("--warmup", type=int, default=30, help="episodes before measuring")
+    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--out", default="benchmarks/out")
+    args = parser.parse_args(argv)
+    if args.backend not in tc.backend_names():
+        parser.error(f"--backend {args.backend!r}: valid names: {', '.join(tc.backend_names())}")
+    if args.episodes <= args.warmup or args.warmup < 0 or args.cycles < 0:
+        parser.error("--episodes must exceed --warmup >= 0, and --cycles must be >= 0")
+    row = soak(args.backend, args.episodes, args.cycles, args.image_size, args.warmup)
+    table = markdown_table(
+        [
+            "backend",
+            "episodes",
+            "env steps",
+            "bad obs",
+            "RSS MB (start, end)",
+            "growth MB / 1000 ep",
+            "fds",
+            "threads",
+            "make/close cycles: RSS, fds, threads",
+        ],
+        [
+            [
+                row["backend"],
+                row["episodes"],
+                row["env_steps"],
+                row["bad_observations"],
+                f"{row['rss_mb'][0]:.0f}, {row['rss_mb'][1]:.0f}",
+                row["rss_growth_mb_per_1000_episodes"],
+                f"{row['fds'][0]:.0f} -> {row['fds'][1]:.0f}",
+                f"{row['threads'][0]:.0f} -> {row['threads'][1]:.0f}",
+                f"{row['cycle_rss_growth_mb']:+.1f} MB, {row['cycle_fd_growth']:+.0f}, "
+                f"{row['cycle_thread_growth']:+.0f} ({row['cycles']})",
+            ]
+        ],
+    )
+    print(table)
+    print("outcomes:", row["outcomes"])
+    write_outputs(args.out, f"soak_{args.backend}", row, table)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
