@@ -77,6 +77,11 @@ class Registry(Generic[T]):
                 f"unknown {self.kind} {name!r}; valid names: {', '.join(self.names())}"
             ) from None
 
+    def remove(self, name: str) -> None:
+        """Unregister ``name`` (ValueError listing the valid names if it is not registered)."""
+        self.get(name)
+        del self._entries[name]
+
     def names(self) -> list[str]:
         return sorted(self._entries)
 
