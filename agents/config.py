@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any, get_args, get_origin, get_type_hints
 
@@ -226,7 +227,7 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} keys must be strings")
         self._validate_sensors_and_keys()
         if not self.device or not (
-            self.device in ("auto", "cpu") or self.device.startswith("cuda")
+            self.device in ("auto", "cpu", "cuda") or re.fullmatch(r"cuda:\d+", self.device)
         ):
             raise ValueError(f"TrainConfig.device={self.device!r}: use auto, cpu, cuda or cuda:i")
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -80,57 +79,82 @@ def _markdown(rows: dict[str, float], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, float]:
-    """CLI entry point; prints a Markdown table and optionally writes JSON/MD to ``--out``."""
-    from agents.checkpoint import load_checkpoint
-    from agents.config import TrainConfig
-    from agents.train import make_env
+def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m agents.evaluate`` argument parser (errors are one line, exit code 2)."""
+    from agents.cli import ArgumentParser, int_at_least
+    from agents.config import _parse_json_dict
 
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m agents.evaluate",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--checkpoint", required=True, help="checkpoint.pt written by training")
-    parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
+    parser.add_argument(
+        "--episodes", type=int_at_least(1), default=20, help="evaluation episodes (>= 1)"
+    )
     parser.add_argument("--scenario", help="scenario (default: the training one)")
     parser.add_argument("--backend", help="physics backend (default: the training one)")
     parser.add_argument("--env-id", help="gymnasium id (default: the training one)")
     parser.add_argument("--env-module", help="module that registers the env id")
-    parser.add_argument("--env-kwargs", type=json.loads, help="extra env kwargs as JSON")
-    parser.add_argument("--seed", type=int, default=10_000, help="seed of the first episode")
+    parser.add_argument(
+        "--env-kwargs", type=_parse_json_dict, metavar="JSON", help="extra env kwargs as JSON"
+    )
+    parser.add_argument(
+        "--seed", type=int_at_least(0), default=10_000, help="seed of the first episode (>= 0)"
+    )
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
     parser.add_argument("--out", help="directory for eval.json / eval.md")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    return parser
 
-    try:
-        ckpt = load_checkpoint(args.checkpoint)
-        overrides = {
-            "scenario": args.scenario,
-            "backend": args.backend,
-            "env_id": args.env_id,
-            "env_module": args.env_module,
-            "env_kwargs": args.env_kwargs,
-            "device": args.device,
-        }
-        data = {**ckpt["config"], **{k: v for k, v in overrides.items() if v is not None}}
-        config = TrainConfig.from_dict(data)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+
+def main(argv: Sequence[str] | None = None) -> dict[str, float]:
+    """CLI entry point; prints a Markdown table and optionally writes JSON/MD to ``--out``.
+
+    A user error (ValueError, OSError) is one line and exit code 2.
+    """
+    from agents.cli import user_errors
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    with user_errors(parser):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> dict[str, float]:
+    from agents.checkpoint import load_checkpoint
+    from agents.cli import check_device, check_env, check_writable_dir
+    from agents.config import TrainConfig
+    from agents.train import make_env
+
+    # Checked before anything slow (checkpoint, env, networks, episodes).
+    out = check_writable_dir(args.out) if args.out else None
+    check_device(args.device)
+    ckpt = load_checkpoint(args.checkpoint)
+    overrides = {
+        "scenario": args.scenario,
+        "backend": args.backend,
+        "env_id": args.env_id,
+        "env_module": args.env_module,
+        "env_kwargs": args.env_kwargs,
+        "device": args.device,
+    }
+    data = {**ckpt["config"], **{k: v for k, v in overrides.items() if v is not None}}
+    config = TrainConfig.from_dict(data)
+    check_env(config.env_id, config.env_module, config.env_make_kwargs())
     env = make_env(config)
-    agent = load_agent(ckpt, env, device=config.device)
-    result = evaluate_policy(agent, env, args.episodes, args.seed, progress=not args.no_progress)
-    env.close()
+    try:
+        agent = load_agent(ckpt, env, device=config.device)
+        result = evaluate_policy(
+            agent, env, args.episodes, args.seed, progress=not args.no_progress
+        )
+    finally:
+        env.close()
     title = f"{config.encoder} on {config.env_id} ({config.backend}/{config.scenario})"
     table = _markdown(result, title)
     print(table)
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+    if out is not None:
         meta = {"checkpoint": str(args.checkpoint), "config": config.to_dict()}
         (out / "eval.json").write_text(json.dumps({**meta, "result": result}, indent=2))
         (out / "eval.md").write_text(table)

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from agents import cli
 from agents.checkpoint import (
     capture_rng_state,
     load_checkpoint,
@@ -144,6 +145,14 @@ class Trainer:
         derive_keys: TrainConfig key fields (``vision_key``, ``tactile_key``, ``proprio_key``)
             to pick from the env's sensors (:func:`keys_from_sensors`) instead of the config;
             the resulting config is :attr:`config` (and is what checkpoints store).
+
+    Logs follow the checkpoint: a checkpoint is taken at the end of a step, after everything
+    that step logs (episode, train and eval rows), with the logs flushed first and the
+    not-yet-logged means of the update metrics inside it. A Trainer therefore opens the logs in
+    ``config.out`` cut to its starting step (see :class:`agents.logger.RunLogger`'s
+    ``resume_step``): a resumed run drops what a killed run logged after its checkpoint and
+    logs it again, so its CSVs and TensorBoard scalars equal an uninterrupted run's (apart from
+    the wall-clock ``sps``); a fresh run (step 0) starts the logs of ``config.out`` afresh.
     """
 
     def __init__(
@@ -199,16 +208,18 @@ class Trainer:
         self.episode = 0
         self.last_checkpoint_step = 0
         self.recent: deque[dict[str, Any]] = deque(maxlen=RATE_WINDOW)
+        # Update metrics since the last train row (part of the checkpoint).
+        self.tracker = MeanTracker()
         if ckpt is not None:
             self._restore(ckpt, Path(resume))  # type: ignore[arg-type]
-        self.logger = RunLogger(self.out, tensorboard=config.tensorboard)
+        self.logger = RunLogger(self.out, tensorboard=config.tensorboard, resume_step=self.step)
 
     # --- loop ----------------------------------------------------------------------------------
 
     def train(self) -> dict[str, Any]:
         """Run until ``config.total_steps`` env steps; returns the last metrics."""
         cfg = self.config
-        tracker = MeanTracker()
+        tracker = self.tracker
         last: dict[str, Any] = {}
         bar = tqdm(
             total=cfg.total_steps,
@@ -241,7 +252,8 @@ class Trainer:
                 for _ in range(cfg.update_every * cfg.updates_per_step):
                     tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
 
-            if terminated or truncated:
+            episode_over = bool(terminated or truncated)
+            if episode_over:
                 self.episode += 1
                 self.recent.append({f: bool(info.get(f, False)) for f in OUTCOME_FLAGS})
                 record = {"episode": self.episode, "return": ep_return, "length": ep_len}
@@ -249,10 +261,6 @@ class Trainer:
                 self.logger.log("episode", self.step, record)
                 bar.set_postfix(ret=f"{ep_return:.3g}", succ=f"{record['success_rate']:.2f}")
                 ep_return, ep_len = 0.0, 0
-                if self.step - self.last_checkpoint_step >= cfg.checkpoint_every:
-                    self.save()
-                if self.step < cfg.total_steps:
-                    obs = self._reset()
 
             if self.step % cfg.log_every == 0:
                 now = time.perf_counter()
@@ -271,6 +279,13 @@ class Trainer:
                     f"step {self.step}: eval "
                     + ", ".join(f"{k}={v:.3g}" for k, v in last_eval.items() if k != "episodes")
                 )
+            # Checkpoints at episode ends, after this step's rows: a resume starts from the
+            # next step with the same logs (see the class docstring), and resets the env itself.
+            if episode_over:
+                if self.step - self.last_checkpoint_step >= cfg.checkpoint_every:
+                    self.save()
+                if self.step < cfg.total_steps:
+                    obs = self._reset()
         bar.close()
         self.save()
         return last
@@ -312,9 +327,14 @@ class Trainer:
     # --- checkpoints ---------------------------------------------------------------------------
 
     def save(self, path: str | os.PathLike[str] | None = None) -> Path:
-        """Write the checkpoint (and, if configured, the replay buffer) atomically."""
+        """Write the checkpoint (and, if configured, the replay buffer) atomically.
+
+        The logs are flushed first, so every row up to this step is on disk before a
+        checkpoint that a resume would cut the logs back to.
+        """
         path = Path(path) if path else self.out / CHECKPOINT_NAME
         path.parent.mkdir(parents=True, exist_ok=True)
+        self.logger.flush()
         replay_file = None
         if self.config.save_replay:
             # Step-tagged name: the checkpoint points at the replay file written with it, so a
@@ -333,6 +353,7 @@ class Trainer:
             },
             "rng": {**capture_rng_state(), "explore": self.rng.bit_generator.state},
             "recent_episodes": list(self.recent),
+            "tracker": self.tracker.state_dict(),
             "replay_file": replay_file,
             "replay_len": len(self.replay),
         }
@@ -351,6 +372,7 @@ class Trainer:
         restore_rng_state(ckpt["rng"])
         self.rng.bit_generator.state = ckpt["rng"]["explore"]
         self.recent.extend(ckpt.get("recent_episodes", []))
+        self.tracker.load_state_dict(ckpt.get("tracker", {"sum": {}, "count": {}}))
         if ckpt.get("replay_file"):
             self.replay.load(path.parent / ckpt["replay_file"])
             if len(self.replay) != ckpt["replay_len"]:
@@ -362,8 +384,8 @@ class Trainer:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``python -m agents.train`` argument parser."""
-    parser = argparse.ArgumentParser(
+    """The ``python -m agents.train`` argument parser (errors are one line, exit code 2)."""
+    parser = cli.ArgumentParser(
         prog="python -m agents.train",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -385,17 +407,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """CLI entry point."""
+    """CLI entry point. A user error (ValueError, OSError) is one line and exit code 2."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        if args.resume:
-            base = TrainConfig.from_dict(load_checkpoint(args.resume)["config"])
-        else:
-            base = get_preset(args.preset)
-        config = config_from_args(args, base)
-    except ValueError as exc:
-        parser.error(str(exc))
+    with cli.user_errors(parser):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> dict[str, Any]:
+    if args.resume:
+        base = TrainConfig.from_dict(load_checkpoint(args.resume)["config"])
+    else:
+        base = get_preset(args.preset)
+    config = config_from_args(args, base)
+    # Checked before anything slow (env, networks, replay): names, keywords, device, --out.
+    cli.check_env(config.env_id, config.env_module, config.env_make_kwargs())
+    cli.check_encoder_kwargs(config.encoder, config.encoder_kwargs)
     given = vars(args)
     derive = [k for k in KEY_FIELDS if "sensors" in given and k not in given]
     if args.print_config:
@@ -403,6 +430,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             note = "  # picked from the env's sensors at start" if f.name in derive else ""
             print(f"{f.name} = {getattr(config, f.name)!r}{note}")
         return {}
+    cli.check_device(config.device)
+    cli.check_writable_dir(config.out)
     if not args.no_malloc_tuning:
         tune_malloc()  # a command line owns its process; see agents.malloc
     trainer = Trainer(config, resume=args.resume, derive_keys=derive)

@@ -93,7 +93,7 @@ class Run:
         self.backend_steps = 0
 
     def episode(self, seed: int, max_steps: int | None) -> None:
-        policy = tc.ScriptedGraspPolicy()
+        policy = tc.ScriptedGraspPolicy.for_robot(self.env.robot)
         before = {k: t.seconds for k, t in self.sensor_timers.items()}
         obs, _ = self.env.reset(seed=seed)
         self.timed.seconds, self.timed.steps = 0.0, 0  # agent steps only, not reset's descent

@@ -6,6 +6,12 @@ pad force and env steps per second over seeded episodes. ``--policy`` takes the 
 policy saved by ``python -m agents.train``.
 
     python -m benchmarks.policy_report --backends pybullet sapien --episodes 20
+    python -m benchmarks.policy_report --backends pybullet sapien --robot panda --scenarios basic
+
+``--robot`` picks a registered robot; the task's grasp phase, the gel sensors' pad size and the
+scripted baseline then follow its gripper (:meth:`GraspTaskConfig.for_gripper`, the pad box of
+its URDF, :meth:`ScriptedGraspPolicy.for_robot`): for the default 2F-85 that is the library's
+default task, sensor and baseline.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from tqdm import tqdm
 import tactile_core as tc
 from tactile_core.env import TactileGraspEnv
 from tactile_core.evaluation import Policy, evaluate, summarise
+from tactile_core.urdf import sensor_pad_size
 
 from .common import markdown_table, write_outputs
 
@@ -25,7 +32,7 @@ from .common import markdown_table, write_outputs
 def load_policy(name: str, env: TactileGraspEnv) -> Policy:
     """A built-in policy by name, or ``checkpoint:PATH`` (built for ``env``'s spaces)."""
     if name == "scripted":
-        return tc.ScriptedGraspPolicy()
+        return tc.ScriptedGraspPolicy.for_robot(env.robot)
     if name == "close":
         return tc.ConstantPolicy(1.0)
     if name == "open":
@@ -40,11 +47,25 @@ def load_policy(name: str, env: TactileGraspEnv) -> Policy:
 
 def run(args: argparse.Namespace) -> list[dict[str, Any]]:
     rows = []
-    combos = [(b, s, p) for b in args.backends for s in args.scenarios for p in args.policies]
+    # With --objects, each object is its own row (straight lift, that object every episode).
+    settings = (
+        [(s, None) for s in args.scenarios]
+        if not args.objects
+        else [("basic", o) for o in args.objects]
+    )
+    combos = [(b, s, o, p) for b in args.backends for s, o in settings for p in args.policies]
     bar = tqdm(total=len(combos) * args.episodes, desc="episodes", unit="ep")
-    for backend, scenario, policy_name in combos:
+    robot = tc.get_robot(args.robot)
+    for backend, scenario, obj, policy_name in combos:
         env = TactileGraspEnv(
-            backend=backend, scenario=scenario, image_size=args.image_size, renderer=args.renderer
+            backend=backend,
+            scenario=scenario,
+            object=obj,
+            robot=robot.name,
+            image_size=args.image_size,
+            renderer=args.renderer,
+            task=tc.GraspTaskConfig.for_gripper(robot.gripper),
+            sensor=tc.TactileSensorSpec(pad_size_m=sensor_pad_size(robot, None)),
         )
         policy = load_policy(policy_name, env)
         records = evaluate(
@@ -54,7 +75,8 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
         rows.append(
             {
                 "backend": backend,
-                "scenario": scenario,
+                "robot": robot.name,
+                "scenario": scenario if obj is None else f"object {obj}",
                 "policy": policy_name,
                 **summarise(records),
                 "records": [r.to_dict() for r in records],
@@ -68,6 +90,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backends", nargs="+", default=tc.backend_names())
     parser.add_argument("--scenarios", nargs="+", default=tc.SCENARIOS.names())
+    parser.add_argument("--robot", default="floating_2f85", choices=tc.ROBOTS.names())
+    parser.add_argument(
+        "--objects", nargs="+", default=None, help="one row per object (instead of scenarios)"
+    )
     parser.add_argument("--policies", nargs="+", default=["scripted"])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
@@ -79,6 +105,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = run(args)
     headers = [
         "backend",
+        "robot",
         "scenario",
         "policy",
         "success",
@@ -94,6 +121,7 @@ def main(argv: list[str] | None = None) -> None:
         [
             [
                 r["backend"],
+                r["robot"],
                 r["scenario"],
                 r["policy"],
                 r["success_rate"],

@@ -3,6 +3,7 @@
 Importing it never imports a physics engine: backends load on first use by name.
 """
 
+from . import shapes as shapes  # registers the shipped everyday shapes in OBJECTS
 from .backend import (
     BACKENDS,
     BackendState,

@@ -14,7 +14,7 @@ Frames and conventions (shared by every backend):
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import ClassVar, Protocol, runtime_checkable
 
@@ -23,7 +23,8 @@ import trimesh
 from numpy.typing import NDArray
 
 from .registry import Registry
-from .specs import SceneSpec
+from .specs import ObjectSpec, RobotSpec, SceneSpec
+from .validation import require_finite
 
 
 class SimulationError(RuntimeError):
@@ -46,6 +47,26 @@ class GripperCommand:
     finger_speed_mps: float
     """Signed jaw speed (m/s): > 0 closes, < 0 opens, 0 holds the current opening. Each jaw's
     drive force is clamped to the gripper's force limit."""
+
+    def __post_init__(self) -> None:
+        try:
+            target = np.asarray(self.tcp_target, dtype=np.float64)
+        except (TypeError, ValueError):
+            target = None
+        if target is None:
+            problem = f"a {type(self.tcp_target).__name__}"
+        elif target.shape != (4, 4):
+            problem = f"shape {target.shape}"
+        elif not np.isfinite(target).all():
+            problem = "non-finite entries"
+        else:
+            problem = ""
+        if problem:
+            raise ValueError(f"tcp_target must be a finite 4x4 pose matrix, got {problem}")
+        object.__setattr__(self, "tcp_target", target)
+        object.__setattr__(
+            self, "finger_speed_mps", require_finite("finger_speed_mps", self.finger_speed_mps)
+        )
 
 
 @dataclass(frozen=True)
@@ -87,7 +108,16 @@ class BackendState:
 
 @runtime_checkable
 class PhysicsBackend(Protocol):
-    """One engine. Construct with no arguments; :meth:`load` builds (and rebuilds) the world."""
+    """One engine. Construct with no arguments; :meth:`load` builds (and rebuilds) the world.
+
+    A backend class declares what it can run in a class attribute
+    ``capabilities: ClassVar[frozenset[str]]``, names from :data:`CAPABILITIES` (e.g.
+    ``frozenset({"floating_base", "mesh_objects"})``). The env checks the robot and every
+    object it may load against it at construction (:func:`check_capabilities`), so a model
+    the engine cannot run is refused with the reason before any world is built. A class
+    without the attribute declares nothing and is not checked (its :meth:`load` must refuse
+    what it cannot run). It is not a Protocol member, so undeclared classes still conform.
+    """
 
     name: ClassVar[str]
 
@@ -130,6 +160,14 @@ _LAZY_BACKENDS: dict[str, str] = {
 }
 
 
+CAPABILITIES: dict[str, str] = {
+    "floating_base": "drives a gripper with no arm (RobotSpec.arm is None)",
+    "arm": "drives a gripper on a serial arm (RobotSpec.arm set) by inverse kinematics",
+    "mesh_objects": 'loads objects of shape "mesh" (a triangle-mesh file)',
+}
+"""Capability names a backend class may declare in ``capabilities``, and what each means."""
+
+
 PROTOCOL_METHODS: tuple[str, ...] = (
     "load",
     "step",
@@ -168,12 +206,10 @@ def backend_names() -> list[str]:
     return sorted(set(BACKENDS.names()) | set(_LAZY_BACKENDS))
 
 
-def make_backend(name: str) -> PhysicsBackend:
-    """Instantiate a backend by name, importing its engine package only now.
-
-    The built-in engines are imported on first use so that ``import tactile_core`` never
-    imports pybullet or sapien.
-    """
+def backend_class(name: str) -> type[PhysicsBackend]:
+    """The backend class registered as ``name``, importing its engine package only now."""
+    if not isinstance(name, str):
+        raise ValueError(f"unknown backend {name!r}; valid names: {', '.join(backend_names())}")
     if name not in BACKENDS and name in _LAZY_BACKENDS:
         import importlib
 
@@ -186,4 +222,47 @@ def make_backend(name: str) -> PhysicsBackend:
             ) from err
     if name not in BACKENDS:
         raise ValueError(f"unknown backend {name!r}; valid names: {', '.join(backend_names())}")
-    return BACKENDS.get(name)()
+    return BACKENDS.get(name)
+
+
+def make_backend(name: str) -> PhysicsBackend:
+    """Instantiate a backend by name, importing its engine package only now.
+
+    The built-in engines are imported on first use so that ``import tactile_core`` never
+    imports pybullet or sapien.
+    """
+    return backend_class(name)()
+
+
+def declared_capabilities(name: str) -> frozenset[str] | None:
+    """What backend ``name`` declares it can run, or None if its class declares nothing."""
+    cls = backend_class(name)
+    declared = getattr(cls, "capabilities", None)
+    if declared is None:
+        return None
+    if isinstance(declared, str) or not all(isinstance(c, str) for c in declared):
+        raise ValueError(
+            f"backend {name!r}: {cls.__name__}.capabilities must be a frozenset of names "
+            f"({', '.join(CAPABILITIES)}), got {declared!r}"
+        )
+    return frozenset(declared)
+
+
+def check_capabilities(name: str, robot: RobotSpec, objects: Iterable[ObjectSpec]) -> None:
+    """Refuse (ValueError naming the backend, the model and the missing capability) a robot
+    or object that backend ``name`` does not declare it can run; nothing is checked for a
+    backend that declares no ``capabilities``."""
+    declared = declared_capabilities(name)
+    if declared is None:
+        return
+    needs = [("floating_base" if robot.floating else "arm", f"robot {robot.name!r}")]
+    needs += [("mesh_objects", f"object {o.name!r}") for o in objects if o.shape == "mesh"]
+    for capability, model in needs:
+        if capability not in declared:
+            cls = backend_class(name)
+            have = ", ".join(sorted(declared)) or "nothing"
+            raise ValueError(
+                f"backend {name!r} cannot run {model}: it needs capability {capability!r} "
+                f"({CAPABILITIES[capability]}), and {cls.__name__}.capabilities declares "
+                f"only {have}"
+            )

@@ -100,6 +100,38 @@ ROBOTS.add(
 )
 
 
+# The Franka Emika Panda arm with its hand (model files from pybullet_data, Apache-2.0; see
+# assets/robots/panda/README.md), tactile pads added on the inner faces of the fingertips.
+# The finger limits are the URDF's (travel 0.04 m, 20 N, 0.2 m/s per finger); the palm's
+# underside (the hand's lowest face) lies 37.2 mm above the TCP.
+GRIPPER_PANDA_HAND = GripperSpec(
+    urdf="panda/panda.urdf",
+    finger_joints=("panda_finger_joint1", "panda_finger_joint2"),
+    pad_links=("panda_left_pad", "panda_right_pad"),
+    base_link="panda_tcp",
+    stroke_m=0.08,
+    max_closing_speed_mps=0.2,
+    force_limit_n=20.0,
+    palm_height_m=0.0372,
+)
+
+ROBOTS.add(
+    "panda",
+    RobotSpec(
+        name="panda",
+        gripper=GRIPPER_PANDA_HAND,
+        arm=ArmSpec(
+            urdf="panda/panda.urdf",
+            joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
+            ee_link="panda_tcp",
+            # TCP 0.2 m above the origin, fingers down, closing along the world x axis.
+            home_joint_positions_rad=(0.0, 0.0463, 0.0, -2.3764, 0.0, 2.4227, 2.3562),
+            base_position_m=(-0.5, 0.0, 0.0),
+        ),
+    ),
+)
+
+
 def get_object(name: str) -> ObjectSpec:
     """The registered object spec ``name`` (ValueError listing valid names otherwise)."""
     return OBJECTS.get(name)

@@ -28,9 +28,18 @@ from the gel-depth pads whatever the observed sensors are). A simulation fault p
 :data:`SIM_ERROR_REWARD` (0) on the step that ends the episode.
 
 ## Starting state
-``reset()`` loads the world, checks that the open fingertips clear the floor at the grasp pose
-(else ``ValueError`` with the numbers), descends the open gripper around the object while it
-settles (scripted), and refuses an object that collapsed under its own weight (``ValueError``).
+At construction, the env refuses (``ValueError`` with the numbers) a robot or object the
+backend does not declare it can run (:func:`tactile_core.backend.check_capabilities`), and an
+object the gripper cannot grasp (:class:`tactile_core.placement.GraspLimits`: too low for the
+fingertips to clear the floor, too tall, or too wide for the stroke): the fixed ``object``, or
+else every object of the scenario (a scenario's object set is resolved then, against the live
+registry). An object picked by ``reset(options={"object": ...})`` is checked at that reset.
+
+``reset()`` loads the world with the object on its rest pose (:mod:`tactile_core.placement`:
+a mesh turned onto its most stable face unless ``rest_pose="as_given"``), centred under the
+gripper, descends the open gripper to the grasp height (:meth:`TactileGraspEnv.grasp_height_m`)
+around it while it settles (scripted), and refuses an object that collapsed under its own
+weight (``ValueError``).
 
 ## Episode end
 - ``terminated``: success (the last step of the hold is reached with the object held), dropped,
@@ -79,25 +88,26 @@ from .backend import (
     PhysicsBackend,
     SimulationError,
     backend_names,
+    check_capabilities,
     make_backend,
 )
 from .catalogue import OBJECTS, ROBOTS
 from .geometry import pose_from_rpy
 from .meshing import TetMesh, tetrahedralize
 from .observation import SensorSuite, scene_geometry
+from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
+from .placement import GraspLimits, rest_object
 from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, SegmentationSpec, SensorSpec
 from .sensors.base import SensorContext
 from .specs import CameraSpec, ObjectSpec, SceneSpec, SimulationSpec, TactileSensorSpec
 from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, step_reward
 from .task.grasp import Outcome
 from .task.state_check import state_fault
-from .urdf import finger_link_names, robot_link_names
-from .validation import require_choice, require_int_range
+from .urdf import robot_link_names
+from .validation import require_choice, require_instance, require_int_range
 
 SIM_ERROR_REWARD = 0.0
 """Reward of the step on which a simulation fault ends the episode."""
-FLOOR_CLEARANCE_M = 0.001
-"""Least height of the open fingertips above the floor at the grasp pose (m)."""
 RESET_OPTIONS: tuple[str, ...] = ("object",)
 """Keys that ``reset(options=...)`` accepts."""
 
@@ -154,18 +164,38 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         require_choice("backend", backend, backend_names())
         check_seed("seed", seed)
         self.scenario = SCENARIOS.get(scenario)
-        self.fixed_object = OBJECTS.get(object) if object is not None else None
         self.robot = ROBOTS.get(robot)
+        self.backend_name = backend
+        self.grasp_limits = GraspLimits.for_robot(self.robot)
+        self.fixed_object = self._checked_object(object) if object is not None else None
+        # The scenario's object set (unless an object is fixed), resolved now against the
+        # live registry; every object is checked.
+        self.scenario_objects: tuple[str, ...] = (
+            self.scenario.object_names(self.robot) if self.fixed_object is None else ()
+        )
+        self._scenario_specs = tuple(self._checked_object(n) for n in self.scenario_objects)
         require_int_range("image_size", image_size, 16, 512)
         if image_size % 2:
             raise ValueError(f"image_size must be even (two pads side by side), got {image_size}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.task = task or GraspTaskConfig()
+        for field_name, value, expected in (
+            ("task", task, GraspTaskConfig),
+            ("simulation", simulation, SimulationSpec),
+            ("sensor", sensor, TactileSensorSpec),
+            ("camera", camera, CameraSpec),
+        ):
+            if value is not None:
+                require_instance(field_name, value, expected)
         self.simulation = simulation or SimulationSpec()
+        # The grasp phase follows the gripper (20 steps for the 2F-85, the paper's).
+        self.task = task or GraspTaskConfig.for_gripper(
+            self.robot.gripper, self.simulation.control_dt_s
+        )
         self.image_size = image_size
-        contact = GelDepthSpec.from_tactile_spec(sensor or TactileSensorSpec())
+        # The reward's pads: the robot's pad size unless a TactileSensorSpec says otherwise.
+        contact = GelDepthSpec() if sensor is None else GelDepthSpec.from_tactile_spec(sensor)
         if sensors is None:
             sensors = (
                 SegmentationSpec(camera=camera or CameraSpec()),
@@ -198,10 +228,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             if render_mode == "rgb_array"
             else None
         )
-        self.backend_name = backend
         self._backend: PhysicsBackend | None = None
         self._default_seed = seed
-        self._meshes: dict[str, TetMesh] = {}
+        self._meshes: dict[ObjectSpec, TetMesh] = {}
         self.observation_space = self.sensors.observation_space
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
         self._step_count = 0
@@ -209,7 +238,6 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self._last_obs: dict[str, NDArray] = {}
         self._episode_over = False
         self._last_info: dict[str, Any] = {}
-        self._finger_links = finger_link_names(self.robot)
 
     # -- episode -------------------------------------------------------------------------
     @property
@@ -217,15 +245,25 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         return self.task.max_steps
 
     def grasp_height_m(self, obj: ObjectSpec) -> float:
-        """TCP height of the aligned pose: the object's mid-height, raised where needed so
-        that the palm's underside stays 5 mm above the object's top."""
-        palm_clear = obj.size_m[2] + 0.005 - self.robot.gripper.palm_height_m
-        return max(obj.size_m[2] / 2.0, palm_clear)
+        """TCP height of the aligned pose over ``obj`` in its rest pose: the object's
+        mid-height, raised where needed so that the open fingertips (their reach below the
+        TCP read from the URDF) clear the floor and the palm's underside clears the object's
+        top (:meth:`tactile_core.placement.GraspLimits.grasp_height_m`)."""
+        return self.grasp_limits.grasp_height_m(obj)
+
+    def _checked_object(self, name: str) -> ObjectSpec:
+        """Registered object ``name`` in its rest pose, refused (ValueError with the numbers)
+        if the backend cannot run it or the gripper cannot grasp it."""
+        spec = OBJECTS.get(name)
+        check_capabilities(self.backend_name, self.robot, (spec,))
+        obj = rest_object(spec)
+        self.grasp_limits.check(obj)
+        return obj
 
     def _mesh(self, obj: ObjectSpec) -> TetMesh:
-        if obj.name not in self._meshes:
-            self._meshes[obj.name] = tetrahedralize(obj)
-        return self._meshes[obj.name]
+        if obj not in self._meshes:
+            self._meshes[obj] = tetrahedralize(obj)
+        return self._meshes[obj]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -237,9 +275,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         super().reset(seed=seed)
         obj = self.fixed_object
         if "object" in options:
-            obj = OBJECTS.get(options["object"])
+            obj = self._checked_object(options["object"])
         if obj is None:
-            obj = OBJECTS.get(self.scenario.draw_object(self.np_random))
+            obj = self._scenario_specs[int(self.np_random.integers(len(self._scenario_specs)))]
         mesh = self._mesh(obj)
         cfg = self.task
 
@@ -269,7 +307,6 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
                 self._backend.robot_visuals(), mesh, obj, self._backend.link_names(), self.robot
             )
         )
-        self._check_reach(obj, float(grasp[2]))
         # Scripted descent to the aligned pose while the object settles, fingers held open.
         for k in range(1, cfg.descent_steps + 1):
             target = start + (grasp - start) * min(1.0, k / max(1, cfg.descent_steps - 1))
@@ -355,26 +392,6 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         info["sim_error_reason"] = reason
         obs = {key: np.array(value, copy=True) for key, value in self._last_obs.items()}
         return obs, SIM_ERROR_REWARD, True, False, info
-
-    def _check_reach(self, obj: ObjectSpec, grasp_z_m: float) -> None:
-        """Refuse an object so low that the open fingers would reach into the floor."""
-        scene = self.sensors.scene
-        assert scene is not None and self._backend is not None
-        state = self._backend.state()
-        rows = [scene.link_names.index(n) for n in self._finger_links if n in scene.link_names]
-        if not rows:
-            return
-        on_fingers = np.isin(scene.robot_vertex_links, rows)
-        vertices = scene.robot_world_vertices(state)[on_fingers]
-        reach_m = float(state.tcp_pose[2, 3] - vertices[:, 2].min())
-        tip_z_m = grasp_z_m - reach_m
-        if tip_z_m < FLOOR_CLEARANCE_M:
-            raise ValueError(
-                f"object {obj.name!r} is too low for robot {self.robot.name!r}: its height is "
-                f"{obj.size_m[2]:.4g} m, the grasp puts the TCP at {grasp_z_m:.4g} m and the "
-                f"fingertips reach {reach_m:.4g} m below it, to z = {tip_z_m:.4g} m; they "
-                f"need >= {FLOOR_CLEARANCE_M} m above the floor"
-            )
 
     def _check_settled(self, obj: ObjectSpec, mesh: TetMesh, state: BackendState) -> None:
         """Refuse an object that collapsed under its own weight while settling."""

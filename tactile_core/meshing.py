@@ -2,9 +2,24 @@
 
 Cylinders and boxes are meshed by extruding a 2-D triangulation of their cross-section into
 layers of prisms, each cut into three tetrahedra by a global vertex-order rule (so neighbouring
-prisms share their diagonals and the mesh is conforming, with no slivers). A watertight triangle
-mesh is meshed by a constrained Delaunay fill: its vertices plus interior grid points, keeping the
-tetrahedra whose centroids are inside.
+prisms share their diagonals and the mesh is conforming, with no slivers).
+
+A ``shape="mesh"`` object (a closed triangle mesh from a file or from a generator registered in
+:data:`tactile_core.shapes.SURFACES`, convex or not) goes through :func:`tetrahedralize_surface`:
+the surface is checked (closed, manifold; ``ValueError`` naming the source otherwise), scaled to
+``size_m``, decimated when dense (fast-simplification, quadric error), then filled with
+tetrahedra by fTetWild (pytetwild) with a target edge length and an envelope (how far the
+boundary may stray from the input) searched for so that the mesh has about ``node_budget``
+nodes. The boundary nodes are then projected onto the input surface, and where the input is
+curved (coarse chords cut inside it) the boundary is offset along its normals so that volume
+and area errors come out equal and opposite. The result must pass :data:`QUALITY_LIMITS`
+(volume and area within a few percent, watertight manifold boundary, no inverted or sliver
+tetrahedra); a run that fails is retried, as fTetWild is random. fTetWild
+is not reproducible from run to run (it draws from ``std::random_device``), so every mesh is
+stored by the hash of its input: in memory, in :data:`PINNED_MESH_DIR` (the shipped shapes) and
+in the user's cache folder (:func:`mesh_cache_dir`). The same spec thus gives the same nodes in
+the same order in every call and every process on a machine, and the shipped shapes on every
+machine.
 
 The node order is the contract with the backends: a backend reports the deformed positions of
 ``TetMesh.vertices`` in this order, and the core renders ``surface_faces`` over them.
@@ -12,16 +27,25 @@ The node order is the contract with the backends: a backend reports the deformed
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import importlib.util
 import math
-from dataclasses import dataclass
+import os
+import tempfile
+import time
+import warnings
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay
 
-from .specs import ObjectSpec
+from .specs import MESH_EXTENT_RANGE_M, ObjectSpec
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +86,12 @@ class TetMesh:
 
 
 def tetrahedralize(spec: ObjectSpec) -> TetMesh:
-    """Mesh the object's volume at ``spec.mesh_resolution_m``."""
+    """The object's tetrahedral mesh. Boxes and cylinders: extruded at
+    ``spec.mesh_resolution_m``. ``shape="mesh"``: :func:`tetrahedralize_surface` at
+    ``spec.node_budget``, cached by the hash of its input, so the same spec gives the same
+    nodes in the same order in every call and every process (see the module docstring);
+    ``ValueError`` naming the file or generator when its surface cannot be used. Callers get
+    their own copies of the arrays."""
     sx, sy, sz = spec.size_m
     h = spec.mesh_resolution_m
     layers = max(2, math.ceil(sz / h))
@@ -74,47 +103,14 @@ def tetrahedralize(spec: ObjectSpec) -> TetMesh:
     if spec.shape == "cylinder":
         points = _disk_points(sx / 2, h)
         return _extrude(points, Delaunay(points).simplices, sz, layers)
-    assert spec.mesh_file is not None  # guaranteed by ObjectSpec
-    return tetrahedralize_mesh(load_scaled_mesh(spec.mesh_file, spec.size_m), h)
+    return _mesh_object(spec)
 
 
 def load_scaled_mesh(path: str | Path, size_m: tuple[float, float, float]) -> trimesh.Trimesh:
-    """Load a watertight mesh and scale/translate it to the bounding box ``size_m`` with the
-    bottom-centre at the origin."""
-    mesh = trimesh.load(str(path), force="mesh")
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"mesh_file {str(path)!r} holds no triangle mesh")
-    if not mesh.is_watertight:
-        raise ValueError(f"mesh_file {str(path)!r} is not watertight; it cannot bound a volume")
-    lo, hi = mesh.bounds
-    scale = np.asarray(size_m) / (hi - lo)
-    vertices = (mesh.vertices - [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]) * scale
-    return trimesh.Trimesh(vertices, mesh.faces, process=True)
-
-
-def tetrahedralize_mesh(mesh: trimesh.Trimesh, resolution_m: float) -> TetMesh:
-    """Fill a watertight mesh with tetrahedra: Delaunay of its vertices plus interior grid
-    points, keeping well-shaped tetrahedra whose centroids are inside."""
-    lo, hi = mesh.bounds
-    axes = [np.arange(lo[i] + resolution_m / 2, hi[i], resolution_m) for i in range(3)]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    if len(grid):
-        # Keep interior points away from the surface so they do not make slivers with it.
-        inside = mesh.contains(grid)
-        dist = np.abs(trimesh.proximity.signed_distance(mesh, grid)) if inside.any() else None
-        grid = grid[inside][dist[inside] > 0.3 * resolution_m] if dist is not None else grid[:0]
-    points = np.vstack([mesh.vertices, grid])
-    # A micrometre-scale jitter (fixed seed) breaks the exact co-planarity of mesh vertices,
-    # which would otherwise give zero-volume tetrahedra.
-    points = points + np.random.default_rng(0).normal(scale=1e-4 * resolution_m, size=points.shape)
-    tets = Delaunay(points).simplices
-    centroids = points[tets].mean(axis=1)
-    # Flat tetrahedra on the hull have centroids on the surface itself: keep those too.
-    depth = trimesh.proximity.signed_distance(mesh, centroids)  # > 0 inside
-    tets = tets[depth > -0.02 * resolution_m]
-    # Keep the flat tetrahedra that Delaunay makes on a curved hull: dropping them would open
-    # holes in the boundary. Only exactly degenerate ones go.
-    return _finish(points, tets, min_volume_fraction=0.0)
+    """Load a closed mesh file (checked as :func:`read_mesh_file` does) and scale/translate it
+    to the bounding box ``size_m`` with the bottom-centre at the origin."""
+    vertices, faces = _file_surface(str(path), *_file_stamp(path))
+    return _scaled(vertices, faces, size_m)
 
 
 def _grid_triangles(nx: int, ny: int) -> NDArray[np.int64]:
@@ -208,3 +204,716 @@ def write_vtk(mesh: TetMesh, path: str | Path, transform_scale: float = 1.0) -> 
     lines += ["10"] * len(mesh.tets)
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+# -- shape="mesh": closed triangle meshes from files or generators ----------------------------
+
+
+@dataclass(frozen=True)
+class QualityLimits:
+    """What a tetrahedral mesh of a ``shape="mesh"`` object must satisfy, else ``ValueError``."""
+
+    node_tolerance: float = 0.25
+    """Node count within ``node_budget * (1 +- node_tolerance)``."""
+    volume_error: float = 0.03
+    """|volume / input volume - 1| at most this."""
+    area_error: float = 0.03
+    """|boundary area / input area - 1| at most this."""
+    raw_volume_error: float = 0.15
+    """Before the boundary offset: a larger loss means parts thinner than the target edge
+    length vanished, or the surface intersects itself (overlaps count twice in its volume)."""
+    min_dihedral_deg: float = 5.0
+    """No tetrahedron with a dihedral angle below this (a sliver: stiff, tiny time steps)."""
+
+
+QUALITY_LIMITS = QualityLimits()
+DECIMATE_ABOVE_FACES = 2000
+"""Denser input surfaces are first decimated to this many triangles (quadric error): the
+envelope-bounded coarsening that follows costs time in proportion to the input size."""
+ENVELOPE_PER_EDGE = 0.2
+"""Largest fTetWild envelope (how far the boundary may stray from the input, m) as a fraction
+of the target edge length: the chord error of an edge that follows a curved surface."""
+ENVELOPE_MIN_PER_EDGE = 0.04
+"""The envelope the search starts from (fraction of the edge length): enough for flat faces
+and sharp edges, which then stay where they are."""
+MAX_MESHER_RUNS = 8
+NODE_SEARCH_TOLERANCE = 0.12
+"""The search stops at a node count this close to the budget (fraction): well inside
+``QualityLimits.node_tolerance``, which fTetWild's run-to-run scatter could cross otherwise."""
+"""fTetWild runs the node-budget search may take (each about 0.2-1 s for 100 nodes)."""
+OFFSET_ABOVE = 0.005
+"""Boundary nodes are projected onto the input surface; the boundary is then offset along its
+normals only if the volume or the area misses the input's by more than this fraction (curved
+surfaces, whose chords cut inside), so flat faces and sharp edges stay exactly in place."""
+PINNED_MESH_DIR = Path(__file__).resolve().parent / "assets" / "tetmesh"
+"""Tetrahedral meshes shipped with the package (the shipped shapes), by input hash."""
+CACHE_ENV = "TACTILE_GRASP_CACHE_DIR"
+"""Environment variable naming the folder of the on-disk mesh cache."""
+_PIPELINE = "tetrahedralize_surface/3"  # part of every cache key: bump when the pipeline changes
+_SNAP_M = 1e-9  # input vertices are rounded to this grid (m): hashes agree across machines
+
+
+@dataclass(frozen=True)
+class MeshQuality:
+    """Measures of a tetrahedral mesh against the closed surface it was made from."""
+
+    nodes: int
+    tets: int
+    surface_nodes: int
+    volume_error: float
+    """Signed relative volume error (mesh / input - 1)."""
+    area_error: float
+    """Signed relative boundary-area error (mesh / input - 1)."""
+    surface_deviation_m: float
+    """Two-sided distance between the boundary and the input surface (vertices, edge midpoints
+    and face centroids of each, projected on the other), m: an estimate of the Hausdorff
+    distance."""
+    min_dihedral_deg: float
+    max_dihedral_deg: float
+    inverted: int
+    """Tetrahedra of non-positive volume."""
+    open_edges: int
+    """Boundary edges on one boundary triangle only (holes)."""
+    nonmanifold_edges: int
+    """Boundary edges on more than two boundary triangles."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def dihedral_angles_deg(vertices: NDArray[np.float64], tets: NDArray[np.int64]) -> NDArray:
+    """(M, 6) interior dihedral angles (degrees) of every tetrahedron, one per edge."""
+    p = vertices[tets]
+    normals = []
+    for i in range(4):
+        a, b, c = p[:, [j for j in range(4) if j != i]].transpose(1, 0, 2)
+        n = np.cross(b - a, c - a)
+        # Outward: away from the vertex opposite the face.
+        n *= np.sign(np.einsum("ij,ij->i", n, a - p[:, i]))[:, None]
+        normals.append(n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300))
+    angles = [
+        np.pi - np.arccos(np.clip(np.einsum("ij,ij->i", normals[i], normals[j]), -1.0, 1.0))
+        for i in range(4)
+        for j in range(i + 1, 4)
+    ]
+    return np.degrees(np.stack(angles, axis=1))
+
+
+def mesh_quality(
+    mesh: TetMesh, reference: trimesh.Trimesh, *, deviation: bool = True
+) -> MeshQuality:
+    """Measure ``mesh`` against the closed surface ``reference`` it was made from (the
+    surface deviation is NaN with ``deviation=False``: it costs the most)."""
+    vol = mesh.tet_volumes()
+    faces = mesh.surface_faces
+    edges = np.sort(faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    boundary = mesh.surface_mesh()
+    dihedral = dihedral_angles_deg(mesh.vertices, mesh.tets)
+    return MeshQuality(
+        nodes=len(mesh.vertices),
+        tets=len(mesh.tets),
+        surface_nodes=len(mesh.surface_vertex_indices),
+        volume_error=float(vol.sum() / reference.volume - 1.0),
+        area_error=float(boundary.area / reference.area - 1.0),
+        surface_deviation_m=_two_sided_distance(boundary, reference) if deviation else math.nan,
+        min_dihedral_deg=float(dihedral.min()),
+        max_dihedral_deg=float(dihedral.max()),
+        inverted=int((vol <= 0).sum()),
+        open_edges=int((counts == 1).sum()),
+        nonmanifold_edges=int((counts > 2).sum()),
+    )
+
+
+def _probe_points(mesh: trimesh.Trimesh) -> NDArray[np.float64]:
+    v = np.asarray(mesh.vertices)
+    corners = v[np.unique(mesh.faces)]  # not the interior nodes of a boundary mesh
+    return np.vstack([corners, v[mesh.edges_unique].mean(axis=1), mesh.triangles_center])
+
+
+def _two_sided_distance(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
+    d_ab = trimesh.proximity.closest_point(b, _probe_points(a))[1]
+    d_ba = trimesh.proximity.closest_point(a, _probe_points(b))[1]
+    return float(max(d_ab.max(), d_ba.max()))
+
+
+def mesh_source(spec: ObjectSpec) -> str:
+    """How error messages name the surface of a ``shape="mesh"`` spec."""
+    if spec.mesh_generator is not None:
+        return f"mesh_generator {spec.mesh_generator!r}"
+    return f"mesh_file {str(spec.mesh_file)!r}"
+
+
+def check_mesh_source(spec: ObjectSpec) -> None:
+    """The checks :class:`ObjectSpec` makes on a ``shape="mesh"`` spec: exactly one of
+    ``mesh_file`` (an existing file) and ``mesh_generator`` (a registered name), and every
+    ``size_m`` extent in :data:`~tactile_core.specs.MESH_EXTENT_RANGE_M`."""
+    _check_source_exists(spec)
+    low, high = MESH_EXTENT_RANGE_M
+    for axis, extent in zip("xyz", spec.size_m, strict=True):
+        if not low <= extent <= high:
+            raise ValueError(
+                f"size_m.{axis} of mesh object {spec.name!r} ({mesh_source(spec)}) must be in "
+                f"[{low}, {high}] m, got {extent!r}: "
+                + ("too small to mesh and to grasp" if extent < low else "absurdly large")
+            )
+
+
+def native_size_m(spec: ObjectSpec) -> tuple[float, float, float]:
+    """The bounding box of a ``shape="mesh"`` spec's surface in its own units read as metres
+    (what ``size_m=None`` means), refused outside :data:`MESH_EXTENT_RANGE_M` with the source,
+    the field and the limit named (a file in millimetres is 1000 times too large)."""
+    _check_source_exists(spec)
+    vertices, _ = _native_surface(spec)
+    extents = tuple(float(e) for e in np.ptp(vertices, axis=0))
+    low, high = MESH_EXTENT_RANGE_M
+    if min(extents) < low or max(extents) > high:
+        box = " x ".join(f"{e:.4g}" for e in extents)
+        hint = (
+            "a file in millimetres or centimetres?"
+            if max(extents) > high
+            else "too small to mesh and to grasp."
+        )
+        raise ValueError(
+            f"{mesh_source(spec)}: with size_m=None its coordinates are read as metres, but "
+            f"its bounding box is {box} m; each extent must be in [{low}, {high}] m (the "
+            f"size_m limit for mesh objects): {hint} Give size_m (the object's bounding box in "
+            "metres) to scale it."
+        )
+    return extents  # type: ignore[return-value]
+
+
+def object_surface(spec: ObjectSpec) -> trimesh.Trimesh:
+    """The closed surface of a ``shape="mesh"`` spec, scaled to ``size_m`` with its
+    bounding box's bottom-centre at the origin (a fresh copy)."""
+    vertices, faces = _native_surface(spec)
+    return _scaled(vertices, faces, spec.size_m)
+
+
+def read_mesh_file(path: str | Path) -> trimesh.Trimesh:
+    """Load a mesh file and check that it bounds a volume: not empty, closed (no open edges),
+    manifold (no edge on more than two triangles). ``ValueError`` naming the file and the
+    reason otherwise. Inconsistent winding and inside-out orientation are repaired."""
+    vertices, faces = _file_surface(str(path), *_file_stamp(path))
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def _check_source_exists(spec: ObjectSpec) -> None:
+    has_file, has_generator = spec.mesh_file is not None, spec.mesh_generator is not None
+    if has_file == has_generator:
+        raise ValueError(
+            'shape="mesh" needs exactly one of mesh_file (a closed triangle mesh file) and '
+            "mesh_generator (a surface registered in tactile_core.shapes.SURFACES), got "
+            f"mesh_file={spec.mesh_file!r}, mesh_generator={spec.mesh_generator!r}"
+        )
+    if has_file and not Path(spec.mesh_file).is_file():  # type: ignore[arg-type]
+        raise ValueError(f"mesh_file {str(spec.mesh_file)!r} does not exist")
+    if has_generator:
+        from .shapes import SURFACES  # shapes registers its specs, which call this
+
+        SURFACES.get(spec.mesh_generator)  # type: ignore[arg-type]
+
+
+def _file_stamp(path: str | Path) -> tuple[int, int]:
+    try:
+        st = Path(path).stat()
+    except OSError:
+        raise ValueError(f"mesh_file {str(path)!r} does not exist") from None
+    return st.st_mtime_ns, st.st_size
+
+
+def _native_surface(spec: ObjectSpec) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    if spec.mesh_generator is not None:
+        return _generated_surface(spec.mesh_generator)
+    assert spec.mesh_file is not None  # guaranteed by ObjectSpec
+    return _file_surface(str(spec.mesh_file), *_file_stamp(spec.mesh_file))
+
+
+@functools.lru_cache(maxsize=64)
+def _file_surface(
+    path: str, mtime_ns: int, size: int
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    where = f"mesh_file {path!r}"
+    if size == 0:
+        raise ValueError(
+            f"{where} is empty (0 bytes): a closed triangle mesh needs at least 4 triangles"
+        )
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as err:  # trimesh raises many types for unreadable files
+        raise ValueError(
+            f"{where} cannot be read as a triangle mesh ({type(err).__name__}: {err})"
+        ) from None
+    return _closed_surface(mesh, where)
+
+
+def _generated_surface(name: str) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    from .shapes import SURFACES
+
+    return _generated_surface_of(name, SURFACES.get(name))
+
+
+@functools.lru_cache(maxsize=64)
+def _generated_surface_of(
+    name: str, generator: Any
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    mesh = generator()
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise ValueError(
+            f"mesh_generator {name!r} must return a trimesh.Trimesh, got {type(mesh).__name__}"
+        )
+    return _closed_surface(mesh, f"mesh_generator {name!r}")
+
+
+def _closed_surface(mesh: Any, where: str) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Check and tidy a surface; read-only (vertices, faces) arrays in the source's units."""
+    faces_found = len(mesh.faces) if isinstance(mesh, trimesh.Trimesh) else 0
+    if faces_found < 4:
+        raise ValueError(
+            f"{where} holds no closed triangle mesh: {faces_found} triangles found, at "
+            "least 4 needed"
+        )
+    mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)  # merges duplicates
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.remove_unreferenced_vertices()
+    if not np.isfinite(mesh.vertices).all():
+        raise ValueError(f"{where} has vertices that are not finite numbers")
+    _, counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
+    holes, shared = int((counts == 1).sum()), int((counts > 2).sum())
+    if holes:
+        raise ValueError(
+            f"{where} is not watertight (open): {holes} edges lie on one triangle only, 0 "
+            "allowed; a soft object needs a closed surface (fill its holes first)"
+        )
+    if shared:
+        raise ValueError(
+            f"{where} is not watertight (non-manifold): {shared} edges are shared by more "
+            "than two triangles, 0 allowed"
+        )
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+    if mesh.volume < 0:
+        mesh.invert()
+    if not mesh.volume > 0:
+        raise ValueError(f"{where} encloses no volume (flat or degenerate)")
+    vertices = np.array(mesh.vertices, dtype=np.float64)
+    faces = np.array(mesh.faces, dtype=np.int64)
+    vertices.setflags(write=False)
+    faces.setflags(write=False)
+    return vertices, faces
+
+
+def _scaled(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64], size_m: tuple[float, ...]
+) -> trimesh.Trimesh:
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    scale = np.asarray(size_m, dtype=np.float64) / (hi - lo)
+    v = (vertices - [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]) * scale
+    # Snapped to a nanometre grid: the hash of the input (the cache key) then does not depend
+    # on the last bits of the trigonometry or the file parser of one machine.
+    v = np.round(v / _SNAP_M) * _SNAP_M
+    return trimesh.Trimesh(v, np.array(faces), process=False)
+
+
+# -- cache --------------------------------------------------------------------------------
+
+_MEMORY_CACHE: dict[str, tuple[NDArray[np.float64], NDArray[np.int64]]] = {}
+_WARNED_CACHE = False
+
+
+def mesh_cache_dir() -> Path:
+    """The on-disk cache of tetrahedral meshes: ``$TACTILE_GRASP_CACHE_DIR`` if set, else
+    ``$XDG_CACHE_HOME/tactile-grasp/tetmesh`` (``~/.cache/...`` by default). Created on first
+    write, never at import."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "tactile-grasp" / "tetmesh"
+
+
+def clear_mesh_cache() -> None:
+    """Forget the meshes held in memory (the on-disk caches stay)."""
+    _MEMORY_CACHE.clear()
+    _surface_and_key.cache_clear()
+
+
+def mesh_cache_key(surface: trimesh.Trimesh, node_budget: int) -> str:
+    """Hash of what determines a mesh: the scaled input surface, the budget, the pipeline."""
+    h = hashlib.sha256(f"{_PIPELINE}|{int(node_budget)}|".encode())
+    h.update(np.round(np.asarray(surface.vertices) / _SNAP_M).astype(np.int64).tobytes())
+    h.update(np.asarray(surface.faces, dtype=np.int64).tobytes())
+    return h.hexdigest()[:32]
+
+
+@functools.lru_cache(maxsize=128)
+def _surface_and_key(spec: ObjectSpec, stamp: tuple[int, int] | None) -> tuple[Any, str]:
+    surface = object_surface(spec)
+    return surface, mesh_cache_key(surface, spec.node_budget)
+
+
+def _mesh_object(spec: ObjectSpec) -> TetMesh:
+    stamp = None if spec.mesh_file is None else _file_stamp(spec.mesh_file)
+    surface, key = _surface_and_key(spec, stamp)
+    arrays = _MEMORY_CACHE.get(key)
+    if arrays is None:
+        arrays = _read_cached(PINNED_MESH_DIR / f"{key}.npz") or _read_cached(
+            mesh_cache_dir() / f"{key}.npz"
+        )
+    if arrays is None:
+        mesh = tetrahedralize_surface(surface, spec.node_budget, where=mesh_source(spec))
+        arrays = _store(mesh_cache_dir() / f"{key}.npz", mesh)
+    _MEMORY_CACHE[key] = arrays
+    vertices, tets = arrays
+    return TetMesh(vertices.copy(), tets.copy(), _boundary_faces(tets))
+
+
+def save_tet_mesh(path: str | Path, mesh: TetMesh) -> Path:
+    """Write ``mesh`` as the cache does (``.npz``: ``vertices`` float64, ``tets`` int64)."""
+    path = Path(path)
+    with open(path, "wb") as f:
+        np.savez(f, vertices=mesh.vertices, tets=mesh.tets)
+    return path
+
+
+def pinned_mesh_path(spec: ObjectSpec) -> Path:
+    """Where a shipped mesh of ``spec`` (a ``shape="mesh"`` spec) lives in
+    :data:`PINNED_MESH_DIR`, whether or not it exists."""
+    stamp = None if spec.mesh_file is None else _file_stamp(spec.mesh_file)
+    return PINNED_MESH_DIR / f"{_surface_and_key(spec, stamp)[1]}.npz"
+
+
+def _read_cached(path: Path) -> tuple[NDArray[np.float64], NDArray[np.int64]] | None:
+    try:
+        with np.load(path) as data:
+            vertices = np.array(data["vertices"], dtype=np.float64)
+            tets = np.array(data["tets"], dtype=np.int64)
+    except (OSError, KeyError, ValueError):
+        return None
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or tets.ndim != 2 or tets.shape[1] != 4:
+        return None
+    vertices.setflags(write=False)
+    tets.setflags(write=False)
+    return vertices, tets
+
+
+def _store(path: Path, mesh: TetMesh) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Write ``mesh`` unless another process got there first (then use its mesh: everyone
+    agrees on the first one written); return what the file holds."""
+    global _WARNED_CACHE
+    ours = (mesh.vertices.copy(), mesh.tets.copy())
+    for a in ours:
+        a.setflags(write=False)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        os.close(fd)
+        save_tet_mesh(tmp, mesh)
+        try:
+            os.link(tmp, path)  # atomic, and fails if the file exists: the first one wins
+        except FileExistsError:
+            pass
+        except OSError:  # no hard links on this file system: rename, rarely racing
+            if not path.exists():
+                os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    except OSError as err:
+        if not _WARNED_CACHE:
+            warnings.warn(
+                f"cannot write the mesh cache {str(path.parent)!r} ({err}); meshes are kept in "
+                f"memory only, so another process may mesh the same object differently. Set "
+                f"{CACHE_ENV} to a writable folder.",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            _WARNED_CACHE = True
+        return ours
+    return _read_cached(path) or ours
+
+
+# -- the pipeline -------------------------------------------------------------------------
+
+
+def tetrahedralize_surface(
+    surface: trimesh.Trimesh,
+    node_budget: int,
+    *,
+    where: str = "surface",
+    limits: QualityLimits = QUALITY_LIMITS,
+) -> TetMesh:
+    """Fill a closed surface (m, as :func:`object_surface` gives it) with about
+    ``node_budget`` nodes of well-shaped tetrahedra, checked against ``limits``.
+
+    Not cached and not reproducible (fTetWild is not): :func:`tetrahedralize` is both.
+    ``ValueError`` naming ``where`` when the result fails a check.
+    """
+    work = surface
+    if len(work.faces) > DECIMATE_ABOVE_FACES:
+        work = _decimated(surface, DECIMATE_ABOVE_FACES)
+    diag = float(np.linalg.norm(work.extents))
+
+    def edge_driven_nodes(edge: float) -> float:
+        # An equilateral surface triangulation of edge L has ~0.87 L^2 of area per vertex;
+        # about a quarter more nodes lie inside at this scale.
+        return 1.25 * surface.area / (0.866 * edge**2)
+
+    # Start with a tight envelope (sharp edges and flat faces stay exact) and the edge length
+    # that the budget asks for; widen the envelope only while the boundary stays denser than
+    # that edge length needs (a curved surface held by the envelope), else change the edge.
+    edge = math.sqrt(1.25 * surface.area / (0.866 * node_budget))
+    envelope = ENVELOPE_MIN_PER_EDGE * edge
+    best: tuple[tuple[bool, float], TetMesh, list[str]] | None = None
+    for run in range(MAX_MESHER_RUNS):
+        vertices, tets = _ftetwild(work, edge, envelope / diag)
+        raw = _oriented(vertices, tets, where)
+        if run == 0:  # the tightest envelope: the volume says whether the input is sound
+            _check_raw_volume(raw, surface, node_budget, where, limits)
+        mesh = _finished(raw, surface, node_budget, where, limits)
+        problems = _problems(mesh, surface, node_budget, limits)
+        nodes = len(mesh.vertices)
+        rank = (bool(problems), abs(math.log(nodes / node_budget)))
+        if best is None or rank < best[0]:
+            best = (rank, mesh, problems)
+        near = abs(nodes / node_budget - 1.0) <= NODE_SEARCH_TOLERANCE
+        if near and not problems:
+            break
+        if near:
+            continue  # the count is right but the mesh is not: fTetWild again, as it is random
+        excess = nodes / edge_driven_nodes(edge)
+        if nodes > node_budget and excess > 1.3 and envelope < ENVELOPE_PER_EDGE * edge:
+            # On a curved surface the spacing the envelope allows grows as its square root,
+            # so the node count falls about as 1 / envelope.
+            envelope = min(envelope * min(excess, 4.0), ENVELOPE_PER_EDGE * edge)
+        else:
+            # Node count ~ L^-2 (surface-dominated); damped so the search does not oscillate.
+            ratio = (nodes / node_budget) ** 0.4
+            edge *= ratio
+            envelope *= ratio
+    assert best is not None
+    _, mesh, problems = best
+    if problems:
+        raise ValueError(
+            f"{where} gave an unusable tetrahedral mesh at node_budget={node_budget}: "
+            + "; ".join(problems)
+            + " (a surface that intersects itself, or parts too thin for the budget?)"
+        )
+    return mesh
+
+
+def _finished(
+    mesh: TetMesh, surface: trimesh.Trimesh, budget: int, where: str, limits: QualityLimits
+) -> TetMesh:
+    """fTetWild's mesh with its boundary on the input surface, offset where the input is
+    curved (see :func:`_balanced_offset`), bottom-centred."""
+    mesh = _on_surface(mesh, surface, limits)
+    _check_raw_volume(mesh, surface, budget, where, limits)
+    volume_error = mesh.volume() / surface.volume - 1.0
+    area_error = mesh.surface_mesh().area / surface.area - 1.0
+    if max(abs(volume_error), abs(area_error)) > OFFSET_ABOVE:
+        mesh = _balanced_offset(mesh, surface)
+    return _bottom_centred(mesh)
+
+
+def _check_raw_volume(
+    mesh: TetMesh, surface: trimesh.Trimesh, budget: int, where: str, limits: QualityLimits
+) -> float:
+    raw = mesh.volume() / surface.volume - 1.0
+    if abs(raw) > limits.raw_volume_error:
+        raise ValueError(
+            f"{where} cannot be meshed at node_budget={budget}: the tetrahedra hold "
+            f"{100 * raw:+.1f}% of its volume (limit +-{100 * limits.raw_volume_error:g}%): "
+            "it intersects itself (overlapping parts count twice in its volume), or has parts "
+            "thinner than the target edge length (raise node_budget)"
+        )
+    return raw
+
+
+def _problems(
+    mesh: TetMesh, surface: trimesh.Trimesh, budget: int, limits: QualityLimits
+) -> list[str]:
+    """What keeps ``mesh`` from :data:`QUALITY_LIMITS` (empty: nothing)."""
+    q = mesh_quality(mesh, surface, deviation=False)
+    problems = []
+    if abs(q.nodes / budget - 1.0) > limits.node_tolerance:
+        problems.append(
+            f"{q.nodes} nodes, outside node_budget={budget} +-{100 * limits.node_tolerance:g}%"
+        )
+    if abs(q.volume_error) > limits.volume_error:
+        problems.append(
+            f"volume off by {100 * q.volume_error:+.1f}% (limit +-{100 * limits.volume_error:g}%)"
+        )
+    if abs(q.area_error) > limits.area_error:
+        problems.append(
+            f"surface area off by {100 * q.area_error:+.1f}% (limit +-{100 * limits.area_error:g}%)"
+        )
+    if q.open_edges or q.nonmanifold_edges:
+        problems.append(
+            f"boundary not watertight: {q.open_edges} open and {q.nonmanifold_edges} "
+            "non-manifold edges"
+        )
+    if q.inverted:
+        problems.append(f"{q.inverted} inverted tetrahedra")
+    if q.min_dihedral_deg < limits.min_dihedral_deg:
+        problems.append(
+            f"a sliver tetrahedron (dihedral angle {q.min_dihedral_deg:.2g} deg, limit "
+            f">= {limits.min_dihedral_deg:g} deg)"
+        )
+    return problems
+
+
+def _decimated(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
+    import fast_simplification
+
+    v, f = fast_simplification.simplify(
+        np.asarray(mesh.vertices, dtype=np.float64),
+        np.asarray(mesh.faces, dtype=np.int32),
+        target_count=faces,
+    )
+    out = trimesh.Trimesh(v, f, process=True)
+    # Decimation can, rarely, pinch the surface: keep the input then (slower, not wrong).
+    return out if out.is_watertight and out.is_winding_consistent and out.volume > 0 else mesh
+
+
+@functools.cache
+def _ftetwild_module() -> ModuleType:
+    """pytetwild's compiled fTetWild wrapper. Loaded on its own: ``import pytetwild`` also
+    imports PyVista (for its accessor), which this library neither needs nor declares."""
+    spec = importlib.util.find_spec("pytetwild")
+    folder = None if spec is None else (spec.submodule_search_locations or [None])[0]
+    found = sorted(Path(folder).glob("PyfTetWildWrapper*")) if folder else []
+    if not found:
+        raise ImportError(
+            "meshing a shape='mesh' object needs pytetwild (pip install 'pytetwild>=0.4.2')"
+        )
+    loader_spec = importlib.util.spec_from_file_location(
+        "pytetwild.PyfTetWildWrapper", str(found[0])
+    )
+    assert loader_spec is not None and loader_spec.loader is not None
+    module = importlib.util.module_from_spec(loader_spec)
+    loader_spec.loader.exec_module(module)
+    return module
+
+
+def _ftetwild(
+    surface: trimesh.Trimesh, edge_m: float, envelope_rel: float
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    empty = np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int32), np.zeros(0)
+    # fTetWild writes a debug surface into the working directory whatever its log level;
+    # remove it afterwards unless a file of that name was there before.
+    debug_file = Path(FTETWILD_DEBUG_FILE)
+    existed = debug_file.exists()
+    try:
+        return _ftetwild_call(surface, edge_m, envelope_rel, empty)
+    finally:
+        if not existed:
+            debug_file.unlink(missing_ok=True)
+
+
+FTETWILD_DEBUG_FILE = "__tracked_surface.stl"
+
+
+def _ftetwild_call(
+    surface: trimesh.Trimesh, edge_m: float, envelope_rel: float, empty: tuple
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    vertices, tets = _ftetwild_module().tetrahedralize_mesh(
+        np.ascontiguousarray(surface.vertices, dtype=np.float64),
+        np.ascontiguousarray(surface.faces, dtype=np.uint32),
+        True,  # optimize: without it the mesh is full of slivers
+        False,  # skip_simplify
+        -1.0,  # edge_length_r: unused when edge_length_abs is given
+        float(edge_m),  # edge_length_abs (m)
+        float(envelope_rel),  # epsilon: envelope relative to the bounding-box diagonal
+        10.0,  # stop_energy (AMIPS), fTetWild's default
+        True,  # coarsen: as few elements as the quality allows
+        1,  # num_threads: one (the result is not reproducible either way)
+        20,  # num_opt_iter
+        6,  # loglevel (quietest)
+        True,  # quiet
+        False,  # vtk_ordering
+        False,  # disable_filtering
+        *empty,  # no background sizing field
+    )
+    return np.asarray(vertices, dtype=np.float64), np.asarray(tets, dtype=np.int64)
+
+
+def _oriented(vertices: NDArray[np.float64], tets: NDArray[np.int64], where: str) -> TetMesh:
+    if len(tets) == 0:
+        raise ValueError(f"{where}: the mesher returned no tetrahedra")
+    vol = _signed_volumes(vertices, tets)
+    if (vol < 0).sum() > (vol > 0).sum():  # fTetWild's vertex order is the mirror of ours
+        tets = tets[:, [0, 2, 1, 3]]
+    used, inverse = np.unique(tets, return_inverse=True)
+    vertices, tets = vertices[used], inverse.reshape(-1, 4)
+    return TetMesh(vertices, tets, _boundary_faces(tets))
+
+
+def _on_surface(mesh: TetMesh, surface: trimesh.Trimesh, limits: QualityLimits) -> TetMesh:
+    """Project the boundary nodes onto the input surface (they lie within the envelope of it),
+    unless that would make a tetrahedron inverted or a sliver."""
+    boundary = mesh.surface_vertex_indices
+    closest = trimesh.proximity.closest_point(surface, mesh.vertices[boundary])[0]
+    v = mesh.vertices.copy()
+    v[boundary] = closest
+    moved = TetMesh(v, mesh.tets, mesh.surface_faces)
+    if (moved.tet_volumes() <= 0).any():
+        return mesh
+    if dihedral_angles_deg(v, mesh.tets).min() < limits.min_dihedral_deg:
+        return mesh
+    return moved
+
+
+def _vertex_normals(mesh: TetMesh, vertices: NDArray[np.float64]) -> NDArray[np.float64]:
+    f = mesh.surface_faces
+    a, b, c = (vertices[f[:, i]] for i in range(3))
+    face_n = np.cross(b - a, c - a)  # area-weighted, outward
+    normals = np.zeros_like(vertices)
+    for i in range(3):
+        np.add.at(normals, f[:, i], face_n)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+
+
+def _balanced_offset(mesh: TetMesh, surface: trimesh.Trimesh) -> TetMesh:
+    """Move the boundary nodes along their normals by one common distance d, chosen so that
+    the volume and area errors come out equal and opposite. A coarse boundary on a curved
+    surface (its chords cut inside) lacks volume and area; matching the volume alone would
+    leave the area several percent too large (a polyhedron of the sphere's volume has more
+    area than the sphere), matching both halves the worse of the two errors."""
+    normals = _vertex_normals(mesh, mesh.vertices)
+
+    def errors(d: float) -> tuple[float, float]:
+        v = mesh.vertices + d * normals
+        return mesh.volume(v) / surface.volume - 1.0, mesh.surface_mesh(v).area / surface.area - 1.0
+
+    d = 0.0
+    for _ in range(3):  # secant steps on the two (nearly linear) errors
+        ev, ea = errors(d)
+        step = 1e-3 * float(np.sqrt(surface.area))
+        dv, da = ((e1 - e0) / step for e1, e0 in zip(errors(d + step), (ev, ea), strict=True))
+        if dv <= 0:
+            break
+        # max(|ev + dv x|, |ea + da x|) is least where ev + dv x = -(ea + da x)
+        x = -(ev + ea) / (dv + da) if dv + da > 0 else -ev / dv
+        d += x
+        if abs(x) < 1e-9:
+            break
+    v = mesh.vertices + d * normals
+    return TetMesh(v, mesh.tets, mesh.surface_faces)
+
+
+def _bottom_centred(mesh: TetMesh) -> TetMesh:
+    v = mesh.vertices
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    v = v - [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]
+    return TetMesh(v, mesh.tets, mesh.surface_faces)
+
+
+def timed_tetrahedralize_surface(
+    surface: trimesh.Trimesh, node_budget: int, **kwargs: Any
+) -> tuple[TetMesh, float]:
+    """:func:`tetrahedralize_surface` and its wall time (s), for benchmarks."""
+    start = time.perf_counter()
+    mesh = tetrahedralize_surface(surface, node_budget, **kwargs)
+    return mesh, time.perf_counter() - start

@@ -98,7 +98,7 @@ class SensorSuite:
             sensors = (sensors,)
         self.sensors: list[Sensor] = build_sensors(sensors, context)
         self.context = context
-        contact = contact or GelDepthSpec()
+        contact = (contact or GelDepthSpec()).resolved(context)
         contact_side = image_side_px(contact.image_size_px, context)
         shared = [
             s

@@ -13,8 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .specs import RobotSpec
 from .task.reward import contact_fraction
 from .validation import require_range
+
+REFERENCE_WIDTH_PER_STROKE = 0.04 / 0.085
+"""The baseline's reference width as a fraction of the stroke (40 mm for the 85 mm 2F-85)."""
 
 
 class ScriptedGraspPolicy:
@@ -50,6 +54,22 @@ class ScriptedGraspPolicy:
         self.stroke_m = require_range("stroke_m", stroke_m, 0.0, 1.0, low_inclusive=False)
         self.threshold = require_range("threshold", threshold, 0.0, 1.0, low_inclusive=False)
         self._target_travel_m: float | None = None
+
+    @classmethod
+    def for_robot(cls, robot: RobotSpec, **overrides: float) -> ScriptedGraspPolicy:
+        """The baseline scaled to ``robot``'s gripper: its stroke, and a reference width of
+        the same fraction of the stroke as the 2F-85's (40 of 85 mm). Actions are fractions
+        of the gripper's own top speed, so the default closing action covers the same share
+        of the stroke per second on every gripper, and the grasp phase of
+        :meth:`GraspTaskConfig.for_gripper` leaves it the same share of the phase. For the
+        2F-85 this is exactly the default policy. ``overrides`` replace any argument."""
+        stroke = robot.gripper.stroke_m
+        kwargs: dict[str, float] = {
+            "stroke_m": stroke,
+            "reference_width_m": round(REFERENCE_WIDTH_PER_STROKE * stroke, 6),
+        }
+        kwargs.update(overrides)
+        return cls(**kwargs)
 
     def reset(self) -> None:
         self._target_travel_m = None

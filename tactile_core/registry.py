@@ -86,7 +86,10 @@ class Registry(Generic[T]):
         return sorted(self._entries)
 
     def __contains__(self, name: object) -> bool:
-        return name in self._entries
+        try:
+            return name in self._entries
+        except TypeError:  # unhashable: certainly not a registered name
+            return False
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names())

@@ -8,14 +8,20 @@ number never reaches a physics engine. Specs are immutable: derive variants with
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
 from .validation import (
     require_choice,
+    require_finite,
+    require_instance,
     require_int_range,
+    require_name,
+    require_names,
     require_non_negative,
+    require_path,
     require_positive,
     require_range,
     require_vector,
@@ -23,6 +29,13 @@ from .validation import (
 
 ObjectShape = Literal["cylinder", "box", "mesh"]
 OBJECT_SHAPES: tuple[str, ...] = ("cylinder", "box", "mesh")
+RestPose = Literal["stable", "as_given"]
+REST_POSES: tuple[str, ...] = ("stable", "as_given")
+MESH_EXTENT_RANGE_M: tuple[float, float] = (0.005, 2.0)
+"""Allowed bounding-box extents of a ``shape="mesh"`` object (m): below, too small to mesh and
+to grasp; above, most likely a file in millimetres read as metres."""
+NODE_BUDGET_RANGE: tuple[int, int] = (20, 1000)
+"""Allowed ``ObjectSpec.node_budget`` (FEM nodes): PyBullet's step cost grows with it."""
 
 
 @dataclass(frozen=True)
@@ -80,9 +93,11 @@ class ObjectSpec:
 
     name: str
     shape: ObjectShape
-    size_m: tuple[float, float, float]
+    size_m: tuple[float, float, float] | None
     """Bounding-box extents (x, y, z) in metres, each > 0. A cylinder's axis is z and needs
-    x == y (its diameter)."""
+    x == y (its diameter). A ``shape="mesh"`` surface is scaled to it; each extent in
+    :data:`MESH_EXTENT_RANGE_M`. ``None`` (mesh objects only): the surface's own size, its
+    coordinates read as metres (refused outside that range, e.g. a file in millimetres)."""
     mass_kg: float
     """Total mass (kg), > 0."""
     material: MaterialSpec
@@ -92,28 +107,55 @@ class ObjectSpec:
     """Watertight triangle mesh (any trimesh format) for ``shape="mesh"``; scaled to size_m."""
     mesh_resolution_m: float = 0.02
     """Target tetrahedral edge length (m), > 0: smaller is more accurate and slower."""
+    rest_pose: RestPose = "stable"
+    """How a ``shape="mesh"`` object is set on the floor: ``"stable"`` turns it onto its most
+    stable face (:mod:`tactile_core.placement`; ``size_m`` is then the bounding box in the
+    file's orientation, before the turn), ``"as_given"`` keeps the file's orientation. Boxes
+    and cylinders always stand upright on their base."""
+    group: str | None = None
+    """Name of a group of objects that a scenario can draw from (e.g. ``"everyday"`` for
+    ``novel_shapes``), or None."""
+    mesh_generator: str | None = None
+    """For ``shape="mesh"`` instead of ``mesh_file``: the name of a closed surface built in
+    memory by code, registered in :data:`tactile_core.shapes.SURFACES` (e.g. ``"ball"``);
+    scaled to size_m."""
+    node_budget: int = 100
+    """Target number of FEM nodes (tetrahedral mesh vertices) of a ``shape="mesh"`` object, an
+    integer in :data:`NODE_BUDGET_RANGE`; the mesh has it within 25%. Cost grows with it
+    (PyBullet's step about linearly). Boxes and cylinders use ``mesh_resolution_m`` instead."""
 
     def __post_init__(self) -> None:
-        if not self.name:
-            raise ValueError("name must be a non-empty string")
+        require_name("name", self.name)
         require_choice("shape", self.shape, OBJECT_SHAPES)
-        size = require_vector("size_m", self.size_m, 3)
+        if self.mesh_generator is not None:
+            require_name("mesh_generator", self.mesh_generator)
+        if self.shape == "mesh" and self.size_m is None:
+            from .meshing import native_size_m  # meshing imports this module
+
+            object.__setattr__(self, "size_m", native_size_m(self))
+        size = require_vector("size_m", self.size_m, 3)  # type: ignore[arg-type]
         for axis, extent in zip("xyz", size, strict=True):
             require_positive(f"size_m.{axis}", extent)
         object.__setattr__(self, "size_m", size)
         if self.shape == "cylinder" and abs(size[0] - size[1]) > 1e-9:
             raise ValueError(f"size_m of a cylinder needs x == y (its diameter), got {size}")
         require_positive("mass_kg", self.mass_kg)
+        require_instance("material", self.material, MaterialSpec)
         rgba = require_vector("color_rgba", self.color_rgba, 4)
         for i, c in enumerate(rgba):
             require_range(f"color_rgba[{i}]", c, 0.0, 1.0)
         object.__setattr__(self, "color_rgba", rgba)
+        if self.mesh_file is not None:
+            require_path("mesh_file", self.mesh_file)
         if self.shape == "mesh":
-            if self.mesh_file is None:
-                raise ValueError('mesh_file is required when shape == "mesh"')
-            if not Path(self.mesh_file).is_file():
-                raise ValueError(f"mesh_file {self.mesh_file!r} does not exist")
+            from .meshing import check_mesh_source  # meshing imports this module
+
+            check_mesh_source(self)
+        require_int_range("node_budget", self.node_budget, *NODE_BUDGET_RANGE)
         require_range("mesh_resolution_m", self.mesh_resolution_m, 1e-3, min(size))
+        require_choice("rest_pose", self.rest_pose, REST_POSES)
+        if self.group is not None:
+            require_name("group", self.group)
 
     @property
     def rest_width_m(self) -> float:
@@ -148,11 +190,13 @@ class TactileSensorSpec:
         for name, v in zip(("width", "length"), pad, strict=True):
             require_positive(f"pad_size_m.{name}", v)
         object.__setattr__(self, "pad_size_m", pad)
-        if len(tuple(self.resolution_px)) != 2:
-            raise ValueError("resolution_px must be (rows, cols)")
+        resolution = self.resolution_px
+        if isinstance(resolution, str | bytes) or not isinstance(resolution, Iterable):
+            raise ValueError(f"resolution_px must be (rows, cols), got {resolution!r}")
+        if len(tuple(resolution)) != 2:
+            raise ValueError(f"resolution_px must be (rows, cols), got {resolution!r}")
         rows, cols = (
-            require_int_range(f"resolution_px[{i}]", v, 8, 1024)
-            for i, v in enumerate(self.resolution_px)
+            require_int_range(f"resolution_px[{i}]", v, 8, 1024) for i, v in enumerate(resolution)
         )
         object.__setattr__(self, "resolution_px", (rows, cols))
         require_positive("gel_depth_m", self.gel_depth_m)
@@ -179,9 +223,20 @@ class CameraSpec:
         tgt = require_vector("target_m", self.target_m, 3)
         object.__setattr__(self, "position_m", pos)
         object.__setattr__(self, "target_m", tgt)
-        object.__setattr__(self, "up", require_vector("up", self.up, 3))
+        up = require_vector("up", self.up, 3)
+        object.__setattr__(self, "up", up)
         if pos == tgt:
             raise ValueError("position_m and target_m must differ")
+        view = [t - p for t, p in zip(tgt, pos, strict=True)]
+        cross = (
+            up[1] * view[2] - up[2] * view[1],
+            up[2] * view[0] - up[0] * view[2],
+            up[0] * view[1] - up[1] * view[0],
+        )
+        if math.hypot(*cross) <= 1e-9 * math.hypot(*up) * math.hypot(*view):
+            raise ValueError(
+                f"up must be a non-zero vector not parallel to target_m - position_m, got {up}"
+            )
         require_range(
             "fov_y_deg", self.fov_y_deg, 1.0, 170.0, low_inclusive=False, high_inclusive=False
         )
@@ -218,8 +273,16 @@ class GripperSpec:
     below it."""
 
     def __post_init__(self) -> None:
-        if len(self.finger_joints) != 2 or len(self.pad_links) != 2:
-            raise ValueError("finger_joints and pad_links need exactly two names (left, right)")
+        require_path("urdf", self.urdf)
+        object.__setattr__(
+            self,
+            "finger_joints",
+            require_names("finger_joints (left, right)", self.finger_joints, 2),
+        )
+        object.__setattr__(
+            self, "pad_links", require_names("pad_links (left, right)", self.pad_links, 2)
+        )
+        require_name("base_link", self.base_link)
         require_positive("stroke_m", self.stroke_m)
         require_positive("palm_height_m", self.palm_height_m)
         require_positive("max_closing_speed_mps", self.max_closing_speed_mps)
@@ -228,6 +291,15 @@ class GripperSpec:
     @property
     def max_finger_travel_m(self) -> float:
         return self.stroke_m / 2.0
+
+    @property
+    def pad_size_m(self) -> tuple[float, float]:
+        """(width along x, length along y) of the left pad link's box in :attr:`urdf`, in
+        the pad frame (m); read from the file (``ValueError`` naming the file and its links
+        when the pad links or their boxes are missing). A gel sensor may not exceed it."""
+        from .urdf import urdf_pad_size  # the URDF reader imports this module
+
+        return urdf_pad_size(self.urdf, self.pad_links)
 
 
 @dataclass(frozen=True)
@@ -245,10 +317,18 @@ class ArmSpec:
     base_position_m: tuple[float, float, float] = (-0.4, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        if not self.joints:
+        require_path("urdf", self.urdf)
+        joints = require_names("joints", self.joints)
+        if not joints:
             raise ValueError("joints must name at least one joint")
-        if len(self.home_joint_positions_rad) != len(self.joints):
-            raise ValueError("home_joint_positions_rad needs one value per joint")
+        object.__setattr__(self, "joints", joints)
+        require_name("ee_link", self.ee_link)
+        home = require_vector(
+            "home_joint_positions_rad (one value per joint)",
+            self.home_joint_positions_rad,
+            len(joints),
+        )
+        object.__setattr__(self, "home_joint_positions_rad", home)
         object.__setattr__(
             self, "base_position_m", require_vector("base_position_m", self.base_position_m, 3)
         )
@@ -261,6 +341,12 @@ class RobotSpec:
     name: str
     gripper: GripperSpec
     arm: ArmSpec | None = None
+
+    def __post_init__(self) -> None:
+        require_name("name", self.name)
+        require_instance("gripper", self.gripper, GripperSpec)
+        if self.arm is not None:
+            require_instance("arm", self.arm, ArmSpec)
 
     @property
     def floating(self) -> bool:
@@ -312,6 +398,9 @@ class SceneSpec:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        require_instance("robot", self.robot, RobotSpec)
+        require_instance("object", self.object, ObjectSpec)
+        require_instance("simulation", self.simulation, SimulationSpec)
         object.__setattr__(
             self,
             "object_position_m",
@@ -321,5 +410,8 @@ class SceneSpec:
             self,
             "gripper_start_pose",
             require_vector("gripper_start_pose", self.gripper_start_pose, 6),
+        )
+        object.__setattr__(
+            self, "object_yaw_rad", require_finite("object_yaw_rad", self.object_yaw_rad)
         )
         require_int_range("seed", self.seed, 0)

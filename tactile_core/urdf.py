@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from .catalogue import resolve_robot_file
 from .specs import RobotSpec
@@ -34,9 +40,282 @@ def finger_link_names(robot: RobotSpec) -> tuple[str, ...]:
         root = ET.parse(file).getroot()
     except (OSError, ET.ParseError) as err:
         raise ValueError(f"robot file {str(file)!r} cannot be read as URDF: {err}") from None
+    # The env calls this at construction: refuse a file without the named pad links there.
+    _require_links(file, "gripper.pad_links", robot.gripper.pad_links)
     children = []
     for joint in root.iter("joint"):
         child = joint.find("child")
         if joint.get("name") in robot.gripper.finger_joints and child is not None:
             children.append(str(child.get("link")))
     return tuple(dict.fromkeys([*robot.gripper.pad_links, *children]))
+
+
+# ---------------------------------------------------------------------------- pad geometry
+PAD_SIZE_TOLERANCE_M = 1e-6
+"""Slack (m) when comparing a sensor's pad size with the URDF's pad box."""
+STROKE_TOLERANCE_M = 5e-4
+"""Largest difference (m) between ``GripperSpec.stroke_m`` and the URDF's open pad gap."""
+PAD_AXIS_TOLERANCE = 1e-3
+"""Largest deviation of a pad normal from the TCP closing axis (cosine units)."""
+
+
+@dataclass(frozen=True)
+class PadGeometry:
+    """One pad link's box, as the URDF gives it (metres, in the pad link frame)."""
+
+    link: str
+    file: str
+    size_m: tuple[float, float]
+    """Extent of the box along the pad frame's x (width) and y (length)."""
+    centre_m: tuple[float, float]
+    """Centre of that footprint in the pad frame's x-y plane (0, 0 when centred)."""
+    surface_z_m: float
+    """Height of the box face nearest the object (its +z face) above the pad frame origin."""
+    pose_in_tcp: NDArray[np.float64]
+    """Pad frame in the TCP frame with the jaws fully open (4x4)."""
+
+
+def _origin(element: ET.Element | None) -> NDArray[np.float64]:
+    """4x4 transform of a URDF ``<origin xyz rpy>`` (identity when absent)."""
+    m = np.eye(4)
+    if element is None:
+        return m
+    xyz = [float(s) for s in element.get("xyz", "0 0 0").split()]
+    rpy = [float(s) for s in element.get("rpy", "0 0 0").split()]
+    m[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+    m[:3, 3] = xyz
+    return m
+
+
+def _read(file: Path) -> ET.Element:
+    try:
+        return ET.parse(file).getroot()
+    except (OSError, ET.ParseError) as err:
+        raise ValueError(f"robot file {str(file)!r} cannot be read as URDF: {err}") from None
+
+
+def urdf_link_poses(path: str | Path) -> dict[str, NDArray[np.float64]]:
+    """Every link's frame in the root link's frame with all joints at 0 (the URDF's joint
+    origins chained; for the project's grippers q = 0 is fully open)."""
+    file = Path(path)
+    root = _read(file)
+    parent_of: dict[str, tuple[str, NDArray[np.float64]]] = {}
+    for joint in root.iter("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            continue
+        parent_of[str(child.get("link"))] = (str(parent.get("link")), _origin(joint.find("origin")))
+    poses: dict[str, NDArray[np.float64]] = {}
+
+    def pose(link: str, depth: int = 0) -> NDArray[np.float64]:
+        if link in poses:
+            return poses[link]
+        if depth > len(parent_of) + 1:
+            raise ValueError(f"robot file {str(file)!r}: the joints form a loop at {link!r}")
+        if link not in parent_of:
+            poses[link] = np.eye(4)
+        else:
+            parent, tf = parent_of[link]
+            poses[link] = pose(parent, depth + 1) @ tf
+        return poses[link]
+
+    for link in urdf_link_names(file):
+        pose(link)
+    return poses
+
+
+def _box_footprint(link: ET.Element) -> tuple[tuple[float, float], tuple[float, float], float]:
+    """(size x, y), (centre x, y) and top face z of the link's largest box, collision boxes
+    before visual ones."""
+    for kind in ("collision", "visual"):
+        boxes = []
+        for element in link.findall(kind):
+            geometry = element.find("geometry")
+            box = geometry.find("box") if geometry is not None else None
+            if box is None:
+                continue
+            size = np.array([float(s) for s in box.get("size", "0 0 0").split()])
+            tf = _origin(element.find("origin"))
+            extent = np.abs(tf[:3, :3]) @ size  # the box's extent along the link axes
+            boxes.append((float(np.prod(size)), extent, tf[:3, 3]))
+        if boxes:
+            _, extent, centre = max(boxes, key=lambda b: b[0])
+            return (
+                (round(float(extent[0]), 9), round(float(extent[1]), 9)),
+                (round(float(centre[0]), 9), round(float(centre[1]), 9)),
+                round(float(centre[2] + extent[2] / 2.0), 9),
+            )
+    raise ValueError(f"pad link {link.get('name')!r} has no <box> collision or visual geometry")
+
+
+def robot_file(robot: RobotSpec) -> Path:
+    """The robot's description: the arm's file if it has an arm, else the gripper's."""
+    return resolve_robot_file(robot.arm.urdf if robot.arm is not None else robot.gripper.urdf)
+
+
+def tcp_link(robot: RobotSpec) -> str:
+    """The link whose frame is the TCP: the arm's ``ee_link``, else the gripper's base."""
+    return robot.arm.ee_link if robot.arm is not None else robot.gripper.base_link
+
+
+def _require_links(file: Path, field_name: str, wanted: tuple[str, ...]) -> None:
+    links = urdf_link_names(file)
+    missing = [n for n in wanted if n not in links]
+    if missing:
+        raise ValueError(
+            f"{field_name} {missing} not found in robot file {str(file)!r}; its links are: "
+            f"{', '.join(links)}"
+        )
+
+
+def pad_geometry(robot: RobotSpec) -> tuple[PadGeometry, PadGeometry]:
+    """The (left, right) pad boxes and frames of the robot's description file.
+
+    ``ValueError`` naming the file, the field and the links the file has when the pad links or
+    the TCP link are missing; naming the link when a pad link has no box."""
+    file = robot_file(robot)
+    tcp = tcp_link(robot)
+    _require_links(file, "gripper.pad_links", robot.gripper.pad_links)
+    field_name = "arm.ee_link" if robot.arm is not None else "gripper.base_link"
+    _require_links(file, field_name, (tcp,))
+    root = _read(file)
+    elements = {str(link.get("name")): link for link in root.iter("link")}
+    poses = urdf_link_poses(file)
+    tcp_inv = np.linalg.inv(poses[tcp])
+    out = []
+    for name in robot.gripper.pad_links:
+        try:
+            size, centre, top = _box_footprint(elements[name])
+        except ValueError as err:
+            raise ValueError(f"{err} in robot file {str(file)!r}") from None
+        out.append(
+            PadGeometry(
+                link=name,
+                file=str(file),
+                size_m=size,
+                centre_m=centre,
+                surface_z_m=top,
+                pose_in_tcp=tcp_inv @ poses[name],
+            )
+        )
+    return out[0], out[1]
+
+
+@functools.lru_cache(maxsize=64)
+def _pad_size_cached(file: str, mtime_ns: int, pad_links: tuple[str, ...]) -> tuple[float, float]:
+    _require_links(Path(file), "gripper.pad_links", pad_links)
+    root = _read(Path(file))
+    elements = {str(link.get("name")): link for link in root.iter("link")}
+    try:
+        size, _, _ = _box_footprint(elements[pad_links[0]])
+    except ValueError as err:
+        raise ValueError(f"{err} in robot file {file!r}") from None
+    return size
+
+
+def urdf_pad_size(urdf: str | Path, pad_links: tuple[str, ...]) -> tuple[float, float]:
+    """(width, length) of the first pad link's box in a URDF (relative to the robots asset
+    folder unless absolute)."""
+    file = resolve_robot_file(str(urdf))
+    try:
+        mtime = file.stat().st_mtime_ns
+    except OSError:
+        raise ValueError(
+            f"robot file {str(file)!r} cannot be read as URDF: it does not exist"
+        ) from None
+    return _pad_size_cached(str(file), mtime, tuple(pad_links))
+
+
+def check_pad_spec(robot: RobotSpec, pad_size_m: tuple[float, float]) -> None:
+    """Refuse a gel sensor whose sensing area (``pad_size_m``: width along the pad's x, length
+    along y, centred on the pad frame) reaches beyond either pad box of the robot's file.
+
+    A smaller sensor is allowed (it senses part of the pad). ``ValueError`` names the link,
+    the file and the numbers."""
+    width, length = (float(v) for v in pad_size_m)
+    for pad in pad_geometry(robot):
+        (w, ln), (cx, cy) = pad.size_m, pad.centre_m
+        half_x = min(cx + w / 2.0, w / 2.0 - cx)  # room on each side of the pad origin
+        half_y = min(cy + ln / 2.0, ln / 2.0 - cy)
+        tol = PAD_SIZE_TOLERANCE_M
+        if width / 2.0 > half_x + tol or length / 2.0 > half_y + tol:
+            raise ValueError(
+                f"sensor pad_size_m ({width:.4g}, {length:.4g}) m does not fit pad link "
+                f"{pad.link!r} of robot {robot.name!r} in {pad.file!r}: its box is "
+                f"({w:.4g}, {ln:.4g}) m centred at ({cx:.4g}, {cy:.4g}) m in the pad frame; "
+                f"use pad_size_m <= ({2 * half_x:.4g}, {2 * half_y:.4g})"
+            )
+
+
+def sensor_pad_size(robot: RobotSpec, pad_size_m: tuple[float, float] | None) -> tuple[float, ...]:
+    """The gel sensor's pad size for ``robot``: the URDF pad's size when ``pad_size_m`` is
+    None, else ``pad_size_m`` once :func:`check_pad_spec` accepts it."""
+    if pad_size_m is None:
+        return pad_geometry(robot)[0].size_m
+    check_pad_spec(robot, pad_size_m)
+    return tuple(float(v) for v in pad_size_m)
+
+
+def check_robot_urdf(robot: RobotSpec) -> tuple[PadGeometry, PadGeometry]:
+    """Engine-free checks of a robot's file against its spec; returns the pad geometry.
+
+    The pad links and the TCP link exist and the pads carry boxes (see :func:`pad_geometry`);
+    the finger joints exist and are prismatic; with the jaws open each pad's +z normal points
+    along the TCP closing axis at the other pad (left along +x, right along -x), their
+    surfaces lie ``gripper.stroke_m`` apart, and the TCP lies midway between them."""
+    left, right = pad_geometry(robot)
+    file = robot_file(robot)
+    joints = {str(j.get("name")): j for j in _read(file).iter("joint")}
+    missing = [n for n in robot.gripper.finger_joints if n not in joints]
+    if missing:
+        raise ValueError(
+            f"gripper.finger_joints {missing} not found in robot file {str(file)!r}; its "
+            f"joints are: {', '.join(joints)}"
+        )
+    for name in robot.gripper.finger_joints:
+        if joints[name].get("type") != "prismatic":
+            raise ValueError(
+                f"gripper.finger_joints: joint {name!r} in {str(file)!r} is "
+                f"{joints[name].get('type')!r}, not prismatic"
+            )
+    for pad, sign in ((left, 1.0), (right, -1.0)):
+        normal = pad.pose_in_tcp[:3, 2]
+        if normal[0] * sign < 1.0 - PAD_AXIS_TOLERANCE:
+            raise ValueError(
+                f"pad link {pad.link!r} in {pad.file!r}: its +z axis (the pad normal) is "
+                f"{np.round(normal, 4).tolist()} in the TCP frame; it must point at the other "
+                f"pad along {'+' if sign > 0 else '-'}x"
+            )
+    left_surface, right_surface = (
+        pad.pose_in_tcp[:3, 3] + pad.surface_z_m * pad.pose_in_tcp[:3, 2] for pad in (left, right)
+    )
+    gap = float(right_surface[0] - left_surface[0])
+    if abs(gap - robot.gripper.stroke_m) > STROKE_TOLERANCE_M:
+        raise ValueError(
+            f"gripper.stroke_m {robot.gripper.stroke_m} of robot {robot.name!r} contradicts "
+            f"{str(file)!r}: with the jaws open its pad surfaces are {gap:.4g} m apart"
+        )
+    mid = 0.5 * (left.pose_in_tcp[:3, 3] + right.pose_in_tcp[:3, 3])
+    if np.linalg.norm(mid) > STROKE_TOLERANCE_M:
+        raise ValueError(
+            f"{tcp_link(robot)!r} in {str(file)!r} is not midway between the pads: their "
+            f"midpoint is at {np.round(mid, 4).tolist()} m in its frame"
+        )
+    return left, right
+
+
+def finger_joint_limits(robot: RobotSpec) -> dict[str, dict[str, float]]:
+    """``{joint: {"lower", "upper", "effort", "velocity"}}`` of the finger joints, from the
+    robot's file (``nan`` where the URDF leaves one out)."""
+    file = robot_file(robot)
+    out = {}
+    for joint in _read(file).iter("joint"):
+        name = str(joint.get("name"))
+        if name not in robot.gripper.finger_joints:
+            continue
+        limit = joint.find("limit")
+        out[name] = {
+            key: float(limit.get(key, "nan")) if limit is not None else float("nan")
+            for key in ("lower", "upper", "effort", "velocity")
+        }
+    return out

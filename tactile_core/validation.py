@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Iterable, Sequence
+from typing import TypeVar
+
+T = TypeVar("T")
 
 
 def require_real(field: str, value: object) -> float:
@@ -82,4 +86,43 @@ def require_choice(field: str, value: str, choices: Iterable[str]) -> str:
     options = sorted(choices)
     if not isinstance(value, str) or value not in options:
         raise ValueError(f"unknown {field} {value!r}; valid names: {', '.join(options)}")
+    return value
+
+
+def require_name(field: str, value: object) -> str:
+    """A non-empty string (a registry name, a link or joint name, a file path)."""
+    if not isinstance(value, str) or not value.strip():
+        raise ValueError(
+            f"{field} must be a non-empty string, got {type(value).__name__} {value!r}"
+        )
+    return value
+
+
+def require_path(field: str, value: object) -> str | os.PathLike[str]:
+    """A file path: a non-empty string or an ``os.PathLike``."""
+    if isinstance(value, os.PathLike):
+        return value
+    return require_name(field, value)
+
+
+def require_names(field: str, value: object, length: int | None = None) -> tuple[str, ...]:
+    """A sequence (not a string) of non-empty strings as a tuple, of ``length`` items if given."""
+    if isinstance(value, str | bytes) or not isinstance(value, Iterable):
+        raise ValueError(
+            f"{field} must be a sequence of names, got {type(value).__name__} {value!r}"
+        )
+    items = tuple(value)
+    if length is not None and len(items) != length:
+        raise ValueError(f"{field} must have {length} names, got {len(items)}: {items!r}")
+    for i, item in enumerate(items):
+        require_name(f"{field}[{i}]", item)
+    return items
+
+
+def require_instance(field: str, value: object, expected: type[T]) -> T:
+    """``value`` if it is an instance of ``expected``, else ValueError naming both."""
+    if not isinstance(value, expected):
+        raise ValueError(
+            f"{field} must be a {expected.__name__}, got {type(value).__name__} {value!r}"
+        )
     return value

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -18,6 +19,7 @@ from fake_envs import ENV_ID, TactileSignEnv
 from gymnasium import spaces
 
 from agents import DrQSACAgent, ReplayBuffer, TrainConfig, load_checkpoint
+from agents.evaluate import evaluate_policy, load_agent
 from agents.evaluate import main as evaluate_main
 from agents.train import Trainer
 from agents.train import main as train_main
@@ -170,9 +172,68 @@ def test_same_seed_same_updates(updates: int) -> None:
     assert not torch.equal(c.actor.net[0].weight, a.actor.net[0].weight)
 
 
-def _train_rows(out: Path) -> list[dict[str, str]]:
-    with open(out / "train.csv", newline="") as fh:
-        return [{k: v for k, v in row.items() if k != "sps"} for row in csv.DictReader(fh)]
+#: Log columns measured with the wall clock: the only ones two equal runs may differ in.
+WALL_CLOCK_COLUMNS = frozenset({"sps"})
+
+
+def log_table(path: Path) -> list[list[str]]:
+    """A log CSV as raw rows (header first), without the :data:`WALL_CLOCK_COLUMNS`."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    keep = [i for i, name in enumerate(rows[0]) if name not in WALL_CLOCK_COLUMNS]
+    return [[row[i] for i in keep] for row in rows]
+
+
+def tb_scalars(out: Path) -> dict[str, list[tuple[int, float]]]:
+    """TensorBoard scalars of ``out/tb`` as a reader sees them (purged events dropped), by
+    tag, without the wall-clock ones."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    if not (out / "tb").is_dir():
+        return {}
+    acc = EventAccumulator(str(out / "tb"), size_guidance={"scalars": 0})
+    acc.Reload()
+    return {
+        tag: [(e.step, e.value) for e in acc.Scalars(tag)]
+        for tag in sorted(acc.Tags()["scalars"])
+        if tag.split("/")[-1] not in WALL_CLOCK_COLUMNS
+    }
+
+
+def _differences(a: object, b: object, where: str, ignore: frozenset[str]) -> list[str]:
+    """Paths at which two checkpoint payloads differ (tensors compared bit for bit)."""
+    if where in ignore:
+        return []
+    if isinstance(a, torch.Tensor) or isinstance(b, torch.Tensor):
+        same = (
+            isinstance(a, torch.Tensor)
+            and isinstance(b, torch.Tensor)
+            and a.dtype == b.dtype
+            and a.shape == b.shape
+            and torch.equal(a, b)
+        )
+        return [] if same else [where]
+    if isinstance(a, dict) and isinstance(b, dict):
+        if a.keys() != b.keys():
+            return [f"{where} keys {sorted(map(str, a.keys() ^ b.keys()))}"]
+        return [d for k in a for d in _differences(a[k], b[k], f"{where}.{k}".lstrip("."), ignore)]
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        if type(a) is not type(b) or len(a) != len(b):
+            return [where]
+        pairs = enumerate(zip(a, b, strict=True))
+        return [d for i, (x, y) in pairs for d in _differences(x, y, f"{where}[{i}]", ignore)]
+    same = type(a) is type(b) and (a == b or (a != a and b != b))  # NaN equals NaN here
+    return [] if same else [f"{where}: {a!r} != {b!r}"]
+
+
+def assert_same_checkpoint(a: dict, b: dict, ignore: tuple[str, ...] = ()) -> None:
+    """Two checkpoints are equal in everything (weights, optimiser state, counters, RNG
+    states, replay file name, pending update-metric means) but the output folder they were
+    made for and the dotted paths in ``ignore`` (e.g. ``"rng.python"``)."""
+    a = {**a, "config": {**a["config"], "out": None}}
+    b = {**b, "config": {**b["config"], "out": None}}
+    diff = _differences(a, b, "", frozenset(ignore))
+    assert not diff, f"{len(diff)} checkpoint entries differ, e.g. {diff[:5]}"
 
 
 def test_resume_continues_the_same_run(tmp_path: Path) -> None:
@@ -192,10 +253,63 @@ def test_resume_continues_the_same_run(tmp_path: Path) -> None:
     resumed.close()
     assert resumed.agent.num_updates == full.agent.num_updates == 136
     _assert_same(resumed.agent, full.agent)
-    assert _train_rows(tmp_path / "part") == _train_rows(tmp_path / "full")
+    for kind in ("train", "episode"):
+        assert log_table(tmp_path / "part" / f"{kind}.csv") == log_table(
+            tmp_path / "full" / f"{kind}.csv"
+        )
     # Old replay files are cleaned up, and the kept one belongs to the checkpoint.
     replays = list((tmp_path / "part").glob("checkpoint-replay-*.npz"))
     assert [p.name for p in replays] == [load_checkpoint(ckpt_path)["replay_file"]]
+
+
+class _Crash(Exception):
+    pass
+
+
+def test_a_run_that_dies_after_its_checkpoint_resumes_with_exact_logs(tmp_path: Path) -> None:
+    """The rows (and TensorBoard events) a run logs between its last checkpoint and its death
+    are cut on resume and logged again: the logs equal an unbroken run's, not a repeat."""
+    # Train rows every 5 steps, checkpoints every other episode end (16 steps): the checkpoint
+    # at 32 holds update means not yet logged (steps 31-32), and the crash at 45 follows train
+    # rows at 35, 40 and 45 and an episode row at 40.
+    config = tiny_config(
+        tmp_path / "full",
+        total_steps=64,
+        log_every=5,
+        checkpoint_every=16,
+        tensorboard=True,
+        encoder_kwargs={"num_filters": 8},
+    )
+    full = Trainer(config)
+    full.train()
+    full.close()
+    broken = Trainer(dataclasses.replace(config, out=str(tmp_path / "broken")))
+    real_step = broken.env.step
+
+    def step(action: np.ndarray):  # dies right after the 45th step's rows are logged
+        if broken.step == 45:
+            raise _Crash
+        return real_step(action)
+
+    broken.env.step = step
+    with pytest.raises(_Crash):
+        broken.train()
+    broken.close()  # files closed: what was logged after the checkpoint is all on disk
+    ckpt = tmp_path / "broken" / "checkpoint.pt"
+    assert load_checkpoint(ckpt)["counters"]["step"] == 32
+    assert [r[0] for r in log_table(tmp_path / "broken" / "train.csv")][-3:] == ["35", "40", "45"]
+    resumed = Trainer(dataclasses.replace(config, out=str(tmp_path / "broken")), resume=ckpt)
+    resumed.train()
+    resumed.close()
+    for kind in ("train", "episode"):
+        rows = log_table(tmp_path / "broken" / f"{kind}.csv")
+        assert rows == log_table(tmp_path / "full" / f"{kind}.csv"), kind
+    scalars = tb_scalars(tmp_path / "full")
+    assert scalars["train/critic_loss"][-1][0] == 60
+    assert tb_scalars(tmp_path / "broken") == scalars
+    assert_same_checkpoint(
+        load_checkpoint(ckpt), load_checkpoint(tmp_path / "full" / "checkpoint.pt")
+    )
 
 
 def test_corrupt_foreign_and_mismatched_checkpoints(tmp_path: Path) -> None:
@@ -253,46 +367,98 @@ def test_train_and_evaluate_cli(tmp_path: Path, capsys) -> None:
     assert {"train.csv", "episode.csv", "eval.csv", "checkpoint.pt"} <= {
         p.name for p in out.iterdir()
     }
-    flags = "--episodes 2 --scenario basic --backend fake --no-progress"
+    flags = "--episodes 8 --seed 123 --scenario basic --backend fake --no-progress"
     result = evaluate_main(
         [*flags.split(), "--checkpoint", str(out / "checkpoint.pt"), "--env-module", "",
          "--out", str(out / "eval")]
     )  # fmt: skip
-    assert 0.0 <= result["success_rate"] <= 1.0
+    # The same eight episodes played by hand (episode i resets with seed 123 + i).
+    env = TactileSignEnv(image_size=64)
+    agent = load_agent(out / "checkpoint.pt", env, device="cpu")
+    returns, successes = [], 0
+    for i in range(8):
+        obs, _ = env.reset(seed=123 + i)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(agent.act(obs, eval=True))
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+        successes += info["success"]
+    assert result["success_rate"] == successes / 8
+    assert result["mean_return"] == pytest.approx(np.mean(returns), abs=1e-12)
+    assert result["std_return"] == pytest.approx(np.std(returns), abs=1e-12)
+    assert result["episodes"] == 8 and result["mean_length"] == 8
     assert "| success_rate |" in capsys.readouterr().out
-    assert (out / "eval" / "eval.json").is_file()
+    saved = json.loads((out / "eval" / "eval.json").read_text())
+    assert saved["result"] == result
+
+
+class _SignReader:
+    """Answers the fake env from its tactile image: the blob's half (``flip``: the other)."""
+
+    def __init__(self, flip: bool = False) -> None:
+        self.flip = flip
+
+    def act(self, obs: dict[str, np.ndarray], eval: bool = True) -> np.ndarray:
+        tactile = obs["tactile"][0].astype(np.float64)
+        right = tactile[:, 32:].sum() > tactile[:, :32].sum()
+        return np.array([1.0 if right != self.flip else -1.0], np.float32)
+
+
+def test_evaluate_policy_counts_outcomes_exactly() -> None:
+    env = TactileSignEnv(image_size=64, terminate_on_wrong=True)
+    perfect = evaluate_policy(_SignReader(), env, episodes=5, seed=0)
+    assert perfect["success_rate"] == 1.0 and perfect["dropped_rate"] == 0.0
+    assert perfect["mean_return"] == 8.0 and perfect["mean_length"] == 8.0
+    wrong = evaluate_policy(_SignReader(flip=True), env, episodes=5, seed=0)
+    assert wrong["success_rate"] == 0.0 and wrong["dropped_rate"] == 1.0  # ends at step 1
+    assert wrong["mean_return"] == 0.0 and wrong["mean_length"] == 1.0
 
 
 @pytest.mark.slow
 def test_kill_and_resume_in_a_fresh_process(tmp_path: Path) -> None:
-    """SIGKILL a CLI run after its first checkpoint; the resumed run ends like an unbroken one."""
+    """SIGKILL a CLI run after its first checkpoint; the resumed run ends like an unbroken one:
+    same checkpoint (weights, optimisers, counters, RNG streams) and the same CSV logs."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     flags = (
         "--preset cpu-tiny --encoder ef --env-module tests.fake_envs --hidden-dim 32 "
         "--batch-size 8 --random-steps 16 --total-steps 200 --checkpoint-every 32 "
-        "--eval-every 0 --no-progress --device cpu --num-threads 1"
+        "--log-every 10 --eval-every 0 --no-progress --device cpu --num-threads 1"
     )
     args = [sys.executable, "-m", "agents.train", "--env-id", ENV_ID, *flags.split()]
     subprocess.run([*args, "--out", str(tmp_path / "full")], cwd=REPO, env=env, check=True)
     proc = subprocess.Popen([*args, "--out", str(tmp_path / "killed")], cwd=REPO, env=env)
     ckpt = tmp_path / "killed" / "checkpoint.pt"
+    episodes = tmp_path / "killed" / "episode.csv"
+
+    def logged_past_the_first_checkpoint() -> bool:  # at step 32; the next one is at 64
+        if not (ckpt.exists() and episodes.exists()):
+            return False
+        with open(episodes, newline="") as fh:  # possibly mid-write: a torn row matches nothing
+            return any(row[:1] in (["40"], ["48"], ["56"]) for row in csv.reader(fh))
+
     deadline = time.time() + 300
-    while not ckpt.exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
+    while not logged_past_the_first_checkpoint() and time.time() < deadline:
+        if proc.poll() is not None:
+            break
+        time.sleep(0.01)
+    # Killed with rows logged after its checkpoint: the resumed run must not repeat them.
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    step = load_checkpoint(ckpt)["counters"]["updates"]
-    assert step < 184  # killed before the end
+    updates = load_checkpoint(ckpt)["counters"]["updates"]
+    assert proc.returncode == -signal.SIGKILL and updates < 184  # killed before the end
     subprocess.run(
         [sys.executable, "-m", "agents.train", "--resume", str(ckpt), "--no-progress"],
         cwd=REPO, env=env, check=True,
     )  # fmt: skip
-    a = load_checkpoint(tmp_path / "full" / "checkpoint.pt")["agent"]
-    b = load_checkpoint(ckpt)["agent"]
-    assert a["num_updates"] == b["num_updates"] == 184
-    for name in ("encoder", "critic", "actor", "encoder_target", "critic_target"):
-        for key in a[name]:
-            assert torch.equal(a[name][key], b[name][key]), f"{name}.{key}"
+    a, b = load_checkpoint(tmp_path / "full" / "checkpoint.pt"), load_checkpoint(ckpt)
+    assert a["agent"]["num_updates"] == b["agent"]["num_updates"] == 184
+    # Python's and numpy's global RNGs are seeded per process; no training stream uses them.
+    assert_same_checkpoint(a, b, ignore=("rng.python", "rng.numpy"))
+    for kind in ("train", "episode"):
+        assert log_table(tmp_path / "killed" / f"{kind}.csv") == log_table(
+            tmp_path / "full" / f"{kind}.csv"
+        ), kind
 
 
 def test_config_field_names_match_cli_flags() -> None:

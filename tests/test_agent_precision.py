@@ -16,12 +16,25 @@ from encoders.base import flatten_features
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-def test_precision_field_is_validated_and_resolved() -> None:
+def test_precision_field_is_validated_and_resolved(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(ValueError, match="precision"):
         TrainConfig(precision="fp16")
     assert resolve_precision("fp32", "cpu") is torch.float32
     assert resolve_precision("bf16", "cpu") is torch.bfloat16
-    assert resolve_precision("auto", "cpu") in (torch.float32, torch.bfloat16)
+    # "auto" on a CPU: bfloat16 only with native support (AMX tiles or AVX-512 BF16).
+    for amx, avx512_bf16, expected in [
+        (False, False, torch.float32),
+        (True, False, torch.bfloat16),
+        (False, True, torch.bfloat16),
+    ]:
+        monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda v=amx: v, raising=False)
+        monkeypatch.setattr(
+            torch.cpu, "_is_avx512_bf16_supported", lambda v=avx512_bf16: v, raising=False
+        )
+        assert resolve_precision("auto", "cpu") is expected, (amx, avx512_bf16)
+    monkeypatch.delattr(torch.cpu, "_is_amx_tile_supported")  # a torch without the probes
+    monkeypatch.delattr(torch.cpu, "_is_avx512_bf16_supported")
+    assert resolve_precision("auto", "cpu") is torch.float32
     with pytest.raises(ValueError, match="precision"):
         resolve_precision("half", "cpu")
 

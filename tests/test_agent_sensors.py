@@ -338,14 +338,14 @@ def test_keys_from_sensors() -> None:
         "proprio_key": "proprio",
     }
     # A role takes the configured key when it is a candidate, else the first candidate.
-    if "wrist_rgb" in sensor_names():
-        two_cams = spaces.Dict({**space.spaces, "wrist_rgb": box(3, S, S)})
-        names = ("segmentation", "wrist_rgb", "gel_depth", "proprio")
-        assert keys_from_sensors(names, two_cams)["vision_key"] == "segmentation"
-        prefer = TrainConfig(vision_key="wrist_rgb")
-        assert keys_from_sensors(names, two_cams, prefer=prefer)["vision_key"] == "wrist_rgb"
-        prefer = TrainConfig(vision_key="absent")
-        assert keys_from_sensors(names, two_cams, prefer=prefer)["vision_key"] == "segmentation"
+    assert "wrist_rgb" in sensor_names()
+    two_cams = spaces.Dict({**space.spaces, "wrist_rgb": box(3, S, S)})
+    names = ("segmentation", "wrist_rgb", "gel_depth", "proprio")
+    assert keys_from_sensors(names, two_cams)["vision_key"] == "segmentation"
+    prefer = TrainConfig(vision_key="wrist_rgb")
+    assert keys_from_sensors(names, two_cams, prefer=prefer)["vision_key"] == "wrist_rgb"
+    prefer = TrainConfig(vision_key="absent")
+    assert keys_from_sensors(names, two_cams, prefer=prefer)["vision_key"] == "segmentation"
     stacked = spaces.Dict({"tactile": box(3, 1, S, S), "proprio": box(3, 7)})
     found = keys_from_sensors(("gel_depth", "proprio"), stacked, frame_stack=3)
     assert found == {"tactile_key": "tactile", "proprio_key": "proprio"}

@@ -34,14 +34,10 @@ def test_import_tactile_core_imports_no_engine() -> None:
 
 
 def test_catalogue_has_the_papers_six_objects() -> None:
-    assert set(tc.OBJECTS.names()) == {
-        "cylinder",
-        "box",
-        "cylinder_small",
-        "box_small",
-        "cylinder_large",
-        "box_large",
-    }
+    papers = {"cylinder", "box", "cylinder_small", "box_small", "cylinder_large", "box_large"}
+    # Besides them: the shipped everyday shapes (tactile_core.shapes), in their own group.
+    assert set(tc.OBJECTS.names()) == papers | set(tc.shapes.NOVEL_SHAPES)
+    assert all(tc.get_object(n).group is None for n in papers)
     assert set(tc.TRAIN_OBJECTS) == {"cylinder", "box"}
     assert set(tc.TRAIN_OBJECTS).isdisjoint(tc.UNSEEN_OBJECTS)
     masses = {name: tc.get_object(name).mass_kg for name in tc.OBJECTS}
@@ -51,7 +47,7 @@ def test_catalogue_has_the_papers_six_objects() -> None:
     base, large = tc.get_object("box").size_m, tc.get_object("box_large").size_m
     np.testing.assert_allclose(np.array(large) / np.array(base), 1.2)
     colours = {tc.get_object(n).color_rgba for n in tc.OBJECTS}
-    assert len(colours) == 6
+    assert len(colours) == len(tc.OBJECTS)
     stroke = tc.get_robot("floating_2f85").gripper.stroke_m
     assert all(tc.get_object(n).rest_width_m < stroke for n in tc.OBJECTS)
 

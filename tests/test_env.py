@@ -32,9 +32,9 @@ def test_gymnasium_env_checker_passes_without_warnings(backend: str) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "pattern"),
     [
-        ({"backend": "mujoco"}, "unknown backend 'mujoco'; valid names: pybullet, sapien"),
+        ({"backend": "mujoco"}, "unknown backend 'mujoco'; valid names: .*pybullet.*sapien"),
         ({"scenario": "zigzag"}, "unknown scenario 'zigzag'; valid names: basic, more_objects"),
-        ({"object": "sphere"}, "unknown object 'sphere'; valid names: box, box_large"),
+        ({"object": "sphere"}, "unknown object 'sphere'; valid names: .*box, box_large"),
         ({"robot": "ur5"}, "unknown robot 'ur5'; valid names: "),
         ({"image_size": 63}, "image_size must be even"),
         ({"image_size": 8}, r"image_size must be an integer in \[16, 512\]"),
@@ -63,12 +63,15 @@ def test_actions_nan_rejected_out_of_range_clipped(backend: str) -> None:
         np.testing.assert_array_equal(a["proprio"], b["proprio"])
 
 
+@pytest.mark.parametrize("obj", tc.TRAIN_OBJECTS)
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_scripted_episode_reward_and_outcome_bookkeeping(backend: str) -> None:
-    env = make(backend, scenario="basic", seed=1)
+def test_scripted_episode_reward_and_outcome_bookkeeping(backend: str, obj: str) -> None:
+    """The scripted baseline lifts every training object on every engine, and the reward and
+    outcome bookkeeping of its episode add up."""
+    env = make(backend, scenario="basic", object=obj, seed=1)
     obs, info = env.reset(seed=1)
     assert env.observation_space.contains(obs)
-    assert info["object"] in tc.TRAIN_OBJECTS and info["phase"] == "grasp"
+    assert info["object"] == obj and info["phase"] == "grasp"
     policy = tc.ScriptedGraspPolicy()
     T = env.unwrapped.max_steps
     total, steps = 0.0, 0
@@ -81,13 +84,13 @@ def test_scripted_episode_reward_and_outcome_bookkeeping(backend: str) -> None:
             break
         assert reward == pytest.approx(info["contact_fraction"] / T)
     env.close()
-    outcome = [info[k] for k in ("success", "dropped", "broken", "sim_error")]
-    assert sum(outcome) == 1 and steps <= T
+    outcome = {k: info[k] for k in ("success", "dropped", "broken", "sim_error")}
+    assert outcome == {"success": True, "dropped": False, "broken": False, "sim_error": False}
+    assert terminated and steps <= T  # success terminates (gym.make's TimeLimit may truncate too)
     assert total <= 2.0
     assert info["peak_pad_force_n"] > 0.0
-    proprio = obs["proprio"]
-    if info["success"]:
-        assert proprio[2] == pytest.approx(env.unwrapped._targets[-1][2], abs=0.01)
+    # Success means the lift reached the last waypoint's height.
+    assert obs["proprio"][2] == pytest.approx(env.unwrapped._targets[-1][2], abs=0.01)
 
 
 def test_observation_layout() -> None:

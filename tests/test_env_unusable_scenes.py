@@ -1,6 +1,6 @@
-"""Scenes that cannot work are refused at reset() with the numbers, on both engines, instead
-of running as silent failures (an object collapsing under its own weight, a tiny object the
-fingers cannot reach without touching the floor)."""
+"""Scenes that cannot work are refused with the numbers, on both engines, instead of running
+as silent failures (a tiny object the fingers cannot reach without touching the floor, at
+construction; an object collapsing under its own weight, at reset())."""
 
 from __future__ import annotations
 
@@ -31,10 +31,8 @@ def test_tiny_cube_is_refused_with_the_fingertip_height(backend: str, registered
     cube = replace(
         tc.get_object("box"), name="cube_1cm", size_m=(0.01, 0.01, 0.01), mesh_resolution_m=0.005
     )
-    env = gym.make(tc.ENV_ID, backend=backend, image_size=32, object=registered(cube))
     with pytest.raises(ValueError, match=r"'cube_1cm' is too low .* fingertips reach 0.025"):
-        env.reset(seed=0)
-    env.close()
+        gym.make(tc.ENV_ID, backend=backend, image_size=32, object=registered(cube))
 
 
 @pytest.mark.parametrize("backend", ["pybullet", "sapien"])

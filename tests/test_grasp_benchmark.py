@@ -3,11 +3,16 @@ tables and plots regenerate from results.json alone."""
 
 from __future__ import annotations
 
+import csv
+import dataclasses
 import json
+import math
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
+from agents import load_checkpoint
 from agents.config import get_preset
 from benchmarks.grasp import jobs, sweep
 from benchmarks.grasp.presets import METHODS, PRESETS, SweepPreset, get_sweep_preset
@@ -29,22 +34,34 @@ def test_every_preset_builds_valid_training_configs(name: str, tmp_path) -> None
     assert len(evals) == policies * 2 * len(preset.scenarios)  # both engines, every scenario
 
 
-def test_paper_preset_runs_a_few_steps(tmp_path) -> None:
+def test_paper_preset_runs_a_few_updates(tmp_path) -> None:
     preset = PRESETS["paper"]
     config = get_preset(preset.train_preset, **preset.train_overrides)
     assert (config.image_size, config.batch_size, config.random_steps) == (128, 216, 20_000)
     assert config.lr == pytest.approx(1e-4)
     spec = Sweep(preset, tmp_path, "sapien", ["sapien"]).train_jobs()[0]
-    # Only the duration and the buffer shrink: networks, images and optimiser are the paper's.
+    assert spec["encoder"] == "csca"
+    # Only the duration, the random phase, the batch and the buffer shrink: networks, images and
+    # optimiser are the paper's. Steps 3 and 4 each run one update; the train row at 4 logs them.
     spec["train_overrides"] = {
         **spec["train_overrides"],
-        "total_steps": 3,
+        "total_steps": 4,
+        "random_steps": 2,
+        "batch_size": 2,
+        "log_every": 4,
         "replay_capacity": 64,
         "tensorboard": False,
         "save_replay": False,
     }
     result = jobs.train_job(spec)
-    assert result["total_steps"] == 3 and result["image_size"] == 128
+    assert result["total_steps"] == 4 and result["image_size"] == 128
+    assert load_checkpoint(result["checkpoint"])["counters"]["updates"] == 2
+    with open(Path(spec["run_dir"]) / "train.csv", newline="") as fh:
+        (row,) = list(csv.DictReader(fh))
+    assert row["step"] == "4" and row["updates"] == "2"
+    for loss in ("critic_loss", "actor_loss", "alpha_loss"):
+        assert math.isfinite(float(row[loss])), (loss, row[loss])
+    assert result["curve"]["step"] == [4.0] and math.isfinite(result["curve"]["value"][0])
 
 
 def test_unknown_names_are_refused() -> None:
@@ -102,7 +119,7 @@ def test_sweep_records_a_failure_goes_on_and_resumes(tmp_path, monkeypatch) -> N
     results = json.loads(run.run().read_text())
     assert {e["status"] for e in results["evaluations"]} == {"ok"}
     paths = write_report(tmp_path)
-    assert all(p.stat().st_size > 0 for p in paths)
+    assert len(paths) == 3 and all(p.stat().st_size > 0 for p in paths)
 
 
 def _fake_results() -> dict:
@@ -157,10 +174,23 @@ def test_tables_and_plots_regenerate_from_results_json_alone(tmp_path) -> None:
     assert "does NOT hold (CMA is not above both EF and LF) here" in text
 
 
-def test_sweep_preset_is_frozen_and_validated() -> None:
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("eval_episodes", 0, "eval_episodes"),
+        ("workers", 0, "workers"),
+        ("seeds", (), "seeds"),
+        ("methods", ("DRQ-XX",), r"unknown methods \['DRQ-XX'\]"),
+    ],
+)
+def test_sweep_preset_is_frozen_and_validated(field: str, value: object, match: str) -> None:
     preset = get_sweep_preset("smoke")
-    with pytest.raises(ValueError, match="eval_episodes"):
-        replace(preset, eval_episodes=0)
+    before = getattr(preset, field)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(preset, field, value)
+    assert getattr(get_sweep_preset("smoke"), field) == before
+    with pytest.raises(ValueError, match=match):  # replace() validates like the constructor
+        replace(preset, **{field: value})
 
 
 def test_command_line_uses_the_presets_backend_unless_told(tmp_path, monkeypatch) -> None:

@@ -261,7 +261,7 @@ def test_two_sensors_share_one_tracker_and_compute_once_per_state() -> None:
         sensor.bind(scene)
         sensor.reset()
     assert markers.tracker is pressure.tracker
-    assert markers.tracker is shared_tracker(scene, GelMarkersSpec().tracking)
+    assert markers.tracker is shared_tracker(scene, markers.spec.tracking)
     state = state_of(mesh.vertices)
     frame = markers.tracker.update(state)
     assert markers.tracker.update(state) is frame  # cached for the same state object
@@ -322,10 +322,12 @@ def pressure_episode(backend: str, steps: int) -> tuple[float, int]:
         seed=0,
     )
     space = env.observation_space["pad_pressure"]
-    area = PadPressureSpec().taxel_area_m2
+    area = PadPressureSpec(
+        pad_size_m=tc.get_robot("floating_2f85").gripper.pad_size_m
+    ).taxel_area_m2
     worst, checked = 0.0, 0
     try:
-        for name in tc.OBJECTS.names():
+        for name in (*tc.TRAIN_OBJECTS, *tc.UNSEEN_OBJECTS):  # the catalogue's six
             policy = tc.ScriptedGraspPolicy()
             policy.reset()
             obs, _ = env.reset(options={"object": name})

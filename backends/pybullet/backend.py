@@ -29,6 +29,7 @@ from .arm import ArmDrive
 from .gripper import (
     FloatingBase,
     JawDrive,
+    jaw_mass_kg,
     joint_and_link_indices,
     link_frames,
     pad_gap,
@@ -58,6 +59,8 @@ class PyBulletBackend:
     """PyBullet FEM deformable + torque-driven two-jaw gripper (floating, or on an arm)."""
 
     name: ClassVar[str] = "pybullet"
+    capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
+    """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
 
     def __init__(self) -> None:
         self._client: int | None = None
@@ -148,13 +151,15 @@ class PyBulletBackend:
         self._jaw_links = [{self._pad_links[i], finger_links[i]} for i in range(2)]
         for link in [*self._pad_links, *finger_links]:
             p.changeDynamics(body, link, lateralFriction=PAD_FRICTION_SCALE, physicsClientId=c)
+        fingers = (self._finger_joints[0], self._finger_joints[1])
         self._jaws = JawDrive(
             c,
             body,
-            (self._finger_joints[0], self._finger_joints[1]),
+            fingers,
             grip.max_finger_travel_m,
             grip.force_limit_n,
             scene.simulation.physics_dt_s,
+            jaw_mass_kg(body, fingers, c),
         )
         if robot.arm is None:
             self._tcp_link = -1

@@ -13,6 +13,7 @@ gains, so at rest on an object their forces are equal (symmetric control, no gea
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +25,8 @@ from scipy.spatial.transform import Rotation
 from tactile_core.backend import VisualMesh
 
 JAW_MASS_KG = 0.06
-"""Finger + pad mass of one jaw in the project's URDF (kg); sets the servo gains."""
+"""Finger + pad mass of one jaw in the project's 2F-85 URDF (kg); the default of the servo
+gains (the backend passes each robot's own, read from the loaded body)."""
 WINDUP_M = 0.003
 """Largest lead of the jaw target over the measured position (m)."""
 JAW_DAMPING_RATIO = 0.7
@@ -90,7 +92,7 @@ def visual_meshes(body: int, client: int) -> list[VisualMesh]:
     """Box, cylinder and sphere visuals of a body as trimesh meshes in their link frames.
 
     Link index i of PyBullet maps to ``link_index`` i + 1 (0 is the base), matching
-    :func:`link_frames`. Mesh-file visuals are skipped: the project's robots use primitives.
+    :func:`link_frames`. Mesh-file visuals are loaded with trimesh (scaled as in the URDF).
     """
     out: list[VisualMesh] = []
     for shape in p.getVisualShapeData(body, physicsClientId=client):
@@ -101,6 +103,8 @@ def visual_meshes(body: int, client: int) -> list[VisualMesh]:
             mesh = trimesh.creation.cylinder(radius=dims[1], height=dims[0], sections=24)
         elif geom == p.GEOM_SPHERE:
             mesh = trimesh.creation.icosphere(subdivisions=2, radius=dims[0])
+        elif geom == p.GEOM_MESH and shape[4]:
+            mesh = _mesh_file(shape[4].decode(), tuple(float(v) for v in dims[:3]))
         else:
             continue
         # Visual frames from getVisualShapeData are relative to the URDF link frame.
@@ -109,6 +113,31 @@ def visual_meshes(body: int, client: int) -> list[VisualMesh]:
         mesh.visual.face_colors = np.tile(rgba, (len(mesh.faces), 1))
         out.append(VisualMesh(link_index=link + 1, mesh=mesh))
     return out
+
+
+def _mesh_file(path: str, scale: tuple[float, float, float]) -> trimesh.Trimesh:
+    """A visual mesh file as one trimesh, scaled (a fresh copy: callers colour it)."""
+    mesh = _load_mesh(path).copy()
+    if scale != (1.0, 1.0, 1.0):
+        mesh.apply_scale(scale)
+    return mesh
+
+
+@functools.lru_cache(maxsize=64)
+def _load_mesh(path: str) -> trimesh.Trimesh:
+    return trimesh.load(path, force="mesh")
+
+
+def jaw_mass_kg(body: int, finger_links: tuple[int, int], client: int) -> float:
+    """Mass (kg) that one jaw's drive moves: the finger link and the links fixed to it (the
+    pad), left jaw; rounded to the milligram so equal URDF masses give equal gains."""
+    links = {finger_links[0]}
+    for j in range(p.getNumJoints(body, physicsClientId=client)):
+        info = p.getJointInfo(body, j, physicsClientId=client)
+        if info[2] == p.JOINT_FIXED and info[16] in links:
+            links.add(j)
+    mass = sum(p.getDynamicsInfo(body, k, physicsClientId=client)[0] for k in links)
+    return round(float(mass), 6)
 
 
 @dataclass
@@ -121,14 +150,16 @@ class JawDrive:
     travel_m: float
     force_limit_n: float
     dt_s: float
+    jaw_mass_kg: float = JAW_MASS_KG
+    """Mass that one jaw drive moves (kg): the servo gains are set for it."""
 
     def __post_init__(self) -> None:
         # Stiff enough that a blocked jaw reaches the force clamp within the wind-up limit,
         # but an explicit PD on a 60 g jaw is only stable for omega * dt < 2: cap there (with
         # margin) and let the wind-up grow instead, so the clamp stays reachable.
-        kp_max = (1.5 / self.dt_s) ** 2 * JAW_MASS_KG
+        kp_max = (1.5 / self.dt_s) ** 2 * self.jaw_mass_kg
         self.kp = min(1.2 * self.force_limit_n / WINDUP_M, kp_max)
-        self.kd = 2.0 * JAW_DAMPING_RATIO * np.sqrt(self.kp * JAW_MASS_KG)
+        self.kd = 2.0 * JAW_DAMPING_RATIO * np.sqrt(self.kp * self.jaw_mass_kg)
         self.windup_m = max(WINDUP_M, 1.2 * self.force_limit_n / self.kp)
         # Built-in velocity motors are on by default and would fight the torque drive.
         p.setJointMotorControlArray(

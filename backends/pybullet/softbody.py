@@ -36,7 +36,16 @@ _MESH_CACHE: dict[str, tuple[TetMesh, Path]] = {}
 def _spec_key(spec: ObjectSpec) -> str:
     # Only the fields that change the tetrahedra matter for the file; the rest (mass,
     # material) are passed to loadSoftBody directly.
-    text = repr((spec.shape, spec.size_m, spec.mesh_file, spec.mesh_resolution_m))
+    text = repr(
+        (
+            spec.shape,
+            spec.size_m,
+            spec.mesh_file,
+            spec.mesh_generator,
+            spec.node_budget,
+            spec.mesh_resolution_m,
+        )
+    )
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 

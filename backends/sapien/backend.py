@@ -5,7 +5,8 @@ PhysX substeps of at most :attr:`SapienBackend.max_physics_dt_s` (1/240 s: 12 su
 0.05 s). ``scene.simulation.physics_dt_s`` is not used: its 1 ms default is what PyBullet's FEM
 needs; this model is calibrated at its own substep (a 1 kHz run costs ~4x as much and, with
 the same spring gain, comes out ~1.3x stiffer). The deformable is a particle-spring network
-(:mod:`.particles`), the gripper a floating articulation (:mod:`.gripper`).
+(:mod:`.particles`), the gripper a floating articulation (:mod:`.gripper`) or, for a robot
+with an arm, the arm's URDF as a fixed-base articulation driven by IK (:mod:`.arm`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from tactile_core.geometry import pose_from_rpy
 from tactile_core.meshing import TetMesh, tetrahedralize
 from tactile_core.specs import ObjectSpec, SceneSpec
 
+from .arm import ArmGripper
 from .gripper import FloatingGripper, urdf_visuals
 from .particles import ParticleBodies, ParticleModel, build_particle_model, spawn_particles
 
@@ -35,6 +37,7 @@ _OBJECT, _ROBOT, _GROUND = 1, 2, 4
 _OBJECT_GROUPS = [_OBJECT, _ROBOT | _GROUND, 0, 0]
 _ROBOT_GROUPS = [_ROBOT, _OBJECT | _GROUND, 0, 0]
 _GROUND_GROUPS = [_GROUND, _OBJECT | _ROBOT, 0, 0]
+_ARM_ROOT_GROUPS = [_ROBOT, _OBJECT, 0, 0]
 
 # A position beyond this (m) from the origin means the simulation has exploded.
 _BLOW_UP_DISTANCE_M = 100.0
@@ -51,18 +54,30 @@ def _particle_model(
     key = (spec, pad_size, solver_gain)
     if key not in _MODEL_CACHE:
         mesh = tetrahedralize(spec)
-        _MODEL_CACHE[key] = (
-            mesh,
-            build_particle_model(spec, mesh, pad_size, solver_gain=solver_gain),
-        )
+        try:
+            model = build_particle_model(spec, mesh, pad_size, solver_gain=solver_gain)
+        except ValueError:
+            # A pad narrower than the mesh spacing (the Panda's 16 x 18 mm pads on a 2 cm
+            # mesh) may cover no node of the object's face: calibrate the squeeze over one
+            # mesh cell instead. Pads that calibrate as they are are never widened.
+            patch = (
+                max(pad_size[0], spec.mesh_resolution_m),
+                max(pad_size[1], spec.mesh_resolution_m),
+            )
+            if patch == pad_size:
+                raise
+            model = build_particle_model(spec, mesh, patch, solver_gain=solver_gain)
+        _MODEL_CACHE[key] = (mesh, model)
     return _MODEL_CACHE[key]
 
 
 @register_backend("sapien")
 class SapienBackend:
-    """SAPIEN 3 backend: particle-spring deformables, a floating velocity-driven gripper."""
+    """SAPIEN 3 backend: particle-spring deformables, a floating gripper or an arm."""
 
     name: ClassVar[str] = "sapien"
+    capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
+    """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
 
     max_physics_dt_s: ClassVar[float] = 1.0 / 240.0
     """Largest PhysX substep (s); the control period is split into the fewest equal substeps
@@ -80,6 +95,21 @@ class SapienBackend:
     """Spring gain that makes up for the solver's incomplete convergence at the substep and
     iterations above (see :mod:`.particles`); refit it with ``benchmarks/compliance.py``
     when changing either."""
+    mesh_solver_iterations: ClassVar[tuple[int, int]] = (60, 1)
+    """PhysX iterations for the particles of a ``shape="mesh"`` object. Its tetrahedra are
+    irregular and the pads press on a few nodes of a curved surface: at 20 iterations some
+    meshes of a ball or a lying capsule gave way at 8-9 N (the gap collapsing by 10 mm within a
+    few steps), which the same spring network solved statically does not do below 18 N; at 60
+    none did, and the four mesh shapes of ``benchmarks/compliance.py --shapes`` follow
+    PyBullet's FEM within 6 % of the gap up to 10 N with the same
+    :attr:`solver_stiffness_gain` (``benchmarks/results/compliance_mesh``). Costs ~2x per
+    step (15 -> 32 ms for a 106-node ball). The catalogue's extruded meshes keep
+    :attr:`solver_iterations`."""
+
+    @classmethod
+    def particle_solver_iterations(cls, obj: ObjectSpec) -> tuple[int, int]:
+        """PhysX position / velocity iterations of ``obj``'s particles."""
+        return cls.mesh_solver_iterations if obj.shape == "mesh" else cls.solver_iterations
 
     def __init__(self) -> None:
         self._scene: sapien.Scene | None = None
@@ -115,29 +145,11 @@ class SapienBackend:
         world = sapien.Scene([system])
         world.set_timestep(self._dt)
 
-        obj, gripper_spec = scene.object, scene.robot.gripper
-        if not scene.robot.floating:
-            raise ValueError(
-                f"robot {scene.robot.name!r} has an arm; the sapien backend drives floating "
-                "grippers only (RobotSpec.arm = None)"
-            )
+        obj = scene.object
         mu = obj.material.friction
         material = physx.PhysxMaterial(mu, mu, 0.0)
         self._add_ground(world, material)
-
-        urdf = resolve_robot_file(gripper_spec.urdf)
-        if not urdf.is_file():
-            raise ValueError(f"robot.gripper.urdf {str(urdf)!r} does not exist")
-        start = pose_from_rpy(scene.gripper_start_pose[:3], scene.gripper_start_pose[3:])
-        self._gripper = FloatingGripper(
-            world,
-            urdf,
-            gripper_spec,
-            material,
-            _ROBOT_GROUPS,
-            start,
-            solver_iterations=self.solver_iterations,
-        )
+        urdf = self._load_robot(world, scene, material)
         pad_size = self._pad_size()
         self._mesh, self._model = _particle_model(obj, pad_size, self.solver_stiffness_gain)
         object_pose = pose_from_rpy(scene.object_position_m, (0.0, 0.0, scene.object_yaw_rad))
@@ -147,7 +159,7 @@ class SapienBackend:
             object_pose,
             material,
             _OBJECT_GROUPS,
-            solver_iterations=self.solver_iterations,
+            solver_iterations=self.particle_solver_iterations(obj),
         )
 
         self._scene, self._spec = world, scene
@@ -166,6 +178,43 @@ class SapienBackend:
             world.step()
         self._time = 0.0
         self._check_blow_up()
+
+    def _load_robot(
+        self, world: sapien.Scene, scene: SceneSpec, material: physx.PhysxMaterial
+    ) -> Path:
+        """Build the robot at its start pose, jaws open: a floating gripper, or the arm's
+        file as a fixed-base articulation (:mod:`.arm`); returns the file loaded."""
+        robot = scene.robot
+        field = "robot.gripper.urdf" if robot.arm is None else "robot.arm.urdf"
+        urdf = resolve_robot_file(robot.gripper.urdf if robot.arm is None else robot.arm.urdf)
+        if not urdf.is_file():
+            raise ValueError(f"{field} {str(urdf)!r} does not exist")
+        start = pose_from_rpy(scene.gripper_start_pose[:3], scene.gripper_start_pose[3:])
+        if robot.arm is None:
+            self._gripper: FloatingGripper | ArmGripper = FloatingGripper(
+                world,
+                urdf,
+                robot.gripper,
+                material,
+                _ROBOT_GROUPS,
+                start,
+                solver_iterations=self.solver_iterations,
+                substep_s=self._dt,
+            )
+        else:
+            self._gripper = ArmGripper(
+                world,
+                urdf,
+                robot,
+                material,
+                _ROBOT_GROUPS,
+                start,
+                # The arm's foot stands on the floor: it collides with the object only.
+                root_collision_groups=_ARM_ROOT_GROUPS,
+                solver_iterations=self.solver_iterations,
+                substep_s=self._dt,
+            )
+        return urdf
 
     def step(self, command: GripperCommand) -> None:
         """Advance one control period: the base moves along a straight line to the commanded

@@ -10,7 +10,8 @@ Palm pose = T(x, y, z) Rz(yaw) Ry(pitch) Rx(roll), i.e. extrinsic x-y-z roll-pit
 Jaws: each prismatic finger joint has a stiff position drive, force clamped at the gripper's
 force limit, whose set-point moves at the commanded speed (see :meth:`update_fingers`): it
 closes or opens at that speed until the force limit is reached, and speed 0 holds the
-opening (and so the squeeze) where the hold began.
+opening (and so the squeeze) where the hold began. The jaws and the link poses live in
+:class:`GripperArticulation`, which the arm (:mod:`.arm`) shares.
 
 SAPIEN's URDF loader builds render materials for ``<visual>`` elements, which needs a
 rendering device; physics must not, so the loader is given a copy of the URDF without visuals
@@ -132,7 +133,113 @@ def _physics_only_urdf(urdf_path: Path, folder: Path) -> Path:
     return out
 
 
-class FloatingGripper:
+def load_urdf_builder(
+    scene: sapien.Scene, urdf_path: Path, material: physx.PhysxMaterial
+) -> sapien.wrapper.articulation_builder.ArticulationBuilder:
+    """SAPIEN's articulation builder for a URDF, loaded without its visuals."""
+    loader = scene.create_urdf_loader()
+    loader.set_material(material.static_friction, material.dynamic_friction, material.restitution)
+    with tempfile.TemporaryDirectory(prefix="sapien_urdf_") as tmp:
+        return loader.load_file_as_articulation_builder(
+            str(_physics_only_urdf(urdf_path, Path(tmp)))
+        )
+
+
+def finger_drive_gains(
+    gains: DriveGains, spec: GripperSpec, substep_s: float | None
+) -> tuple[float, float]:
+    """(stiffness, damping) of the jaw servos.
+
+    The set-point may lead the jaw by the travel at which the drive force reaches the limit
+    (see :meth:`GripperArticulation.update_fingers`), which caps the jaw speed at that lead
+    per substep. Where the default stiffness would cap it below 1.25x the gripper's top speed
+    (a weak, fast gripper), the stiffness is lowered until it does not, and the damping with
+    it (same damping ratio); the 2F-85's 60 N at 0.05 m/s keeps the defaults."""
+    stiffness, damping = gains.finger_stiffness, gains.finger_damping
+    if substep_s is not None and substep_s > 0:
+        cap = 1.1 * spec.force_limit_n / (1.25 * spec.max_closing_speed_mps * substep_s)
+        if cap < stiffness:
+            damping *= float(np.sqrt(cap / stiffness))
+            stiffness = cap
+    return stiffness, damping
+
+
+class GripperArticulation:
+    """Jaw servos and link poses shared by the floating gripper and the arm.
+
+    Subclasses set :attr:`spec`, :attr:`articulation`, :attr:`finger_joints`,
+    :attr:`palm` (the TCP link), :attr:`pads`, :attr:`fingers` and :attr:`visual_links`, and
+    call :meth:`_init_jaws` once the articulation has its initial joint positions.
+    """
+
+    spec: GripperSpec
+    articulation: physx.PhysxArticulation
+    finger_joints: list[physx.PhysxArticulationJoint]
+    palm: physx.PhysxArticulationLinkComponent
+    pads: list[physx.PhysxArticulationLinkComponent]
+    fingers: list[physx.PhysxArticulationLinkComponent]
+    visual_links: list[physx.PhysxArticulationLinkComponent]
+    _finger_idx: list[int]
+
+    def _init_jaws(self, stiffness: float, damping: float) -> None:
+        limit = self.spec.force_limit_n
+        for j in self.finger_joints:
+            j.set_drive_properties(stiffness, damping, limit)
+        # 10 % beyond the travel at which the drive force reaches the limit.
+        self._max_lead = 1.1 * limit / stiffness
+        self._setpoint = self.finger_q()
+        self._speed = 0.0
+        self.update_fingers(0.0)
+
+    # -- jaws ---------------------------------------------------------------------------------
+
+    def finger_q(self) -> NDArray[np.float64]:
+        """(left, right) jaw travel from fully open (m)."""
+        return np.asarray(self.articulation.get_qpos(), dtype=np.float64)[self._finger_idx]
+
+    def command_fingers(self, speed: float) -> None:
+        """> 0 closes at ``speed`` m/s, < 0 opens, 0 holds; takes effect from the next
+        :meth:`update_fingers`."""
+        self._speed = float(speed)
+
+    def update_fingers(self, dt: float) -> None:
+        """Advance the jaw set-points by one substep of ``dt`` seconds.
+
+        Each jaw is a stiff position servo whose set-point moves at the commanded speed; the
+        set-point may lead the jaw by at most the travel that saturates the force limit, so a
+        blocked jaw pushes with exactly the limit and does not wind up. (A PhysX velocity drive
+        would be the direct model, but under TGS its force on a blocked jaw scales with the
+        solver iteration count: ~14 N instead of 60 N at 20 iterations and 240 Hz.) The lead
+        limit also caps the jaw speed at lead / dt (0.16 m/s at 240 Hz for the 2F-85), well
+        above the gripper's 0.05 m/s (see :func:`finger_drive_gains` for faster grippers).
+        """
+        q = self.finger_q()
+        lead = self._max_lead
+        sp = np.clip(self._setpoint + self._speed * dt, q - lead, q + lead)
+        sp = np.clip(sp, 0.0, self.spec.max_finger_travel_m)
+        # Feed-forward the set-point's actual rate: 0 when held at a joint limit or blocked.
+        rate = (sp - self._setpoint) / dt if dt > 0 else np.zeros(2)
+        self._setpoint = sp
+        for j, target, vel in zip(self.finger_joints, sp, rate, strict=True):
+            j.set_drive_target(float(target))
+            j.set_drive_velocity_target(float(vel))
+
+    # -- poses --------------------------------------------------------------------------------
+
+    def palm_pose(self) -> NDArray[np.float64]:
+        """World pose of the TCP link (the palm of the floating gripper)."""
+        return _matrix(self.palm.entity_pose)
+
+    def pad_poses(self) -> NDArray[np.float64]:
+        """(2, 4, 4) world poses of the left and right pad links."""
+        return np.stack([_matrix(p.entity_pose) for p in self.pads])
+
+    def link_poses(self) -> NDArray[np.float64]:
+        """(L, 4, 4) world poses of the URDF links, in :attr:`visual_links` order."""
+        return np.stack([_matrix(lk.entity_pose) for lk in self.visual_links])
+
+
+class FloatingGripper(GripperArticulation):
     """The gripper articulation plus its command interface."""
 
     def __init__(
@@ -145,17 +252,11 @@ class FloatingGripper:
         start_pose: NDArray[np.float64],
         gains: DriveGains | None = None,
         solver_iterations: tuple[int, int] = (20, 1),
+        substep_s: float | None = None,
     ) -> None:
         self.spec = spec
         self.gains = gains or DriveGains()
-        loader = scene.create_urdf_loader()
-        loader.set_material(
-            material.static_friction, material.dynamic_friction, material.restitution
-        )
-        with tempfile.TemporaryDirectory(prefix="sapien_urdf_") as tmp:
-            urdf_builder = loader.load_file_as_articulation_builder(
-                str(_physics_only_urdf(urdf_path, Path(tmp)))
-            )
+        urdf_builder = load_urdf_builder(scene, urdf_path, material)
         urdf_links = list(urdf_builder.link_builders)
         names = [lb.name for lb in urdf_links]
         for name in (spec.base_link, *spec.pad_links):
@@ -225,14 +326,7 @@ class FloatingGripper:
         self.articulation.set_qvel(np.zeros(self.articulation.dof, dtype=np.float32))
         self._base_q = q[self._base_idx].copy()
         self._set_base_targets(self._base_q, np.zeros(6))
-        limit = spec.force_limit_n
-        for j in self.finger_joints:
-            j.set_drive_properties(self.gains.finger_stiffness, self.gains.finger_damping, limit)
-        # 10 % beyond the travel at which the drive force reaches the limit.
-        self._max_lead = 1.1 * limit / self.gains.finger_stiffness
-        self._setpoint = self.finger_q()
-        self._speed = 0.0
-        self.update_fingers(0.0)
+        self._init_jaws(*finger_drive_gains(self.gains, spec, substep_s))
 
     # -- base ---------------------------------------------------------------------------------
 
@@ -267,53 +361,6 @@ class FloatingGripper:
         velocity of a straight move over ``period`` seconds."""
         self._base_q = start + fraction * (end - start)
         self._set_base_targets(self._base_q, (end - start) / period)
-
-    # -- jaws ---------------------------------------------------------------------------------
-
-    def finger_q(self) -> NDArray[np.float64]:
-        """(left, right) jaw travel from fully open (m)."""
-        return np.asarray(self.articulation.get_qpos(), dtype=np.float64)[self._finger_idx]
-
-    def command_fingers(self, speed: float) -> None:
-        """> 0 closes at ``speed`` m/s, < 0 opens, 0 holds; takes effect from the next
-        :meth:`update_fingers`."""
-        self._speed = float(speed)
-
-    def update_fingers(self, dt: float) -> None:
-        """Advance the jaw set-points by one substep of ``dt`` seconds.
-
-        Each jaw is a stiff position servo whose set-point moves at the commanded speed; the
-        set-point may lead the jaw by at most the travel that saturates the force limit, so a
-        blocked jaw pushes with exactly the limit and does not wind up. (A PhysX velocity drive
-        would be the direct model, but under TGS its force on a blocked jaw scales with the
-        solver iteration count: ~14 N instead of 60 N at 20 iterations and 240 Hz.) The lead
-        limit also caps the jaw speed at lead / dt (0.16 m/s at 240 Hz), well above the
-        gripper's 0.05 m/s.
-        """
-        q = self.finger_q()
-        lead = self._max_lead
-        sp = np.clip(self._setpoint + self._speed * dt, q - lead, q + lead)
-        sp = np.clip(sp, 0.0, self.spec.max_finger_travel_m)
-        # Feed-forward the set-point's actual rate: 0 when held at a joint limit or blocked.
-        rate = (sp - self._setpoint) / dt if dt > 0 else np.zeros(2)
-        self._setpoint = sp
-        for j, target, vel in zip(self.finger_joints, sp, rate, strict=True):
-            j.set_drive_target(float(target))
-            j.set_drive_velocity_target(float(vel))
-
-    # -- poses --------------------------------------------------------------------------------
-
-    def palm_pose(self) -> NDArray[np.float64]:
-        """World pose of the palm link (= TCP frame)."""
-        return _matrix(self.palm.entity_pose)
-
-    def pad_poses(self) -> NDArray[np.float64]:
-        """(2, 4, 4) world poses of the left and right pad links."""
-        return np.stack([_matrix(p.entity_pose) for p in self.pads])
-
-    def link_poses(self) -> NDArray[np.float64]:
-        """(L, 4, 4) world poses of the URDF links, in :attr:`visual_links` order."""
-        return np.stack([_matrix(lk.entity_pose) for lk in self.visual_links])
 
 
 def _matrix(pose: sapien.Pose) -> NDArray[np.float64]:

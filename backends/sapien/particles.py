@@ -16,11 +16,32 @@ Why this form: under a uniform strain eps, the spring energy of a tet is
 the sum over six edges averages to ``6/15 (2 eps:eps + tr(eps)**2)``, i.e. a material with Lame
 ``mu = lambda = 0.4 c E``, whose Young's modulus is exactly ``c E`` (and Poisson ratio 1/4, the
 Cauchy limit of central-force networks). So ``c = 1`` gives a block of the mesh the spec's
-modulus. Real meshes are not isotropic, so ``c`` is calibrated per mesh: a linear static solve
-of the squeeze load case (the nodes under two pad patches pushed together, the rest free) on
-the same mesh once with linear tetrahedral FEM (E and nu from the spec, what PyBullet's
-Neo-Hookean FEM linearises to) and once with the c = 1 springs; ``c = K_fem / K_springs``.
-On the catalogue meshes c lies between 1.03 and 1.36.
+modulus. Real meshes are not isotropic, so ``c`` is calibrated per mesh against linear
+tetrahedral FEM of the same mesh (E and nu from the spec, what PyBullet's Neo-Hookean FEM
+linearises to), in the load case the gripper makes: two rigid plates squeezing the object
+along x (:func:`plate_contact`, :func:`squeeze_stiffness`):
+
+1. The plates cover the pad window (the pad patch, centred on y = 0 at mid-height, plus the
+   contact radius; out to the nearest nodes when none lies under it) and first touch its extreme
+   nodes on either side, wherever those are: no face of the mesh has to be flat, normal to x
+   or hold nodes.
+2. Linear contact with the FEM stiffness ``K u = f``: the nodes a plate has reached stick to
+   it (the pads have friction 1) and move with it, the rest are free. The held displacements
+   are affine in the plate indentation d, so one linear solve per contact set gives d at the
+   calibration force (5 N per plate, mid-range of the grasps). The free window node that has
+   gone deepest through a plate joins it; repeat until none passes through. Curved objects end
+   with the patch that force presses flat (a ball: about 3 nodes a side), flat faces with every
+   face node under the pad.
+3. ``c = K_fem / K_springs``, each the force per unit further squeeze of that contact set
+   (held nodes pushed together, the rest free) with the FEM and with the c = 1 springs.
+
+On the catalogue meshes the contact set is every face node under the pads at any force up
+to 10 N, which is exactly the set the calibration used before it learned other shapes, so
+their springs are unchanged bit for bit; c lies between 1.03 and 1.41. On fTetWild meshes of
+other shapes (``shape="mesh"``, ~100 nodes: a ball, an ellipsoid, a lying capsule, an
+L-block) c is 1.26-1.43; on meshes with sliver tetrahedra it is far larger (up to ~5 and
+more): a sliver stiffens the FEM much more than its springs, and the calibration follows
+the FEM.
 
 PhysX's TGS solver does not converge a network of ~500 stiff joints in 20 position iterations
 per 1/240 s step: measured, the squeezed object comes out 1.3-1.5x softer than the same
@@ -28,13 +49,15 @@ network solved statically (the shortfall shrinks with more iterations or smaller
 solver gain ``g`` makes up for it: ``k_e = g * c * E * sum V_t / l_e**2``. g = 1.5 (the
 backend's default, for 240 Hz and 20 iterations) was fitted with ``benchmarks/compliance.py``
 so that the gap at 2-10 N matches PyBullet's Neo-Hookean FEM of the same mesh within ~2 %
-on the training objects.
+on the training objects. Other meshes need more iterations rather than another gain (see
+``SapienBackend.mesh_solver_iterations``).
 
 Damping is stiffness-proportional like the spec's Rayleigh beta: ``d_e = beta * k_e``.
 Mass: ``spec.mass_kg`` split over the nodes by lumped tet volumes (a quarter of each tet's
 volume to each of its nodes).
 
-This module builds the numbers with numpy only; :func:`spawn_particles` puts them in a scene.
+This module builds the numbers with numpy and scipy; :func:`spawn_particles` puts them in a
+scene.
 """
 
 from __future__ import annotations
@@ -45,6 +68,8 @@ import numpy as np
 import sapien
 import sapien.physx as physx
 from numpy.typing import NDArray
+from scipy import sparse
+from scipy.sparse import linalg as splinalg
 
 from tactile_core.meshing import TetMesh
 from tactile_core.specs import ObjectSpec
@@ -149,24 +174,110 @@ def fem_stiffness_matrix(
     return k
 
 
-def squeeze_stiffness(
+def pad_window(
+    vertices: NDArray[np.float64], pad_size: tuple[float, float], margin: float
+) -> NDArray[np.bool_]:
+    """Nodes whose (y, z) lie under the pad patches: ``pad_size`` = (extent along y, along z)
+    centred on y = 0 and mid-height, widened by ``margin`` (m). When no node lies there (a
+    pad narrower than the node spacing), the margin grows to the nearest nodes: a pad edge
+    meets the particle spheres around them."""
+    zc = 0.5 * (vertices[:, 2].min() + vertices[:, 2].max())
+    # How far each node lies outside the pad rectangle (0 inside), in the y-z plane.
+    outside = np.maximum(
+        np.abs(vertices[:, 1]) - pad_size[0] / 2, np.abs(vertices[:, 2] - zc) - pad_size[1] / 2
+    )
+    window = (np.abs(vertices[:, 1]) <= pad_size[0] / 2 + margin) & (
+        np.abs(vertices[:, 2] - zc) <= pad_size[1] / 2 + margin
+    )
+    if not window.any():
+        window = outside <= outside.min() * (1 + 1e-9)
+    return window
+
+
+@dataclass(frozen=True, eq=False)
+class PlateContact:
+    """The nodes two rigid plates hold when they squeeze the mesh with a given force."""
+
+    left: NDArray[np.int64]
+    """Nodes held by the plate coming from -x (sorted)."""
+    right: NDArray[np.int64]
+    """Nodes held by the plate coming from +x (sorted)."""
+    indentation_m: float
+    """How far each plate has moved in from its first touch (m)."""
+    force_n: float
+    """The squeeze force on each plate (N)."""
+
+
+def plate_contact(
     k: NDArray[np.float64],
     vertices: NDArray[np.float64],
     pad_size: tuple[float, float],
     margin: float,
+    force_n: float,
+) -> PlateContact:
+    """Linear-elastic contact of two rigid plates squeezing the mesh along x with ``force_n``.
+
+    The plates cover the pad window (:func:`pad_window`) and touch first the window's
+    extreme nodes on either side. A node they reach sticks (the pads' friction holds it) and
+    from then on moves with its plate. Active set: with the held nodes fixed, the linear
+    system ``k u = f`` gives the indentation at which the plate force is ``force_n``; the
+    free window node that has gone deepest through a plate joins that plate, until no node
+    passes through a plate. Held nodes are never let go (a node pulled back by its plate is
+    still under the pad), so the loop ends after at most one round per window node.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    n = len(v)
+    window = pad_window(v, pad_size, margin)
+    x = v[:, 0]
+    x_lo, x_hi = float(x[window].min()), float(x[window].max())
+    # Distance of each window node from either plate at first touch (inf outside the window).
+    gap = np.full((2, n), np.inf)
+    gap[0, window] = x[window] - x_lo
+    gap[1, window] = x_hi - x[window]
+    tol = 1e-3 * (x_hi - x_lo)
+    held = gap <= tol  # (2, n): held by the -x plate, by the +x plate
+    sign = np.array([1.0, -1.0])  # the direction each plate moves in
+    k_sparse = sparse.csr_matrix(k)
+    # A whisker of regularisation: two single held nodes leave a spin about the x axis free.
+    reg = 1e-10 * float(np.mean(np.diag(k))) * sparse.identity(3 * n, format="csr")
+    while True:
+        fixed = np.repeat(held.any(axis=0), 3)
+        free = ~fixed
+        # Held displacements along x, affine in the indentation d: u = d * u1 + u0.
+        u1 = np.zeros(3 * n)
+        u0 = np.zeros(3 * n)
+        for side in (0, 1):
+            nodes = np.flatnonzero(held[side])
+            u1[3 * nodes] = sign[side]
+            u0[3 * nodes] = -sign[side] * gap[side, nodes]
+        loads = np.column_stack([u1, u0])
+        rhs = -(k_sparse[free][:, fixed] @ loads[fixed])
+        solve = splinalg.splu((k_sparse[free][:, free] + reg[free][:, free]).tocsc()).solve
+        loads[free] = solve(rhs)
+        right = np.flatnonzero(held[1])
+        k1, f0 = -(k_sparse[3 * right] @ loads).sum(axis=0)
+        if not (np.isfinite(k1) and k1 > 0):
+            raise ValueError("the mesh gives no stiffness against a squeeze along x")
+        d = (force_n - f0) / k1
+        ux = (d * loads[:, 0] + loads[:, 1])[0::3]
+        # How far each free window node has gone through each plate (> 0: through).
+        depth = d - (gap + sign[:, None] * ux[None, :])
+        depth[held] = -np.inf
+        deepest = np.argmax(depth, axis=1)
+        through = depth[[0, 1], deepest] > 1e-9 * (x_hi - x_lo)
+        if not through.any():
+            return PlateContact(
+                np.flatnonzero(held[0]), np.flatnonzero(held[1]), float(d), float(force_n)
+            )
+        for side in np.flatnonzero(through):
+            held[side, deepest[side]] = True
+
+
+def squeeze_stiffness(
+    k: NDArray[np.float64], left: NDArray[np.int64], right: NDArray[np.int64]
 ) -> float:
-    """Force per unit squeeze (N/m) when the nodes under two pad patches on the -x and +x
-    faces (centred at mid-height, sticking) are pushed together, the rest free."""
-    x = vertices[:, 0]
-    zc = 0.5 * (vertices[:, 2].min() + vertices[:, 2].max())
-    under = (np.abs(vertices[:, 1]) <= pad_size[0] / 2 + margin) & (
-        np.abs(vertices[:, 2] - zc) <= pad_size[1] / 2 + margin
-    )
-    tol = 1e-3 * (x.max() - x.min())
-    left = np.where(under & (x <= x.min() + tol))[0]
-    right = np.where(under & (x >= x.max() - tol))[0]
-    if len(left) == 0 or len(right) == 0:
-        raise ValueError("no mesh nodes under the pad patches: cannot calibrate the stiffness")
+    """Force per unit squeeze (N/m) when the ``left`` and ``right`` nodes are pushed together
+    along x (sticking: held across too), the rest free."""
     u = np.zeros(k.shape[0])
     fixed = np.zeros(k.shape[0], dtype=bool)
     for nodes, dx in ((left, 0.5), (right, -0.5)):
@@ -219,24 +330,31 @@ def build_particle_model(
     pad_size: tuple[float, float] = (0.02, 0.04),
     contact_radius: float = 0.001,
     solver_gain: float = 1.0,
+    calibration_force_n: float = 5.0,
 ) -> ParticleModel:
     """Particle masses, springs and radii for ``spec`` meshed as ``mesh`` (see module doc).
 
     ``solver_gain`` multiplies every spring on top of the mesh calibration: it makes up for
     the PhysX solver not converging a stiff network fully (see the module doc).
+    ``calibration_force_n`` is the squeeze force whose plate contact calibrates the mesh.
     """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     edges = mesh.edges()
     lengths = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
     e_mod = spec.material.youngs_modulus_pa
     k_unit = unit_stiffness(mesh, e_mod)
-    k_fem = squeeze_stiffness(
-        fem_stiffness_matrix(mesh, e_mod, spec.material.poisson_ratio), v, pad_size, contact_radius
-    )
+    fem = fem_stiffness_matrix(mesh, e_mod, spec.material.poisson_ratio)
+    contact = plate_contact(fem, v, pad_size, contact_radius, calibration_force_n)
+    k_fem = squeeze_stiffness(fem, contact.left, contact.right)
     k_spr = squeeze_stiffness(
-        spring_stiffness_matrix(v, edges, k_unit), v, pad_size, contact_radius
+        spring_stiffness_matrix(v, edges, k_unit), contact.left, contact.right
     )
     calibration = k_fem / k_spr
+    if not (np.isfinite(calibration) and calibration > 0):
+        raise ValueError(
+            f"object {spec.name!r}: the squeeze calibration of its mesh failed "
+            f"(FEM {k_fem:.3g} N/m, springs {k_spr:.3g} N/m)"
+        )
     stiffness = solver_gain * calibration * k_unit
     # The sphere reaches ~30 % of the shortest edge: neighbouring surface spheres nearly touch
     # across short edges, and a sphere overlaps a pad edge it is close to, so a 20 mm pad

@@ -11,9 +11,13 @@ command again resumes an interrupted sweep.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
+from dataclasses import replace
+from pathlib import Path
 
 import tactile_core as tc
+from agents.cli import ArgumentParser, check_writable_dir, int_at_least, user_errors
 
 from .presets import PRESETS, get_sweep_preset
 from .report import write_report
@@ -21,7 +25,8 @@ from .sweep import Sweep
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    """CLI entry point. A user error (ValueError, OSError) is one line and exit code 2."""
+    parser = ArgumentParser(
         prog="python -m benchmarks.grasp",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -37,7 +42,9 @@ def main(argv: list[str] | None = None) -> int:
         help="backends to evaluate on (default: all registered)",
     )
     parser.add_argument("--out", default=None, help="results folder (default results/PRESET)")
-    parser.add_argument("--workers", type=int, default=None, help="parallel local processes")
+    parser.add_argument(
+        "--workers", type=int_at_least(1), default=None, help="parallel local processes (>= 1)"
+    )
     parser.add_argument(
         "--ray-address", default=None, help="run jobs on this Ray cluster (optional extra 'ray')"
     )
@@ -50,21 +57,34 @@ def main(argv: list[str] | None = None) -> int:
         help="only regenerate tables and plots from results.json",
     )
     args = parser.parse_args(argv)
+    with user_errors(parser):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     out = args.out or f"results/{args.preset}"
     if args.report_only:
+        if not (Path(out) / "results.json").is_file():
+            raise ValueError(
+                f"--report-only: {out}/results.json does not exist; run the sweep into "
+                f"--out {out} first"
+            )
         for path in write_report(out):
             print(path)
         return 0
+    # Checked before any job starts: names, the worker count and the results folder.
     names = tc.backend_names()
     preset = get_sweep_preset(args.preset)
     backend = args.backend or preset.backend
-    for name in [backend, *(args.eval_backends or [])]:
+    flags = [("--backend", backend), *(("--eval-backends", b) for b in args.eval_backends or [])]
+    for flag, name in flags:
         if name not in names:
-            parser.error(f"unknown backend {name!r}; valid names: {', '.join(names)}")
+            raise ValueError(f"{flag}: unknown backend {name!r}; valid names: {', '.join(names)}")
+    if args.ray_address and importlib.util.find_spec("ray") is None:
+        raise ValueError("--ray-address needs Ray: pip install 'tactile-grasp[ray]'")
     if args.workers is not None:
-        from dataclasses import replace
-
         preset = replace(preset, workers=args.workers)
+    check_writable_dir(out)
     sweep = Sweep(
         preset,
         out,

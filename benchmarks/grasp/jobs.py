@@ -74,7 +74,7 @@ def _policy(spec: dict[str, Any], env: Any) -> Any:
     if spec["policy"] == "scripted":
         import tactile_core
 
-        return tactile_core.ScriptedGraspPolicy()
+        return tactile_core.ScriptedGraspPolicy.for_robot(env.unwrapped.robot)
     import torch
 
     from agents.evaluate import load_agent

@@ -190,7 +190,11 @@ def plot_success(results: dict[str, Any], path: Path) -> None:
 def write_report(out_dir: str | Path) -> list[Path]:
     """Regenerate every table and plot from ``out_dir/results.json``."""
     out = Path(out_dir)
-    results = json.loads((out / "results.json").read_text())
+    source = out / "results.json"
+    try:
+        results = json.loads(source.read_text())
+    except json.JSONDecodeError as exc:  # a ValueError: a user error, named by its file
+        raise ValueError(f"{source} is not valid JSON ({exc}); rerun the sweep") from exc
     md = out / "results.md"
     md.write_text(results_markdown(results))
     plot_batch_reward(results, out / "batch_reward.png")

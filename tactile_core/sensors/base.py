@@ -83,6 +83,11 @@ class SensorSpec:
                 f"{', '.join((*PAD_ATTACHMENTS, WORLD))} or 'link:NAME', got {self.attach_to!r}"
             )
 
+    def resolved(self, context: SensorContext) -> SensorSpec:
+        """This spec with anything left to the robot filled in (e.g. a gel pad's size read
+        from the robot's file), checked against it; the default has nothing to fill."""
+        return self
+
     @property
     def link(self) -> str | None:
         """The robot link named by ``attach_to = "link:NAME"``, else None."""
@@ -208,6 +213,7 @@ class SensorBase:
                 f"{type(self).__name__} needs a {self.spec_type.__name__}, "
                 f"got {type(spec).__name__}"
             )
+        spec = spec.resolved(context)
         kind = LINK_PREFIX if spec.link is not None else spec.attach_to
         if kind not in self.attachments:
             allowed = ", ".join(a + "NAME" if a == LINK_PREFIX else a for a in self.attachments)
@@ -340,7 +346,7 @@ def sensor_class_for(spec: SensorSpec) -> type[Sensor]:
 
 def build_sensors(items: Iterable[str | SensorSpec], context: SensorContext) -> list[Sensor]:
     """Build a sensor set; refuses an empty set and two sensors with one key."""
-    specs = [resolve_spec(item) for item in items]
+    specs = [resolve_spec(item).resolved(context) for item in items]
     if not specs:
         raise ValueError("sensors must name at least one sensor")
     seen: dict[str, SensorSpec] = {}

@@ -8,7 +8,7 @@ Observation (``attach_to="pads"``): (1, S, S), the left and right pad images sid
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar, Literal
 
 import gymnasium as gym
@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from ..backend import BackendState
 from ..geometry import invert
 from ..specs import TactileSensorSpec
+from ..urdf import check_pad_spec
 from ..validation import require_choice, require_int_range, require_positive
 from .base import (
     PAD_ATTACHMENTS,
@@ -29,6 +30,8 @@ from .base import (
 )
 from .tactile import TactileSensor
 
+PAD_SIZE_M: tuple[float, float] = (0.02, 0.04)
+"""Pad size used where no robot is given (the shipped 2F-85's pad boxes)."""
 PAD_INDEX = {"left_pad": (0,), "right_pad": (1,), "pads": (0, 1)}
 
 
@@ -43,8 +46,9 @@ class GelPadSpec(SensorSpec):
 
     key: str = "tactile"
     attach_to: str = "pads"
-    pad_size_m: tuple[float, float] = (0.02, 0.04)
-    """Sensing area (width along pad x, length along pad y), metres, each > 0."""
+    pad_size_m: tuple[float, float] | None = None
+    """Sensing area (width along pad x, length along pad y), metres, each > 0; None: the
+    robot's pad box, read from its URDF. It may not exceed the pad (refused with the link)."""
     gel_depth_m: float = 0.003
     """Virtual gel thickness (m), > 0: a surface this close to the pad starts to touch."""
     image_size_px: int | None = None
@@ -60,13 +64,26 @@ class GelPadSpec(SensorSpec):
                 f"got {self.attach_to!r}"
             )
         # Validated through the pad spec, so the messages name the same fields.
-        TactileSensorSpec(pad_size_m=self.pad_size_m, gel_depth_m=self.gel_depth_m)
-        object.__setattr__(self, "pad_size_m", tuple(float(v) for v in self.pad_size_m))
+        if self.pad_size_m is None:
+            TactileSensorSpec(gel_depth_m=self.gel_depth_m)
+        else:
+            TactileSensorSpec(pad_size_m=self.pad_size_m, gel_depth_m=self.gel_depth_m)
+            object.__setattr__(self, "pad_size_m", tuple(float(v) for v in self.pad_size_m))
         if self.image_size_px is not None:
             require_int_range("image_size_px", self.image_size_px, 16, 1024)
             if self.image_size_px % 2:
                 raise ValueError(f"image_size_px must be even, got {self.image_size_px}")
         require_positive("max_penetration_m", self.max_penetration_m)
+
+    def resolved(self, context: SensorContext) -> GelPadSpec:
+        """The pad size taken from the robot's file where unset, and checked against it."""
+        robot = context.robot
+        if robot is None:  # no robot to read (engine-free use): the 2F-85's pad
+            return self if self.pad_size_m is not None else replace(self, pad_size_m=PAD_SIZE_M)
+        if self.pad_size_m is None:
+            return replace(self, pad_size_m=robot.gripper.pad_size_m)
+        check_pad_spec(robot, self.pad_size_m)
+        return self
 
     @property
     def pads(self) -> tuple[int, ...]:
@@ -74,7 +91,9 @@ class GelPadSpec(SensorSpec):
         return PAD_INDEX[self.attach_to]
 
     def pad_spec(self, side_px: int, noise_std: float = 0.0) -> TactileSensorSpec:
-        """The per-pad depth sensor spec at ``side_px`` rows."""
+        """The per-pad depth sensor spec at ``side_px`` rows (of a resolved spec)."""
+        if self.pad_size_m is None:
+            raise ValueError(f"{type(self).__name__}.pad_size_m must be resolved first")
         return TactileSensorSpec(
             pad_size_m=self.pad_size_m,
             resolution_px=(side_px, side_px // 2),

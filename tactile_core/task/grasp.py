@@ -19,15 +19,20 @@ Outcomes, judged on the backend's report by the same code for every engine:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from ..backend import BackendState
 from ..meshing import TetMesh
-from ..specs import ObjectSpec
-from ..validation import require_int_range, require_positive, require_range
+from ..specs import GripperSpec, ObjectSpec
+from ..validation import require_instance, require_int_range, require_positive, require_range
 from .reward import RewardSpec
+
+GRASP_MARGIN_S = 0.15
+"""Time (s) the grasp phase lasts beyond closing the whole stroke at full speed."""
 
 
 @dataclass(frozen=True)
@@ -77,11 +82,35 @@ class GraspTaskConfig:
             high_inclusive=False,
         )
         require_positive("blowup_distance_m", self.blowup_distance_m)
+        require_instance("reward", self.reward, RewardSpec)
 
     @property
     def max_steps(self) -> int:
         """T: the episode step limit."""
         return self.grasp_steps + self.lift_steps + self.hold_steps
+
+    @classmethod
+    def for_gripper(
+        cls, gripper: GripperSpec, control_dt_s: float = 0.05, **overrides: Any
+    ) -> GraspTaskConfig:
+        """The default task with the grasp phase sized for ``gripper`` (see
+        :func:`grasp_steps_for`); ``overrides`` replace any field (``grasp_steps`` too)."""
+        config = cls(grasp_steps=grasp_steps_for(gripper, control_dt_s))
+        return replace(config, **overrides) if overrides else config
+
+
+def grasp_steps_for(
+    gripper: GripperSpec, control_dt_s: float = 0.05, margin_s: float = GRASP_MARGIN_S
+) -> int:
+    """Grasp-phase steps for ``gripper``: the time each jaw takes to travel its whole stroke
+    (``stroke_m / 2``) at ``max_closing_speed_mps``, plus ``margin_s``, in control periods of
+    ``control_dt_s``, rounded up. The 2F-85 (85 mm at 0.05 m/s, 0.05 s steps) gets 20, the
+    :class:`GraspTaskConfig` default; a slower or wider gripper gets more."""
+    require_positive("control_dt_s", control_dt_s)
+    require_range("margin_s", margin_s, 0.0, 60.0)
+    seconds = gripper.max_finger_travel_m / gripper.max_closing_speed_mps + margin_s
+    # Round off float noise first (0.85 s + 0.15 s is 20 steps, not 20.000000000000004).
+    return max(1, math.ceil(round(seconds / control_dt_s, 9)))
 
 
 @dataclass

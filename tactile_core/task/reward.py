@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validation import require_range
+from ..validation import require_finite, require_range
 
 
 @dataclass(frozen=True)
@@ -25,6 +25,8 @@ class RewardSpec:
     """Normalised tactile value at or above which a pixel counts as in contact, in (0, 1]."""
 
     def __post_init__(self) -> None:
+        for name in ("success_reward", "broken_penalty", "dropped_penalty"):
+            object.__setattr__(self, name, require_finite(name, getattr(self, name)))
         require_range("tactile_threshold", self.tactile_threshold, 0.0, 1.0, low_inclusive=False)
 
 

@@ -1,19 +1,132 @@
-"""Evaluation scenarios of the paper: which objects appear and how the arm lifts.
+"""Evaluation scenarios: which objects appear and how the arm lifts.
 
-Register a new one with ``@register_scenario("name")`` on a function
-``(rng, start_tcp, config) -> (object_name, path)``, or by adding a :class:`Scenario`.
+A :class:`Scenario` takes its objects from configuration: a tuple of registered names, or a
+selector, a callable ``(robot) -> names`` resolved against the live ``OBJECTS`` registry when
+an env is built (so objects registered before ``gym.make`` join it). Built in:
+
+- ``basic``, ``random_move``: the two training objects, lifted straight / along a zig-zag;
+- ``more_objects``: every registered object that the robot can grasp
+  (:class:`~tactile_core.placement.GraspLimits`) and that belongs to no group;
+- ``novel_shapes``: the ``"everyday"`` group: objects registered with
+  ``ObjectSpec(group="everyday")``, and the names in ``tactile_core.shapes.NOVEL_SHAPES``
+  where that module defines it.
+
+Register a new scenario with :func:`register_scenario`::
+
+    register_scenario("mine", ("box", "my_object"), path="zigzag")
+
+    @register_scenario("heavy", path="straight")
+    def heavy(robot):
+        return [n for n in OBJECTS if OBJECTS.get(n).mass_kg >= 1.0]
+
+and a new lift path with ``@register_lift_path("name")`` on a function
+``(start, height_m, steps, rng) -> (steps, 3) TCP positions``.
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..catalogue import OBJECTS, TRAIN_OBJECTS
+from ..placement import grasp_limits
 from ..registry import Registry
+from ..specs import ObjectSpec, RobotSpec
+from ..validation import require_choice, require_name, require_names
 from .paths import straight_lift, zigzag_lift
+
+LiftPath = Callable[[NDArray[np.float64], float, int, np.random.Generator], NDArray[np.float64]]
+"""``(start, height_m, steps, rng) -> (steps, 3)``: the TCP position of every lift step."""
+ObjectSelector = Callable[[RobotSpec], Iterable[str]]
+"""``(robot) -> object names``: a scenario's objects, chosen from the live registry."""
+
+LIFT_PATHS: Registry[LiftPath] = Registry("lift path")
+"""Lift paths by name; :attr:`Scenario.path` names one."""
+
+
+def register_lift_path(name: str, *, overwrite: bool = False) -> Callable[[LiftPath], LiftPath]:
+    """Decorator: ``@register_lift_path("spiral")`` makes ``Scenario(..., path="spiral")``."""
+
+    def decorator(fn: LiftPath) -> LiftPath:
+        if not callable(fn):
+            raise ValueError(f"lift path {name!r} must be a callable, got {fn!r}")
+        LIFT_PATHS.add(name, fn, overwrite=overwrite)
+        return fn
+
+    return decorator
+
+
+@register_lift_path("straight")
+def _straight(
+    start: NDArray[np.float64], height_m: float, steps: int, rng: np.random.Generator
+) -> NDArray[np.float64]:
+    return straight_lift(start, height_m, steps)
+
+
+LIFT_PATHS.add("zigzag", zigzag_lift)
+
+GROUP_SOURCES: dict[str, tuple[str, str]] = {"everyday": ("tactile_core.shapes", "NOVEL_SHAPES")}
+"""Groups that a module may also list by name: group -> (module, tuple attribute). Read
+lazily, so a module that does not exist (yet) lists nothing."""
+
+
+def _listed_in_group(group: str) -> tuple[str, ...]:
+    source = GROUP_SOURCES.get(group)
+    if source is None or importlib.util.find_spec(source[0]) is None:
+        return ()
+    names = getattr(importlib.import_module(source[0]), source[1], ())
+    return require_names(f"{source[0]}.{source[1]}", names)
+
+
+def object_group(name: str, spec: ObjectSpec | None = None) -> str | None:
+    """The group of registered object ``name``: its spec's ``group``, else a group whose
+    module lists it (:data:`GROUP_SOURCES`), else None."""
+    spec = OBJECTS.get(name) if spec is None else spec
+    if spec.group is not None:
+        return spec.group
+    return next((g for g in GROUP_SOURCES if name in _listed_in_group(g)), None)
+
+
+def group_members(group: str) -> tuple[str, ...]:
+    """Registered objects in ``group`` (sorted): by their spec's ``group`` or listed by the
+    group's module (a listed name that is not registered is refused)."""
+    listed = _listed_in_group(group)
+    for name in listed:
+        OBJECTS.get(name)  # raises ValueError listing the valid names
+    tagged = [n for n in OBJECTS.names() if OBJECTS.get(n).group == group]
+    return tuple(sorted(set(listed) | set(tagged)))
+
+
+@dataclass(frozen=True)
+class InGroup:
+    """Selector: the registered objects of one group (:func:`group_members`)."""
+
+    group: str
+
+    def __call__(self, robot: RobotSpec) -> tuple[str, ...]:
+        return group_members(self.group)
+
+
+@dataclass(frozen=True)
+class Graspable:
+    """Selector: every registered object that the robot can grasp, in name order; objects
+    in a group are left to their group's scenario unless ``include_grouped``."""
+
+    include_grouped: bool = False
+
+    def __call__(self, robot: RobotSpec) -> tuple[str, ...]:
+        limits = grasp_limits(robot)
+        return tuple(
+            name
+            for name in OBJECTS.names()
+            if limits.can_grasp(OBJECTS.get(name))
+            and (self.include_grouped or object_group(name) is None)
+        )
 
 
 @dataclass(frozen=True)
@@ -21,28 +134,94 @@ class Scenario:
     """Objects drawn uniformly per episode, and the lift path kind."""
 
     name: str
-    objects: tuple[str, ...]
-    path: str
-    """``"straight"`` (vertical lift) or ``"zigzag"`` (three random way points, random goal)."""
+    objects: tuple[str, ...] | ObjectSelector
+    """Registered object names, or a selector ``(robot) -> names`` resolved when the env is
+    built (:meth:`object_names`)."""
+    path: str = "straight"
+    """A registered lift path (:data:`LIFT_PATHS`): ``"straight"`` (vertical lift),
+    ``"zigzag"`` (three random way points, random goal), or one of your own."""
 
     def __post_init__(self) -> None:
-        for obj in self.objects:
-            OBJECTS.get(obj)  # raises ValueError listing the valid names
-        if self.path not in ("straight", "zigzag"):
-            raise ValueError(f"path must be 'straight' or 'zigzag', got {self.path!r}")
+        require_name("name", self.name)
+        if not callable(self.objects):
+            objects = require_names("objects", self.objects)
+            if not objects:
+                raise ValueError("objects must name at least one registered object")
+            for obj in objects:
+                OBJECTS.get(obj)  # raises ValueError listing the valid names
+            object.__setattr__(self, "objects", objects)
+        require_choice("path", self.path, LIFT_PATHS.names())
 
-    def draw_object(self, rng: np.random.Generator) -> str:
-        return self.objects[int(rng.integers(len(self.objects)))]
+    def object_names(self, robot: RobotSpec | None = None) -> tuple[str, ...]:
+        """The scenario's objects now: the names, or what the selector picks for ``robot``
+        (the default floating gripper if None); each must be registered."""
+        if not callable(self.objects):
+            names = self.objects
+        else:
+            if robot is None:
+                from ..catalogue import ROBOTS
+
+                robot = ROBOTS.get("floating_2f85")
+            names = require_names(f"objects of scenario {self.name!r}", self.objects(robot))
+        if not names:
+            raise ValueError(
+                f"scenario {self.name!r} selects no objects for robot "
+                f"{getattr(robot, 'name', None)!r} from the registered ones: "
+                f"{', '.join(OBJECTS.names())}"
+            )
+        for obj in names:
+            OBJECTS.get(obj)
+        return names
+
+    def draw_object(self, rng: np.random.Generator, names: tuple[str, ...] | None = None) -> str:
+        """One object, uniformly, from ``names`` (default: :meth:`object_names`)."""
+        names = self.object_names() if names is None else names
+        return names[int(rng.integers(len(names)))]
 
     def lift_path(
         self, start: NDArray[np.float64], height_m: float, steps: int, rng: np.random.Generator
     ) -> NDArray[np.float64]:
-        if self.path == "zigzag":
-            return zigzag_lift(start, height_m, steps, rng)
-        return straight_lift(start, height_m, steps)
+        path = np.asarray(LIFT_PATHS.get(self.path)(start, height_m, steps, rng), dtype=float)
+        if path.shape != (steps, 3) or not np.isfinite(path).all():
+            raise ValueError(
+                f"lift path {self.path!r} must return {steps} finite TCP positions, shape "
+                f"({steps}, 3); got shape {path.shape}"
+            )
+        return path
 
 
 SCENARIOS: Registry[Scenario] = Registry("scenario", Scenario)
-SCENARIOS.add("basic", Scenario("basic", TRAIN_OBJECTS, "straight"))
-SCENARIOS.add("random_move", Scenario("random_move", TRAIN_OBJECTS, "zigzag"))
-SCENARIOS.add("more_objects", Scenario("more_objects", tuple(OBJECTS.names()), "straight"))
+
+
+def register_scenario(
+    name: str,
+    objects: Iterable[str] | ObjectSelector | None = None,
+    path: str = "straight",
+    *,
+    overwrite: bool = False,
+) -> Scenario | Callable[[ObjectSelector], ObjectSelector]:
+    """Register scenario ``name``, so ``gym.make(..., scenario=name)`` runs it.
+
+    With ``objects`` (names, or a selector) it registers at once and returns the
+    :class:`Scenario`; without, it is a decorator for a selector function ``(robot) -> names``,
+    which it returns unchanged.
+    """
+
+    def decorator(selector: ObjectSelector) -> ObjectSelector:
+        if not callable(selector):
+            raise ValueError(f"@register_scenario({name!r}) decorates a callable (robot) -> names")
+        SCENARIOS.add(name, Scenario(name, selector, path), overwrite=overwrite)
+        return selector
+
+    if objects is None:
+        return decorator
+    chosen = objects if callable(objects) else tuple(objects)
+    scenario = Scenario(name, chosen, path)
+    SCENARIOS.add(name, scenario, overwrite=overwrite)
+    return scenario
+
+
+register_scenario("basic", TRAIN_OBJECTS, "straight")
+register_scenario("random_move", TRAIN_OBJECTS, "zigzag")
+register_scenario("more_objects", Graspable(), "straight")
+register_scenario("novel_shapes", InGroup("everyday"), "straight")
