@@ -185,13 +185,17 @@ _SHAPES = {
     "ball": ((0.062, 0.062, 0.06), 0.15, _material(7.8e4, 25.0), (0.95, 0.45, 0.1, 1.0)),
     "plum": ((0.056, 0.058, 0.064), 0.12, _material(6.5e4, 12.0), (0.45, 0.15, 0.45, 1.0)),
     "capsule": ((0.06, 0.085, 0.057), 0.2, _material(9.0e4, 20.0), (0.1, 0.6, 0.6, 1.0)),
-    "ring": ((0.046, 0.062, 0.06), 0.12, _material(7.8e4, 30.0), (0.2, 0.2, 0.2, 1.0)),
     "l_block": ((0.05, 0.06, 0.08), 0.35, _material(7.8e4, 30.0), (0.95, 0.85, 0.6, 1.0)),
     "bottle": ((0.06, 0.06, 0.095), 0.35, _material(1.0e5, 15.0, 0.8), (0.55, 0.8, 0.95, 1.0)),
 }
 
 NOVEL_SHAPES: tuple[str, ...] = tuple(_SHAPES)
-"""The shipped everyday shapes (group ``"everyday"``, the ``novel_shapes`` scenario)."""
+"""The shipped everyday shapes (group ``"everyday"``, the ``novel_shapes`` scenario).
+
+The ``ring`` surface is built but not shipped as an object: the scripted baseline broke it in
+10 of 10 episodes on both engines (the pad centre lies over its hole, so the contact fraction
+the baseline waits for never comes and it squeezes on past the limit). Per the rule for this
+set, it was dropped rather than tuned; register it yourself with ``mesh_generator="ring"``."""
 
 for _name, (_size, _mass, _mat, _rgba) in _SHAPES.items():
     OBJECTS.add(

@@ -306,7 +306,7 @@ def test_mesh_source_and_node_budget_are_validated(tmp_path) -> None:
 
 def test_the_shipped_shapes_fit_the_gripper_and_are_well_meshed() -> None:
     specs = [tc.get_object(n) for n in NOVEL_SHAPES]
-    assert set(NOVEL_SHAPES) == {"ball", "plum", "capsule", "ring", "l_block", "bottle"}
+    assert set(NOVEL_SHAPES) == {"ball", "plum", "capsule", "l_block", "bottle"}
     assert set(NOVEL_SHAPES) <= set(SURFACES.names())
     colours = {s.color_rgba for s in specs} | {
         tc.get_object(n).color_rgba for n in (*tc.TRAIN_OBJECTS, *tc.UNSEEN_OBJECTS)
