@@ -20,7 +20,7 @@ from typing import Any
 import tactile_core as tc
 from tactile_core.env import TactileGraspEnv
 from tactile_core.observation import DEFAULT_SENSORS
-from tactile_core.sensors import resolve_spec, sensor_names
+from tactile_core.sensors.base import sensor_names_with_distinct_keys
 
 from .common import markdown_table, write_outputs
 
@@ -63,17 +63,6 @@ class TimedSensor:
         out = self.inner_observe(state)
         self.seconds += time.perf_counter() - t
         return out
-
-
-def all_sensors() -> list[str]:
-    """Every registered sensor whose default key is not taken by an earlier one."""
-    names, keys = [], set()
-    for name in sensor_names():
-        key = resolve_spec(name).key
-        if key not in keys:
-            names.append(name)
-            keys.add(key)
-    return names
 
 
 class Run:
@@ -208,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     if args.sensors == "all":
-        sensors = all_sensors()
+        sensors = sensor_names_with_distinct_keys()
     elif args.sensors == "default":
         sensors = list(DEFAULT_SENSORS)
     else:

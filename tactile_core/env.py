@@ -358,7 +358,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self._last_state = state
         obs, tactile = self.sensors.observe(state)
         self._last_obs = obs
-        outcome = self._monitor.judge(state, k)
+        outcome = self._monitor.judge(state, k, checked=True)  # _fault ran above
         terminated = outcome.terminal
         truncated = not terminated and k >= self.max_steps
         self._episode_over = terminated or truncated

@@ -38,11 +38,10 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from .catalogue import resolve_robot_file
 from .geometry import pose_from_rpy, transform_points
 from .meshing import object_surface
 from .specs import ObjectSpec, RobotSpec
-from .urdf import finger_link_names
+from .urdf import finger_link_names, read_urdf, robot_file, tcp_link
 
 FLOOR_CLEARANCE_M = 0.003
 """Least height of the open fingertips above the floor at the grasp pose (m)."""
@@ -256,13 +255,9 @@ class GripperReach:
 def gripper_reach(robot: RobotSpec) -> GripperReach:
     """The finger and pad reach below the TCP, from the collision geometry (the visual where a
     link has none) of the finger links and pad links, fingers open (joints at 0)."""
-    urdf = robot.arm.urdf if robot.arm is not None else robot.gripper.urdf
-    tcp_link = robot.arm.ee_link if robot.arm is not None else robot.gripper.base_link
-    file = resolve_robot_file(urdf)
-    try:
-        root = ET.parse(file).getroot()
-    except (OSError, ET.ParseError) as err:
-        raise ValueError(f"robot file {str(file)!r} cannot be read as URDF: {err}") from None
+    tcp = tcp_link(robot)
+    file = robot_file(robot)
+    root = read_urdf(file)
     parent: dict[str, tuple[str, NDArray[np.float64]]] = {}
     for joint in root.iter("joint"):
         p, c = joint.find("parent"), joint.find("child")
@@ -278,9 +273,9 @@ def gripper_reach(robot: RobotSpec) -> GripperReach:
         return pose
 
     links = {str(link.get("name")): link for link in root.iter("link")}
-    if tcp_link not in links:
-        raise ValueError(f"robot {robot.name!r}: TCP link {tcp_link!r} is not in {str(file)!r}")
-    to_tcp = np.linalg.inv(in_root(tcp_link))
+    if tcp not in links:
+        raise ValueError(f"robot {robot.name!r}: TCP link {tcp!r} is not in {str(file)!r}")
+    to_tcp = np.linalg.inv(in_root(tcp))
 
     def lowest(names: tuple[str, ...]) -> float:
         depth = -math.inf

@@ -27,19 +27,14 @@ def urdf_link_names(path: str | Path) -> tuple[str, ...]:
 
 def robot_link_names(robot: RobotSpec) -> tuple[str, ...]:
     """Links of the robot's description: the arm's file if it has an arm, else the gripper's."""
-    urdf = robot.arm.urdf if robot.arm is not None else robot.gripper.urdf
-    return urdf_link_names(resolve_robot_file(urdf))
+    return urdf_link_names(robot_file(robot))
 
 
 def finger_link_names(robot: RobotSpec) -> tuple[str, ...]:
     """The pad links and the child links of the finger joints (what reaches down to the
     object), read from the robot's description."""
-    urdf = robot.arm.urdf if robot.arm is not None else robot.gripper.urdf
-    file = resolve_robot_file(urdf)
-    try:
-        root = ET.parse(file).getroot()
-    except (OSError, ET.ParseError) as err:
-        raise ValueError(f"robot file {str(file)!r} cannot be read as URDF: {err}") from None
+    file = robot_file(robot)
+    root = read_urdf(file)
     # The env calls this at construction: refuse a file without the named pad links there.
     _require_links(file, "gripper.pad_links", robot.gripper.pad_links)
     children = []
@@ -87,7 +82,8 @@ def _origin(element: ET.Element | None) -> NDArray[np.float64]:
     return m
 
 
-def _read(file: Path) -> ET.Element:
+def read_urdf(file: Path) -> ET.Element:
+    """The root element of a URDF file; ValueError naming the file when it cannot be read."""
     try:
         return ET.parse(file).getroot()
     except (OSError, ET.ParseError) as err:
@@ -98,7 +94,7 @@ def urdf_link_poses(path: str | Path) -> dict[str, NDArray[np.float64]]:
     """Every link's frame in the root link's frame with all joints at 0 (the URDF's joint
     origins chained; for the project's grippers q = 0 is fully open)."""
     file = Path(path)
-    root = _read(file)
+    root = read_urdf(file)
     parent_of: dict[str, tuple[str, NDArray[np.float64]]] = {}
     for joint in root.iter("joint"):
         parent, child = joint.find("parent"), joint.find("child")
@@ -178,7 +174,7 @@ def pad_geometry(robot: RobotSpec) -> tuple[PadGeometry, PadGeometry]:
     _require_links(file, "gripper.pad_links", robot.gripper.pad_links)
     field_name = "arm.ee_link" if robot.arm is not None else "gripper.base_link"
     _require_links(file, field_name, (tcp,))
-    root = _read(file)
+    root = read_urdf(file)
     elements = {str(link.get("name")): link for link in root.iter("link")}
     poses = urdf_link_poses(file)
     tcp_inv = np.linalg.inv(poses[tcp])
@@ -204,7 +200,7 @@ def pad_geometry(robot: RobotSpec) -> tuple[PadGeometry, PadGeometry]:
 @functools.lru_cache(maxsize=64)
 def _pad_size_cached(file: str, mtime_ns: int, pad_links: tuple[str, ...]) -> tuple[float, float]:
     _require_links(Path(file), "gripper.pad_links", pad_links)
-    root = _read(Path(file))
+    root = read_urdf(Path(file))
     elements = {str(link.get("name")): link for link in root.iter("link")}
     try:
         size, _, _ = _box_footprint(elements[pad_links[0]])
@@ -265,7 +261,7 @@ def check_robot_urdf(robot: RobotSpec) -> tuple[PadGeometry, PadGeometry]:
     surfaces lie ``gripper.stroke_m`` apart, and the TCP lies midway between them."""
     left, right = pad_geometry(robot)
     file = robot_file(robot)
-    joints = {str(j.get("name")): j for j in _read(file).iter("joint")}
+    joints = {str(j.get("name")): j for j in read_urdf(file).iter("joint")}
     missing = [n for n in robot.gripper.finger_joints if n not in joints]
     if missing:
         raise ValueError(
@@ -309,7 +305,7 @@ def finger_joint_limits(robot: RobotSpec) -> dict[str, dict[str, float]]:
     robot's file (``nan`` where the URDF leaves one out)."""
     file = robot_file(robot)
     out = {}
-    for joint in _read(file).iter("joint"):
+    for joint in read_urdf(file).iter("joint"):
         name = str(joint.get("name"))
         if name not in robot.gripper.finger_joints:
             continue

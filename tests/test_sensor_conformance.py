@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import tactile_core as tc
-from tactile_core.sensors import resolve_spec, sensor_names
+from tactile_core.sensors import resolve_spec
+from tactile_core.sensors.base import sensor_names_with_distinct_keys
 
 IMAGE_SIZE = 64
 SEED = 11
@@ -27,20 +28,13 @@ POLICIES: dict[str, Callable[[], Callable]] = {
 }
 
 
-def all_sensor_names() -> list[str]:
-    """Every registered sensor whose default key does not clash with an earlier one."""
-    names, keys = [], set()
-    for name in sensor_names():
-        key = resolve_spec(name).key
-        if key not in keys:
-            names.append(name)
-            keys.add(key)
-    return names
-
-
 def run(backend: str, policy_name: str) -> list[dict[str, np.ndarray]]:
     env = gym.make(
-        tc.ENV_ID, backend=backend, sensors=all_sensor_names(), image_size=IMAGE_SIZE, seed=SEED
+        tc.ENV_ID,
+        backend=backend,
+        sensors=sensor_names_with_distinct_keys(),
+        image_size=IMAGE_SIZE,
+        seed=SEED,
     )
     policy = POLICIES[policy_name]()
     obs, _ = env.reset(seed=SEED)
@@ -57,7 +51,9 @@ def run(backend: str, policy_name: str) -> list[dict[str, np.ndarray]]:
 @pytest.fixture(scope="module", params=tc.backend_names())
 def episodes(request: pytest.FixtureRequest) -> tuple[str, gym.spaces.Dict, dict]:
     backend = request.param
-    env = gym.make(tc.ENV_ID, backend=backend, sensors=all_sensor_names(), image_size=IMAGE_SIZE)
+    env = gym.make(
+        tc.ENV_ID, backend=backend, sensors=sensor_names_with_distinct_keys(), image_size=IMAGE_SIZE
+    )
     space = env.observation_space
     env.close()
     runs = {p: run(backend, p) for p in POLICIES}
@@ -65,7 +61,7 @@ def episodes(request: pytest.FixtureRequest) -> tuple[str, gym.spaces.Dict, dict
     return backend, space, runs
 
 
-@pytest.mark.parametrize("sensor", all_sensor_names())
+@pytest.mark.parametrize("sensor", sensor_names_with_distinct_keys())
 def test_sensor_observations_stay_in_their_space(sensor: str, episodes) -> None:
     backend, space, runs = episodes
     key = resolve_spec(sensor).key
@@ -84,7 +80,7 @@ def test_sensor_observations_stay_in_their_space(sensor: str, episodes) -> None:
             assert box.contains(value), f"{where}: outside its space"
 
 
-@pytest.mark.parametrize("sensor", all_sensor_names())
+@pytest.mark.parametrize("sensor", sensor_names_with_distinct_keys())
 def test_sensor_is_deterministic_under_a_seed(sensor: str, episodes) -> None:
     backend, _, runs = episodes
     key = resolve_spec(sensor).key
@@ -95,7 +91,7 @@ def test_sensor_is_deterministic_under_a_seed(sensor: str, episodes) -> None:
         assert np.array_equal(a[key], b[key]), f"{sensor} on {backend} differs at step {step}"
 
 
-@pytest.mark.parametrize("sensor", all_sensor_names())
+@pytest.mark.parametrize("sensor", sensor_names_with_distinct_keys())
 def test_sensor_reads_something_in_a_grasp(sensor: str, episodes) -> None:
     """Over a scripted grasp the reading changes: a sensor stuck at one value fails."""
     backend, _, runs = episodes

@@ -319,6 +319,18 @@ def sensor_names() -> list[str]:
     return SENSORS.names()
 
 
+def sensor_names_with_distinct_keys() -> list[str]:
+    """Every registered sensor whose default key no earlier name has taken: the largest set
+    of registered names that one env can observe together."""
+    names, keys = [], set()
+    for name in sensor_names():
+        key = SENSORS.get(name).default_spec.key
+        if key not in keys:
+            names.append(name)
+            keys.add(key)
+    return names
+
+
 def resolve_spec(item: str | SensorSpec) -> SensorSpec:
     """A spec from a registered name (its default spec) or a spec (returned as is)."""
     if isinstance(item, SensorSpec):

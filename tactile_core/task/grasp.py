@@ -30,6 +30,7 @@ from ..meshing import TetMesh
 from ..specs import GripperSpec, ObjectSpec
 from ..validation import require_instance, require_int_range, require_positive, require_range
 from .reward import RewardSpec
+from .state_check import state_fault
 
 GRASP_MARGIN_S = 0.15
 """Time (s) the grasp phase lasts beyond closing the whole stroke at full speed."""
@@ -141,10 +142,16 @@ class EpisodeMonitor:
     def compression(self, state: BackendState) -> float:
         return 1.0 - state.pad_gap_m / self.object.rest_width_m
 
-    def judge(self, state: BackendState, step: int) -> Outcome:
-        """Outcome after env step ``step`` (1-based: the first agent step is 1)."""
+    def judge(self, state: BackendState, step: int, *, checked: bool = False) -> Outcome:
+        """Outcome after env step ``step`` (1-based: the first agent step is 1).
+
+        ``checked=True``: the caller has already passed ``state`` through
+        :func:`~tactile_core.task.state_check.state_fault` (the env does, before rendering),
+        so the check is not run twice."""
         cfg = self.config
-        if not _finite(state) or self._blown_up(state):
+        if not checked and state_fault(
+            state, len(self.mesh.vertices), len(state.link_poses), cfg.blowup_distance_m
+        ):
             return Outcome(sim_error=True)
         forces = state.pad_forces_n
         touching = forces > cfg.contact_force_n
@@ -172,16 +179,3 @@ class EpisodeMonitor:
         if step >= cfg.max_steps:
             return Outcome(success=True)
         return Outcome()
-
-    def _blown_up(self, state: BackendState) -> bool:
-        dist = np.linalg.norm(state.object_vertices - state.tcp_pose[:3, 3], axis=1)
-        return bool(dist.max() > self.config.blowup_distance_m)
-
-
-def _finite(state: BackendState) -> bool:
-    return bool(
-        np.isfinite(state.object_vertices).all()
-        and np.isfinite(state.tcp_pose).all()
-        and np.isfinite(state.pad_forces_n).all()
-        and np.isfinite(state.pad_gap_m)
-    )
