@@ -24,7 +24,6 @@ from tqdm import tqdm
 import tactile_core as tc
 from tactile_core.env import TactileGraspEnv
 from tactile_core.evaluation import Policy, evaluate, summarise
-from tactile_core.urdf import sensor_pad_size
 
 from .common import markdown_table, write_outputs
 
@@ -64,8 +63,6 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
             robot=robot.name,
             image_size=args.image_size,
             renderer=args.renderer,
-            task=tc.GraspTaskConfig.for_gripper(robot.gripper),
-            sensor=tc.TactileSensorSpec(pad_size_m=sensor_pad_size(robot, None)),
         )
         policy = load_policy(policy_name, env)
         records = evaluate(
