@@ -34,7 +34,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -154,14 +154,16 @@ class DrQSACAgent:
         from encoders import make_encoder  # deferred: keeps `import agents` light
 
         self.config = config
-        self.device = torch.device(resolve_device(device or config.device))
+        self.device = torch.device(resolve_device(str(device or config.device)))
         seg_channels, tac_channels, proprio_dim = _check_spaces(obs_space, action_space, config)
         self.vision_key, self.tactile_key = config.vision_key, config.tactile_key
         self.proprio_key = config.proprio_key
         #: The image keys the agent reads (uint8 in the replay, see ReplayBuffer image_keys).
         self.image_keys: tuple[str, ...] = tuple(dict.fromkeys((self.vision_key, self.tactile_key)))
-        self._image_bounds = {k: uint8_bounds(obs_space[k]) for k in self.image_keys}
-        self._image_ndim = {k: len(obs_space[k].shape) for k in self.image_keys}
+        # _check_spaces has verified that these keys are Boxes.
+        boxes = {k: cast(spaces.Box, obs_space[k]) for k in (*self.image_keys, self.proprio_key)}
+        self._image_bounds = {k: uint8_bounds(boxes[k]) for k in self.image_keys}
+        self._image_ndim = {k: len(boxes[k].shape) for k in self.image_keys}
         self.action_dim = int(np.prod(action_space.shape))
         self._action_low = np.asarray(action_space.low, dtype=np.float32).reshape(-1)
         self._action_high = np.asarray(action_space.high, dtype=np.float32).reshape(-1)
@@ -169,8 +171,8 @@ class DrQSACAgent:
 
         torch.manual_seed(config.seed)  # network initialisation
         normalisation = {
-            "seg_max_label": image_max_value(obs_space[self.vision_key]),
-            "tactile_max_value": image_max_value(obs_space[self.tactile_key]),
+            "seg_max_label": image_max_value(boxes[self.vision_key]),
+            "tactile_max_value": image_max_value(boxes[self.tactile_key]),
         }
         self.encoder = make_encoder(
             config.encoder,
@@ -183,10 +185,10 @@ class DrQSACAgent:
         if config.channels_last:
             # Conv weights in NHWC make oneDNN/cuDNN pick their faster NHWC kernels (measured
             # 10-25 % per update on CPU); values and checkpoints are unaffected.
-            self.encoder.to(memory_format=torch.channels_last)
+            self.encoder.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.encoder_dtype = resolve_precision(config.precision, self.device)
         self._proprio_offset, self._proprio_scale = _proprio_affine(
-            obs_space[self.proprio_key], config.proprio_scaling, self.device
+            boxes[self.proprio_key], config.proprio_scaling, self.device
         )
         state_dim = self.encoder.out_dim + proprio_dim
         self.critic = TwinQ(state_dim, self.action_dim, config.hidden_dim, config.hidden_depth)
@@ -212,11 +214,15 @@ class DrQSACAgent:
         )
         # Fused AdamW: one kernel per step instead of ~10 small ops per tensor (a large share
         # of a CPU update at small batch sizes); same maths, deterministic.
-        adamw = dict(lr=config.lr, weight_decay=config.weight_decay, fused=True)
         self.critic_opt = torch.optim.AdamW(
-            [*self.encoder.parameters(), *self.critic.parameters()], **adamw
+            [*self.encoder.parameters(), *self.critic.parameters()],
+            lr=config.lr,
+            weight_decay=config.weight_decay,
+            fused=True,
         )
-        self.actor_opt = torch.optim.AdamW(self.actor.parameters(), **adamw)
+        self.actor_opt = torch.optim.AdamW(
+            self.actor.parameters(), lr=config.lr, weight_decay=config.weight_decay, fused=True
+        )
         # No decay on the temperature: decay would drag log(alpha) towards 0, i.e. alpha to 1.
         self.alpha_opt = torch.optim.AdamW(
             [self.log_alpha], lr=config.alpha_lr, weight_decay=0.0, fused=True
@@ -466,7 +472,7 @@ def _check_spaces(
     for field in ("vision_key", "tactile_key"):
         key = fields[field]
         space = obs_space[key]
-        shape = getattr(space, "shape", None) or ()
+        shape: tuple[int, ...] = getattr(space, "shape", None) or ()
         if not isinstance(space, spaces.Box) or len(shape) not in (3, 4) or shape[-1] != shape[-2]:
             raise ValueError(
                 f"observation {key!r} (TrainConfig.{field}) must be a Box of (C, H, H) images or "
@@ -487,5 +493,5 @@ def _check_spaces(
         np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
     ):
         raise ValueError(f"action space must be a bounded gymnasium Box, got {action_space}")
-    proprio_dim = int(np.prod(obs_space[config.proprio_key].shape))
+    proprio_dim = math.prod(obs_space[config.proprio_key].shape or ())
     return channels[0], channels[1], proprio_dim

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from typing import overload
 
 import torch
 from torch import Tensor, nn
@@ -73,9 +74,20 @@ def normalize_tactile(tactile: Tensor, max_value: float = 255.0) -> Tensor:
     return tactile.to(torch.float32) / max_value
 
 
-def fold_frames(x: Tensor) -> Tensor:
+@overload
+def fold_frames(x: Tensor) -> Tensor: ...
+@overload
+def fold_frames(x: None) -> None: ...
+def fold_frames(x: Tensor | None) -> Tensor | None:
     """``(B, k, C, H, W)`` frame stacks -> ``(B, k * C, H, W)`` (frame-major); others unchanged."""
     return x.flatten(1, 2) if isinstance(x, Tensor) and x.dim() == 5 else x
+
+
+def require_tactile(tactile: Tensor | None) -> Tensor:
+    """The tactile batch of an encoder that uses it (``_prepare`` has already refused None)."""
+    if tactile is None:
+        raise ValueError("tactile: expected a tensor, got None")
+    return tactile
 
 
 def _check_positive(name: str, value: object) -> float:

@@ -12,7 +12,12 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from encoders.base import VisuoTactileEncoder, check_int, flatten_features
+from encoders.base import (
+    VisuoTactileEncoder,
+    check_int,
+    flatten_features,
+    require_tactile,
+)
 from encoders.cnn import ConvBackbone
 from encoders.csca import CSCABlock
 from encoders.registry import register_encoder
@@ -50,7 +55,8 @@ class EarlyFusionEncoder(VisuoTactileEncoder):
         self._build_head()
 
     def _encode(self, segmentation: Tensor, tactile: Tensor | None) -> Tensor:
-        return flatten_features(self.cnn(torch.cat((segmentation, tactile), dim=1)))
+        fused = torch.cat((segmentation, require_tactile(tactile)), dim=1)
+        return flatten_features(self.cnn(fused))
 
 
 @register_encoder("lf")
@@ -130,7 +136,7 @@ class CSCAEncoder(VisuoTactileEncoder):
     def _encode(self, segmentation: Tensor, tactile: Tensor | None) -> Tensor:
         # Channels-last maps make the (B, h*w, C) token view used by the attention free of copies.
         fa = segmentation.contiguous(memory_format=torch.channels_last)
-        fb = tactile.contiguous(memory_format=torch.channels_last)
+        fb = require_tactile(tactile).contiguous(memory_format=torch.channels_last)
         weights: list[Tensor] = []
         aggregated = fa
         for layer in range(NUM_LAYERS):

@@ -32,6 +32,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -196,7 +197,10 @@ def rest_object(obj: ObjectSpec) -> ObjectSpec:
 
 def rest_size_m(obj: ObjectSpec) -> tuple[float, float, float]:
     """Bounding box (x, y, z) of the object in its rest pose (m)."""
-    return rest_object(obj).size_m
+    size = rest_object(obj).size_m
+    if size is None:  # rest_object always sets it; this narrows the type
+        raise ValueError(f"object {obj.name!r}: rest_object gave no size_m")
+    return size
 
 
 # -- reach -----------------------------------------------------------------------------------
@@ -222,10 +226,12 @@ def _geometry_points(shape: ET.Element, folder: Path) -> NDArray[np.float64]:
         signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
         return signs * half
     if shape.tag == "cylinder":
-        r, half = float(shape.get("radius", 0)), float(shape.get("length", 0)) / 2.0
+        r, half_length = float(shape.get("radius", 0)), float(shape.get("length", 0)) / 2.0
         t = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
         ring = np.stack([r * np.cos(t), r * np.sin(t)], -1)
-        return np.vstack([np.column_stack([ring, np.full(64, z)]) for z in (-half, half)])
+        return np.vstack(
+            [np.column_stack([ring, np.full(64, z)]) for z in (-half_length, half_length)]
+        )
     if shape.tag == "sphere":
         r = float(shape.get("radius", 0))
         return np.vstack([np.eye(3) * r, -np.eye(3) * r])
@@ -234,7 +240,7 @@ def _geometry_points(shape: ET.Element, folder: Path) -> NDArray[np.float64]:
         file = Path(name.removeprefix("file://"))
         file = file if file.is_absolute() else folder / file
         try:
-            mesh = trimesh.load(str(file), force="mesh")
+            mesh = cast(trimesh.Trimesh, trimesh.load(str(file), force="mesh"))
         except Exception as err:
             raise ValueError(f"mesh {name!r} of the robot file cannot be read: {err}") from None
         return np.asarray(mesh.vertices) * _floats(shape.get("scale"), (1.0, 1.0, 1.0))

@@ -138,7 +138,10 @@ class PyrenderTactileRenderer(_OwnsGLContext):
         self._zfar = _ORTHO_NEAR_OFFSET_M + depth_range * (1.0 + 1e-3)
         self._cam_z = view.z_near_m - _ORTHO_NEAR_OFFSET_M
 
-        class _ExactOrtho(pyrender.OrthographicCamera):
+        # pyrender ships no types: its camera class is a runtime value to mypy.
+        ortho_base: Any = pyrender.OrthographicCamera
+
+        class _ExactOrtho(ortho_base):
             # pyrender rescales xmag to the viewport's aspect ratio; the pad's pixels need not
             # be square, so keep both magnifications as given.
             def get_projection_matrix(self, width: Any = None, height: Any = None) -> Any:
