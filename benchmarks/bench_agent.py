@@ -18,8 +18,12 @@ from other processes hits all of them alike):
 
 SB3 is configured like ours where it has the knob: AdamW, lr 1e-4, gamma 0.99, tau 0.01, initial
 temperature 0.1, MLP width/depth of our config. SB3 only treats ``Box(0, 255, uint8)`` keys as
-images, so its segmentation space is declared with bounds 0..255 (the pixel values, labels 0..2,
-are the same).
+images, so its runs see the env layout through :class:`tactile_core.wrappers.SB3ImageObservation`
+(what a user of SB3 wraps the env in): segmentation labels 0, 1, 2 as 0, 127, 254, the tactile
+image and proprio unchanged, every observation mapped by the wrapper before it enters SB3's
+buffer. (Until this was changed, the script re-declared the segmentation space as
+``Box(0, 255)`` with labels 0..2 by hand: the same shapes, dtypes and networks, so the same work
+per update.)
 
 Usage::
 
@@ -39,6 +43,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
@@ -48,16 +53,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script 
 from agents import DrQSACAgent, ReplayBuffer, get_preset
 from agents.config import resolve_device, resolve_precision
 from agents.malloc import tune_malloc
+from tactile_core.wrappers import SB3ImageObservation
 
 ENCODERS = ("csca", "ef", "lf", "so")
 EPISODE_LENGTH = 50  # for the per-transition cost of our one extra frame per episode
 
 
-def obs_space(size: int, seg_high: int = 2) -> spaces.Dict:
-    """The TactileGrasp observation layout at ``size`` pixels."""
+def obs_space(size: int) -> spaces.Dict:
+    """The TactileGrasp observation layout at ``size`` pixels (``tactile_dtype="uint8"``)."""
     return spaces.Dict(
         {
-            "segmentation": spaces.Box(0, seg_high, (1, size, size), np.uint8),
+            "segmentation": spaces.Box(0, 2, (1, size, size), np.uint8),
             "tactile": spaces.Box(0, 255, (1, size, size), np.uint8),
             "proprio": spaces.Box(-np.inf, np.inf, (7,), np.float32),
         }
@@ -65,6 +71,26 @@ def obs_space(size: int, seg_high: int = 2) -> spaces.Dict:
 
 
 ACTION_SPACE = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
+class SpacesOnlyEnv(gym.Env):
+    """The env's spaces for SB3, which needs an env; it is never stepped here."""
+
+    action_space = ACTION_SPACE
+
+    def __init__(self, size: int) -> None:
+        self.observation_space = obs_space(size)
+
+    def reset(self, *, seed=None, options=None):
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+def sb3_env(size: int) -> SB3ImageObservation:
+    """What SB3 runs on: the env layout through the documented SB3 wrapper."""
+    return SB3ImageObservation(SpacesOnlyEnv(size))
 
 
 def random_frames(n: int, size: int, seed: int) -> dict[str, np.ndarray]:
@@ -117,21 +143,10 @@ def ours(
 
 def sb3(extractor: str | None, size: int, batch: int, n: int) -> Callable[[int], None]:
     """A function running ``k`` SB3 SAC gradient steps (``extractor`` None = SB3 default)."""
-    import gymnasium as gym
     from stable_baselines3 import SAC
     from stable_baselines3.common.logger import configure
 
-    space = obs_space(size, seg_high=255)
-
-    class _SpacesOnly(gym.Env):  # SB3 needs an env for its spaces; it is never stepped here
-        observation_space, action_space = space, ACTION_SPACE
-
-        def reset(self, *, seed=None, options=None):
-            return space.sample(), {}
-
-        def step(self, action):
-            return space.sample(), 0.0, False, False, {}
-
+    env = sb3_env(size)
     cfg = get_preset("paper")
     policy_kwargs: dict[str, Any] = {
         "net_arch": [cfg.hidden_dim] * cfg.hidden_depth,
@@ -146,7 +161,7 @@ def sb3(extractor: str | None, size: int, batch: int, n: int) -> Callable[[int],
         )
     model = SAC(
         "MultiInputPolicy",
-        _SpacesOnly(),
+        env,
         learning_rate=cfg.lr,
         buffer_size=n + 1,
         learning_starts=0,
@@ -160,6 +175,7 @@ def sb3(extractor: str | None, size: int, batch: int, n: int) -> Callable[[int],
     )
     model.set_logger(configure(None, []))
     for obs, action, reward, nxt, term, trunc in episodes(n, size):
+        obs, nxt = env.observation(obs), env.observation(nxt)
         model.replay_buffer.add(
             {k: v[None] for k, v in obs.items()},
             {k: v[None] for k, v in nxt.items()},
@@ -179,7 +195,8 @@ def sb3_replay_bytes(size: int, capacity: int = 1000) -> int:
     """Bytes per transition of SB3's DictReplayBuffer for the same spaces."""
     from stable_baselines3.common.buffers import DictReplayBuffer
 
-    buf = DictReplayBuffer(capacity, obs_space(size, 255), ACTION_SPACE, device="cpu", n_envs=1)
+    space = sb3_env(size).observation_space
+    buf = DictReplayBuffer(capacity, space, ACTION_SPACE, device="cpu", n_envs=1)
     arrays = [*buf.observations.values(), *buf.next_observations.values()]
     arrays += [buf.actions, buf.rewards, buf.dones, buf.timeouts]
     return sum(a.nbytes for a in arrays) // capacity

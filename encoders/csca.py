@@ -4,24 +4,33 @@ The block takes two feature maps ``F_a`` (e.g. segmentation) and ``F_b`` (tactil
 shape ``(B, C, h, w)`` and has two parts:
 
 * :class:`SpatialCrossAttention` (SCA): 1x1-conv query/key/value per modality; the query of one
-  modality attends over the keys/values of the other. Attention between all 3721 positions of a
-  61x61 map at batch 216 is far too costly on a CPU (~12 GB per materialised attention matrix), so
-  keys and values are average-pooled to an ``attention_grid x attention_grid`` grid first
-  (queries stay at full resolution, so every pixel gathers context from the other modality).
-  The 1x1 convs are implemented as the equivalent per-pixel ``nn.Linear`` layers. The attention
-  result is added to the input with a learned scale that starts at 0, so an untrained block
-  passes features through unchanged.
+  modality attends over the keys/values of the other. The 1x1 convs are the equivalent per-pixel
+  ``nn.Linear`` layers. The attention result is added to the input with a learned scale that
+  starts at 0, so an untrained block passes features through unchanged.
 * :class:`CrossFusionAggregation` (CFA): concatenates the two SCA outputs, a 1x1 conv maps them to
   2 channels and a softmax over those gives per-pixel modality weights ``W_a + W_b = 1``;
   ``F_agg = W_a * F_a + W_b * F_b``.
 
 :class:`CSCABlock` chains both and also returns the inputs for the next CNN layer,
 ``(F_agg + F_a) / 2`` and ``(F_agg + F_b) / 2``.
+
+What differs from the paper, and why (a CPU update must stay within a few times an early-fusion
+update): attention runs on a coarse grid, not between all pixels. Keys/values are average-pooled
+to ``attention_grid`` positions per side and queries to ``query_grid``; the attention result is
+brought back to the feature map's resolution by bilinear upsampling. At 128 px the first block's
+map is 61x61: full-resolution queries cost ~13 GMAC per block and direction at batch 216 (about
+3x a whole early-fusion forward), the coarse ones a few hundred MMAC. Nothing else is
+approximated: because the 1x1 conv of CFA is linear and bilinear upsampling is linear with
+weights summing to one, CFA's logits over ``F + gamma * up(A)`` equal
+``conv(F) + gamma * up(conv(A))``. :class:`CSCABlock` computes them that way, so only one
+2C -> 1 projection and a few element-wise passes run at full resolution (the two-way softmax is
+the logistic of the logit difference). ``query_grid=None`` keeps full-resolution queries, the
+paper's layout, for comparison (same parameters).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -40,6 +49,84 @@ def _check_pair(fa: Tensor, fb: Tensor, channels: int) -> None:
         )
 
 
+def _bin_matrix(n: int, bins: int, like: Tensor) -> Tensor:
+    """``(bins, n)`` averaging matrix with adaptive average pooling's bins."""
+    start = (torch.arange(bins) * n) // bins
+    end = -((-(torch.arange(1, bins + 1)) * n) // bins)  # ceil((i + 1) n / bins)
+    index = torch.arange(n)
+    inside = (index >= start[:, None]) & (index < end[:, None])
+    return (inside / (end - start)[:, None]).to(like)
+
+
+def _pool(x: Tensor, grid: int) -> Tensor:
+    """Average-pool a (B, C, h, w) map to at most ``grid x grid`` (identity if already small).
+
+    Same bins as ``adaptive_avg_pool2d``, written as two small matmuls over the channels-last
+    layout: forward and backward are ~2.5x faster than the pooling kernel on a CPU."""
+    b, c, h, w = x.shape
+    gh, gw = min(grid, h), min(grid, w)
+    if (gh, gw) == (h, w):
+        return x
+    rows, cols = _bin_matrix(h, gh, x), _bin_matrix(w, gw, x)
+    pixels = x.permute(0, 2, 3, 1)  # (B, h, w, C); a view for channels-last maps
+    pooled = torch.matmul(rows, pixels.reshape(b, h, w * c)).reshape(b, gh, w, c)
+    pooled = torch.matmul(cols, pooled.transpose(1, 2).reshape(b, w, gh * c))
+    return pooled.reshape(b, gw, gh, c).permute(0, 3, 2, 1)  # (B, C, gh, gw)
+
+
+def _project(x: Tensor, weight: Tensor, bias: Tensor | None = None) -> Tensor:
+    """1x1 conv to one channel, ``(B, C, h, w) -> (B, 1, h, w)``, as a matrix-vector product
+    over the channels-last layout (about 3x faster than the conv kernel, forward and backward)."""
+    pixels = x.permute(0, 2, 3, 1)  # (B, h, w, C)
+    out = torch.matmul(pixels, weight.reshape(-1, 1))
+    if bias is not None:
+        out = out + bias
+    return out.permute(0, 3, 1, 2)
+
+
+def _upsample(x: Tensor, size: tuple[int, int]) -> Tensor:
+    """Bilinear (linear, weights summing to one) resize of a coarse map back to ``size``."""
+    if tuple(x.shape[-2:]) == size:
+        return x
+    return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
+
+
+class _Mix(torch.autograd.Function):
+    """``(F_a, F_b, logit) -> (F_agg, (F_agg + F_a) / 2, (F_agg + F_b) / 2)`` with
+    ``F_agg = W F_a + (1 - W) F_b``, ``W = sigmoid(logit)`` (one weight per pixel).
+
+    Written out because autograd would run about twice as many full-resolution passes (every
+    intermediate map is ~25 MB at batch 216); the maths is that of the composed ops, which the
+    test suite checks against autograd."""
+
+    @staticmethod
+    def forward(ctx: Any, fa: Tensor, fb: Tensor, logit: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        weight = torch.sigmoid(logit)
+        diff = fa - fb
+        aggregated = torch.addcmul(fb, weight, diff)
+        ctx.save_for_backward(weight, diff)
+        return aggregated, fa.lerp(aggregated, 0.5), fb.lerp(aggregated, 0.5)
+
+    @staticmethod
+    def backward(
+        ctx: Any, g_agg: Tensor | None, g_a: Tensor | None, g_b: Tensor | None
+    ) -> tuple[Tensor | None, Tensor | None, Tensor | None]:
+        weight, diff = ctx.saved_tensors
+        # Total gradient reaching F_agg (directly and through both next-layer maps).
+        total = torch.zeros_like(diff) if g_agg is None else g_agg
+        if g_a is not None:
+            total = torch.add(total, g_a, alpha=0.5)
+        if g_b is not None:
+            total = torch.add(total, g_b, alpha=0.5)
+        weighted = total * weight
+        grad_fa = weighted if g_a is None else torch.add(weighted, g_a, alpha=0.5)
+        grad_fb = total - weighted
+        if g_b is not None:
+            grad_fb.add_(g_b, alpha=0.5)
+        grad_logit = (total * diff).sum(dim=1, keepdim=True) * weight * (1.0 - weight)
+        return grad_fa, grad_fb, grad_logit
+
+
 class SpatialCrossAttention(nn.Module):
     """SCA: each modality's queries attend over the other modality's pooled keys/values.
 
@@ -47,21 +134,28 @@ class SpatialCrossAttention(nn.Module):
         channels: channels ``C`` of both feature maps.
         attention_grid: keys/values are average-pooled to at most this many positions per side.
         attention_heads: number of heads; must divide ``channels``.
+        query_grid: queries are average-pooled to at most this many positions per side and the
+            result is upsampled back (None: one query per pixel, the paper's layout).
     """
 
-    def __init__(self, channels: int, attention_grid: int = 16, attention_heads: int = 1) -> None:
+    def __init__(
+        self,
+        channels: int,
+        attention_grid: int = 16,
+        attention_heads: int = 1,
+        query_grid: int | None = 16,
+    ) -> None:
         super().__init__()
         self.channels = check_int("channels", channels, 1)
         self.attention_grid = check_int("attention_grid", attention_grid, 1, 64)
         self.attention_heads = check_int("attention_heads", attention_heads, 1, channels)
+        self.query_grid = None if query_grid is None else check_int("query_grid", query_grid, 1, 64)
         if channels % attention_heads:
             raise ValueError(
                 f"attention_heads must divide channels ({channels}), got {attention_heads}"
             )
-        # 1x1 convs written as per-pixel Linear layers on (B, N, C) tokens: the projections then
-        # come out contiguous in the layout attention wants, without transpose copies. Query, key
-        # and value keep C channels: equal head sizes let PyTorch use its fused (flash) attention
-        # kernel on CPU, which never materialises the (N_query x N_key) attention matrix.
+        # Query, key and value keep C channels: equal head sizes let PyTorch use its fused
+        # attention kernel, which never materialises the attention matrix.
         self.query_a = nn.Linear(channels, channels)
         self.query_b = nn.Linear(channels, channels)
         self.key_value_a = nn.Linear(channels, 2 * channels)
@@ -70,43 +164,45 @@ class SpatialCrossAttention(nn.Module):
         self.gamma_a = nn.Parameter(torch.zeros(1))
         self.gamma_b = nn.Parameter(torch.zeros(1))
 
-    def _pooled_tokens(self, x: Tensor) -> Tensor:
-        """(B, C, h, w) -> (B, N, C) tokens, average-pooled to at most ``grid x grid``."""
-        h, w = x.shape[-2:]
-        g = self.attention_grid
-        if h > g or w > g:
-            # Pooling before the (linear) key/value projection equals pooling after it.
-            x = F.adaptive_avg_pool2d(x, (min(g, h), min(g, w)))
-        return x.flatten(2).transpose(1, 2)
-
     def _heads(self, tokens: Tensor) -> Tensor:
         """(B, N, C) -> (B, heads, N, C / heads)."""
         b, n, c = tokens.shape
         return tokens.reshape(b, n, self.attention_heads, c // self.attention_heads).transpose(1, 2)
 
-    def _attend(self, query_in: Tensor, query: nn.Linear, key_value: Tensor) -> Tensor:
-        """Queries from ``query_in`` (B, C, h, w) over (B, N, 2C) key/values -> (B, C, h, w)."""
-        b, c, h, w = query_in.shape
-        q = query(query_in.flatten(2).transpose(1, 2))  # (B, h*w, C)
+    def _attend(self, query_map: Tensor, query: nn.Linear, key_value: Tensor) -> Tensor:
+        """Queries from ``query_map`` (B, C, gh, gw) over (B, N, 2C) key/values, query-shaped."""
+        b, c, h, w = query_map.shape
+        q = query(query_map.flatten(2).transpose(1, 2))  # (B, gh*gw, C)
         k, v = key_value.chunk(2, dim=-1)
-        # The flash kernel wants unit stride on the last dim; chunk keeps it, contiguous() is
-        # cheap here because keys/values are pooled.
         out = F.scaled_dot_product_attention(
             self._heads(q), self._heads(k.contiguous()), self._heads(v.contiguous())
         )
-        # (B, heads, N, d) -> (B, C, h, w) as a view (channels-last strides), no copy.
         return out.transpose(1, 2).reshape(b, h * w, c).transpose(1, 2).reshape(b, c, h, w)
 
-    def forward(self, fa: Tensor, fb: Tensor) -> tuple[Tensor, Tensor]:
-        """Return the attention-refined maps ``(F_a', F_b')``, same shape as the inputs."""
+    def coarse(self, fa: Tensor, fb: Tensor) -> tuple[Tensor, Tensor]:
+        """The attention results ``(A_a, A_b)`` on the query grid, before scaling by gamma."""
         _check_pair(fa, fb, self.channels)
-        kv_a = self.key_value_a(self._pooled_tokens(fa))
-        kv_b = self.key_value_b(self._pooled_tokens(fb))
+        # Pooling before the (linear) key/value projection equals pooling after it.
+        pa, pb = _pool(fa, self.attention_grid), _pool(fb, self.attention_grid)
+        kv_a = self.key_value_a(pa.flatten(2).transpose(1, 2))
+        kv_b = self.key_value_b(pb.flatten(2).transpose(1, 2))
+        if self.query_grid is None:
+            qa, qb = fa, fb
+        elif self.query_grid == self.attention_grid:
+            qa, qb = pa, pb
+        else:
+            qa, qb = _pool(fa, self.query_grid), _pool(fb, self.query_grid)
         # Query from one modality, key and value from the other.
-        att_a = self._attend(fa, self.query_a, kv_b)
-        att_b = self._attend(fb, self.query_b, kv_a)
-        # addcmul = F + gamma * att in one pass (these maps are ~100 MB each at batch 216).
-        return torch.addcmul(fa, self.gamma_a, att_a), torch.addcmul(fb, self.gamma_b, att_b)
+        return self._attend(qa, self.query_a, kv_b), self._attend(qb, self.query_b, kv_a)
+
+    def forward(self, fa: Tensor, fb: Tensor) -> tuple[Tensor, Tensor]:
+        """The refined maps ``(F_a + gamma_a up(A_a), F_b + gamma_b up(A_b))``, input-shaped."""
+        att_a, att_b = self.coarse(fa, fb)
+        size = (fa.shape[-2], fa.shape[-1])
+        return (
+            torch.addcmul(fa, self.gamma_a, _upsample(att_a, size)),
+            torch.addcmul(fb, self.gamma_b, _upsample(att_b, size)),
+        )
 
 
 class CrossFusionAggregation(nn.Module):
@@ -117,21 +213,28 @@ class CrossFusionAggregation(nn.Module):
         self.channels = check_int("channels", channels, 1)
         self.weight_conv = nn.Conv2d(2 * channels, 2, 1)
 
+    def logit_difference_weights(self) -> tuple[Tensor, Tensor, Tensor]:
+        """``(w_a, w_b, bias)`` of the 1x1 conv giving ``logit_a - logit_b`` (C -> 1 each).
+
+        A two-way softmax is the logistic of the logit difference, so one output channel
+        carries all of CFA's information."""
+        weight = self.weight_conv.weight[0:1] - self.weight_conv.weight[1:2]  # (1, 2C, 1, 1)
+        w_a, w_b = weight.split(self.channels, dim=1)
+        bias = self.weight_conv.bias
+        return w_a, w_b, (bias[0:1] - bias[1:2]) if bias is not None else torch.zeros(1)
+
     def modality_weights(self, att_a: Tensor, att_b: Tensor) -> Tensor:
         """``(B, 2, h, w)`` weights, channel 0 for modality a; they sum to 1 at each pixel."""
-        # The 1x1 conv over concat(att_a, att_b) is split into two convs on the halves of its
-        # weight, which avoids materialising the 2C-channel concatenation.
-        w_a, w_b = self.weight_conv.weight.split(self.channels, dim=1)
-        logits = F.conv2d(att_a, w_a, self.weight_conv.bias) + F.conv2d(att_b, w_b)
-        return logits.softmax(dim=1)
+        w_a, w_b, bias = self.logit_difference_weights()
+        weight_a = torch.sigmoid(F.conv2d(att_a, w_a, bias) + F.conv2d(att_b, w_b))
+        return torch.cat((weight_a, 1.0 - weight_a), dim=1)
 
     def forward(
         self, att_a: Tensor, att_b: Tensor, fa: Tensor, fb: Tensor
     ) -> tuple[Tensor, Tensor]:
         """Return ``(F_agg, W)``: ``F_agg = W_a * F_a + W_b * F_b`` re-weights the raw maps."""
         weights = self.modality_weights(att_a, att_b)
-        aggregated = torch.addcmul(weights[:, 1:] * fb, weights[:, :1], fa)
-        return aggregated, weights
+        return torch.addcmul(fb, weights[:, :1], fa - fb), weights
 
 
 class CSCAOutput(NamedTuple):
@@ -140,11 +243,15 @@ class CSCAOutput(NamedTuple):
     aggregated: Tensor  #: F_agg, (B, C, h, w)
     next_a: Tensor | None  #: (F_agg + F_a) / 2, input of branch a's next layer (None if skipped)
     next_b: Tensor | None  #: (F_agg + F_b) / 2, input of branch b's next layer (None if skipped)
-    weights: Tensor  #: (B, 2, h, w) modality weights [W_a, W_b]
+    weights: Tensor  #: (B, 2, h, w) modality weights [W_a, W_b], detached
 
 
 class CSCABlock(nn.Module):
     """SCA followed by CFA on two same-shaped feature maps.
+
+    ``forward`` equals ``cfa(*sca(fa, fb), fa, fb)`` (the test suite checks it) but never builds
+    the full-resolution SCA outputs: CFA's logits are split into a full-resolution term on the
+    inputs and an upsampled single-channel term on the coarse attention results.
 
     Example:
         >>> block = CSCABlock(8, attention_grid=4)
@@ -153,16 +260,31 @@ class CSCABlock(nn.Module):
         ((2, 8, 10, 10), (2, 2, 10, 10))
     """
 
-    def __init__(self, channels: int, attention_grid: int = 16, attention_heads: int = 1) -> None:
+    def __init__(
+        self,
+        channels: int,
+        attention_grid: int = 16,
+        attention_heads: int = 1,
+        query_grid: int | None = 16,
+    ) -> None:
         super().__init__()
-        self.sca = SpatialCrossAttention(channels, attention_grid, attention_heads)
+        self.sca = SpatialCrossAttention(channels, attention_grid, attention_heads, query_grid)
         self.cfa = CrossFusionAggregation(channels)
 
     def forward(self, fa: Tensor, fb: Tensor, return_next: bool = True) -> CSCAOutput:
         """Fuse ``fa`` and ``fb``; ``return_next=False`` skips the next-layer maps (last block)."""
-        att_a, att_b = self.sca(fa, fb)
-        aggregated, weights = self.cfa(att_a, att_b, fa, fb)
-        if not return_next:
-            return CSCAOutput(aggregated, None, None, weights)
-        # lerp(F, F_agg, 0.5) == (F_agg + F) / 2 in one pass.
-        return CSCAOutput(aggregated, fa.lerp(aggregated, 0.5), fb.lerp(aggregated, 0.5), weights)
+        att_a, att_b = self.sca.coarse(fa, fb)
+        w_a, w_b, bias = self.cfa.logit_difference_weights()
+        # logit(F + gamma up(A)) = logit(F) + up(gamma logit_nobias(A)) for 1x1 conv + bilinear.
+        coarse_logit = self.sca.gamma_a * F.conv2d(att_a, w_a) + self.sca.gamma_b * F.conv2d(
+            att_b, w_b
+        )
+        logit = _project(fa, w_a, bias) + _project(fb, w_b)
+        logit = logit + _upsample(coarse_logit, (fa.shape[-2], fa.shape[-1]))
+        with torch.no_grad():
+            weight_a = torch.sigmoid(logit)
+            weights = torch.cat((weight_a, 1.0 - weight_a), dim=1)
+        if not return_next:  # last block: F_agg only
+            return CSCAOutput(torch.addcmul(fb, torch.sigmoid(logit), fa - fb), None, None, weights)
+        aggregated, next_a, next_b = _Mix.apply(fa, fb, logit)
+        return CSCAOutput(aggregated, next_a, next_b, weights)

@@ -81,6 +81,9 @@ class CSCAEncoder(VisuoTactileEncoder):
 
     Args:
         attention_grid: keys/values of each SCA are pooled to this many positions per side.
+        query_grid: queries are pooled to this many positions per side, the attention result
+            upsampled back (None: a query per pixel as in the paper, several times slower; see
+            :mod:`encoders.csca`).
         attention_heads: attention heads per SCA (must divide ``num_filters``).
         num_blocks: CSCA blocks, placed after the last ``num_blocks`` conv layers (1..4; the
             default 3 skips the stride-2 first layer). The last block's ``F_agg`` is the
@@ -112,6 +115,7 @@ class CSCAEncoder(VisuoTactileEncoder):
         *,
         attention_grid: int = 16,
         attention_heads: int = 1,
+        query_grid: int | None = 16,
         num_blocks: int = 3,
         **kwargs: Any,
     ) -> None:
@@ -121,7 +125,7 @@ class CSCAEncoder(VisuoTactileEncoder):
         self.tactile_cnn = ConvBackbone(self.tactile_channels, self.num_filters, NUM_LAYERS)
         self.first_block_layer = NUM_LAYERS - self.num_blocks
         self.blocks = torch.nn.ModuleList(
-            CSCABlock(self.num_filters, attention_grid, attention_heads)
+            CSCABlock(self.num_filters, attention_grid, attention_heads, query_grid)
             for _ in range(self.num_blocks)
         )
         self.repr_dim = math.prod(self.seg_cnn.output_shape(self.image_size))

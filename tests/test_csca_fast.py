@@ -1,0 +1,119 @@
+"""The CPU-cheap CSCA (coarse attention, CFA split by linearity, the hand-written mixing
+backward) computes exactly what the composed ops it replaces compute."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from encoders.csca import CSCABlock, SpatialCrossAttention, _Mix, _pool, _project
+
+
+@pytest.mark.parametrize(("h", "w", "grid"), [(29, 29, 16), (61, 61, 8), (25, 27, 8), (5, 5, 8)])
+@pytest.mark.parametrize("channels_last", [True, False])
+def test_matmul_pooling_equals_adaptive_average_pooling(
+    h: int, w: int, grid: int, channels_last: bool
+) -> None:
+    x = torch.randn(3, 5, h, w, dtype=torch.float64)
+    if channels_last:
+        x = x.contiguous(memory_format=torch.channels_last)
+    expected = F.adaptive_avg_pool2d(x, (min(grid, h), min(grid, w)))
+    torch.testing.assert_close(_pool(x, grid), expected)
+
+
+def test_projection_equals_one_by_one_conv() -> None:
+    x = torch.randn(2, 6, 7, 9, dtype=torch.float64).contiguous(memory_format=torch.channels_last)
+    weight, bias = torch.randn(1, 6, 1, 1, dtype=torch.float64), torch.randn(1, dtype=torch.float64)
+    torch.testing.assert_close(_project(x, weight, bias), F.conv2d(x, weight, bias))
+
+
+@pytest.mark.parametrize("outputs", [slice(0, 3), slice(0, 1), slice(1, 2), slice(2, 3)])
+def test_mixing_backward_matches_autograd(outputs: slice) -> None:
+    torch.manual_seed(0)
+    args = [torch.randn(2, 3, 4, 5, dtype=torch.float64, requires_grad=True) for _ in range(2)]
+    logit = torch.randn(2, 1, 4, 5, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda a, b, s: _Mix.apply(a, b, s)[outputs], (*args, logit))
+
+
+def _reference_sca(sca: SpatialCrossAttention, fa: torch.Tensor, fb: torch.Tensor) -> tuple:
+    """Textbook SCA: pooled queries (or one per pixel), pooled keys/values, upsampled result."""
+
+    def tokens(x: torch.Tensor, grid: int | None) -> torch.Tensor:
+        if grid is not None:
+            x = F.adaptive_avg_pool2d(x, (min(grid, x.shape[-2]), min(grid, x.shape[-1])))
+        return x.flatten(2).transpose(1, 2), x.shape[-2:]
+
+    def attend(q_in, kv_in, q_lin, kv_lin, gamma, f):
+        q_tokens, q_hw = tokens(q_in, sca.query_grid)
+        kv_tokens, _ = tokens(kv_in, sca.attention_grid)
+        q, (k, v) = q_lin(q_tokens), kv_lin(kv_tokens).chunk(2, dim=-1)
+        heads, c = sca.attention_heads, sca.channels
+        d = c // heads
+        parts = []
+        for i in range(heads):
+            sl = slice(i * d, (i + 1) * d)
+            att = (q[..., sl] @ k[..., sl].transpose(1, 2) / math.sqrt(d)).softmax(-1)
+            parts.append(att @ v[..., sl])
+        out = torch.cat(parts, -1).transpose(1, 2).reshape(f.shape[0], c, *q_hw)
+        out = F.interpolate(out, size=f.shape[-2:], mode="bilinear", align_corners=False)
+        return f + gamma * out
+
+    return (
+        attend(fa, fb, sca.query_a, sca.key_value_b, sca.gamma_a, fa),
+        attend(fb, fa, sca.query_b, sca.key_value_a, sca.gamma_b, fb),
+    )
+
+
+@pytest.mark.parametrize(("attention_grid", "query_grid"), [(4, 4), (6, 3), (4, None)])
+@pytest.mark.parametrize("heads", [1, 2])
+def test_sca_matches_textbook_attention(
+    attention_grid: int, query_grid: int | None, heads: int
+) -> None:
+    torch.manual_seed(0)
+    sca = SpatialCrossAttention(8, attention_grid, heads, query_grid).double()
+    with torch.no_grad():
+        sca.gamma_a.fill_(0.7)
+        sca.gamma_b.fill_(-0.4)
+    fa = torch.randn(2, 8, 11, 11, dtype=torch.float64)
+    fb = torch.randn(2, 8, 11, 11, dtype=torch.float64)
+    for got, want in zip(sca(fa, fb), _reference_sca(sca, fa, fb), strict=True):
+        torch.testing.assert_close(got, want)
+
+
+@pytest.mark.parametrize("return_next", [True, False])
+@pytest.mark.parametrize("query_grid", [4, None])
+def test_block_equals_cfa_over_sca_values_and_gradients(
+    return_next: bool, query_grid: int | None
+) -> None:
+    """The block's split-logit path equals ``cfa(*sca(fa, fb), fa, fb)``, gradients included."""
+    torch.manual_seed(0)
+    block = CSCABlock(8, 4, 2, query_grid).double()
+    with torch.no_grad():
+        block.sca.gamma_a.fill_(0.7)
+        block.sca.gamma_b.fill_(-0.4)
+    fa = torch.randn(2, 8, 11, 11, dtype=torch.float64, requires_grad=True)
+    fb = torch.randn(2, 8, 11, 11, dtype=torch.float64, requires_grad=True)
+
+    out = block(fa, fb, return_next=return_next)
+    ref_agg, ref_weights = block.cfa(*block.sca(fa, fb), fa, fb)
+    torch.testing.assert_close(out.aggregated, ref_agg)
+    torch.testing.assert_close(out.weights, ref_weights)
+    if return_next:
+        torch.testing.assert_close(out.next_a, (ref_agg + fa) / 2)
+        torch.testing.assert_close(out.next_b, (ref_agg + fb) / 2)
+
+    def loss(agg, na, nb):
+        total = (agg * torch.linspace(-1, 1, agg.numel()).view_as(agg).double()).sum()
+        if na is not None:
+            total = total + (na**2).sum() - (nb * 0.3).sum()
+        return total
+
+    params = [fa, fb, *block.parameters()]
+    got = torch.autograd.grad(loss(out.aggregated, out.next_a, out.next_b), params)
+    ref_next = ((ref_agg + fa) / 2, (ref_agg + fb) / 2) if return_next else (None, None)
+    want = torch.autograd.grad(loss(ref_agg, *ref_next), params)
+    for g, w in zip(got, want, strict=True):
+        torch.testing.assert_close(g, w)
