@@ -7,7 +7,12 @@ Main entry points:
 * :class:`TrainConfig` / :func:`get_preset`: validated configuration and named presets;
 * :class:`ReplayBuffer`: uint8, frame-deduplicated n-step replay;
 * :func:`random_shift`: DrQ augmentation that keeps label values exact;
-* :class:`Trainer` and the CLIs ``python -m agents.train`` / ``python -m agents.evaluate``.
+* :class:`Trainer` and :func:`make_env` (:mod:`agents.training`): the training loop, exact
+  resume, the env factory;
+* :func:`load_policy`, :func:`load_agent`, :func:`evaluate_policy` (:mod:`agents.policies`):
+  the one policy loader (``scripted``, ``random``, ``close``, ``open``, ``checkpoint:PATH``)
+  and seeded evaluation;
+* the CLIs ``python -m agents.train`` / ``python -m agents.evaluate``, thin layers over those.
 
 Importing this package imports neither a simulator nor the encoders (they load when an agent is
 built), so configs and replay buffers are usable anywhere.
@@ -31,41 +36,41 @@ Library::
     buffer.start_episode(obs)
     ...  # buffer.add(action, reward, next_obs, terminated, truncated) per step
     metrics = agent.update(buffer.sample(config.batch_size))
+
+    from agents import Trainer, evaluate_policy, load_policy, make_env
+
+    trainer = Trainer(get_preset("cpu-small", encoder="ef", out="runs/x"))
+    trainer.train()
+    trainer.close()
+    env = make_env(trainer.config)
+    print(evaluate_policy(load_policy("checkpoint:runs/x/checkpoint.pt", env), env, 20))
 """
 
 from agents.augment import random_shift
 from agents.checkpoint import load_checkpoint, save_checkpoint
 from agents.config import PRESETS, TrainConfig, get_preset, resolve_device
 from agents.drq_sac import Actor, DrQSACAgent, TwinQ
+from agents.policies import PolicySpec, evaluate_policy, load_agent, load_policy
 from agents.replay import Batch, ReplayBuffer
+from agents.training import Trainer, make_env
 
 __all__ = [
     "PRESETS",
     "Actor",
     "Batch",
     "DrQSACAgent",
+    "PolicySpec",
     "ReplayBuffer",
     "TrainConfig",
     "Trainer",
     "TwinQ",
     "evaluate_policy",
     "get_preset",
+    "load_agent",
     "load_checkpoint",
+    "load_policy",
+    "make_env",
     "random_shift",
     "resolve_device",
     "save_checkpoint",
 ]
-
-
-def __getattr__(name: str) -> object:
-    # The CLI modules load lazily: importing them here would make `python -m agents.train`
-    # (or `agents.evaluate`) find its own module already imported, and they pull in tqdm.
-    if name == "Trainer":
-        from agents.train import Trainer
-
-        return Trainer
-    if name == "evaluate_policy":
-        from agents.evaluate import evaluate_policy
-
-        return evaluate_policy
-    raise AttributeError(f"module 'agents' has no attribute {name!r}")

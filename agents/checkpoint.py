@@ -2,8 +2,9 @@
 
 A checkpoint is a ``torch.save`` of a dict holding only tensors and plain containers of
 primitives, so it loads with ``torch.load(..., weights_only=True)`` (no arbitrary unpickling).
-Files are written to a temporary sibling, fsync'ed, and moved into place with ``os.replace``: a
-crash leaves either the old or the new file, never a torn one.
+Files are written with :func:`tactile_core.atomic.atomic_write` (a temporary sibling, fsync'ed,
+moved into place with ``os.replace``): a crash leaves either the old or the new file, never a
+torn one.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import os
 import random
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -37,12 +38,11 @@ def save_checkpoint(path: str | os.PathLike[str], payload: dict[str, Any]) -> Pa
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **payload}
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
+    # Imported here, not at the top: `import agents` stays free of tactile_core (trimesh...).
+    from tactile_core.atomic import atomic_write
+
+    with atomic_write(path) as fh:
         torch.save(data, fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
     return path
 
 
@@ -93,7 +93,12 @@ def load_checkpoint(
 def capture_rng_state() -> dict[str, Any]:
     """Global torch / numpy / python RNG states as tensors, lists and ints."""
     # The legacy global numpy RNG is captured because third-party code may still draw from it.
-    kind, keys, pos, has_gauss, cached = np.random.get_state()  # noqa: NPY002
+    # legacy=True (the default) gives the MT19937 tuple; the stubs' default overload says dict.
+    legacy_state = cast(
+        "tuple[str, np.ndarray, int, int, float]",
+        np.random.get_state(),  # noqa: NPY002
+    )
+    kind, keys, pos, has_gauss, cached = legacy_state
     py_version, py_state, py_gauss = random.getstate()
     state: dict[str, Any] = {
         "torch": torch.get_rng_state(),

@@ -191,7 +191,7 @@ def _check_tactile_names(kwargs: Mapping[str, Any]) -> None:
 def check_encoder_kwargs(encoder: str, kwargs: Mapping[str, Any]) -> None:
     """Every ``--encoder-kwargs`` key is a constructor argument of ``encoder`` that the agent
     does not set itself."""
-    from encoders.registry import _REGISTRY  # name -> class; make_encoder builds, not looks up
+    from encoders.registry import ENCODERS, encoder_class
 
     for key in kwargs:
         if key in AGENT_ENCODER_ARGS:
@@ -199,7 +199,7 @@ def check_encoder_kwargs(encoder: str, kwargs: Mapping[str, Any]) -> None:
                 f"--encoder-kwargs: {key!r} is set by the agent (from "
                 f"{AGENT_ENCODER_ARGS[key]}), not through encoder_kwargs"
             )
-    cls = _REGISTRY.get(encoder.strip().lower())
+    cls = encoder_class(encoder) if encoder in ENCODERS else None
     accepted = _keyword_names(cls) if cls is not None else None
     if accepted is None:
         return  # unknown encoder (TrainConfig refuses it) or one taking **kwargs all the way

@@ -13,12 +13,12 @@ import dataclasses
 import json
 import math
 import re
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, get_args, get_origin, get_type_hints
 
 __all__ = [
     "DEFAULT_SENSORS",
-    "ENCODER_NAMES",
     "KEY_FIELDS",
     "PRESETS",
     "TrainConfig",
@@ -29,8 +29,33 @@ __all__ = [
     "resolve_precision",
 ]
 
-#: Encoder registry names accepted by ``TrainConfig.encoder``.
-ENCODER_NAMES: tuple[str, ...] = ("csca", "ef", "lf", "so")
+
+class LiveChoices:
+    """Choices read from a live registry each time they are used, so a name registered (or
+    installed as an entry point) after this module was imported is accepted: by
+    :meth:`TrainConfig.validate` and by argparse, which tests ``in`` and lists the choices in
+    its help and errors at parse time."""
+
+    def __init__(self, names: Callable[[], list[str]]) -> None:
+        self._names = names
+
+    def __contains__(self, value: object) -> bool:
+        return value in self._names()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __repr__(self) -> str:
+        return f"LiveChoices({self._names()})"
+
+
+def _encoder_names() -> list[str]:
+    # Deferred: `import agents.config` must not import torch through the encoders package.
+    from encoders.registry import available_encoders
+
+    return available_encoders()
+
+
 #: The paper's sensors (the TactileGrasp env's default set): label camera, gel depth, proprio.
 DEFAULT_SENSORS: tuple[str, ...] = ("segmentation", "gel_depth", "proprio")
 #: The TrainConfig fields naming the observation keys the agent reads.
@@ -106,7 +131,12 @@ class TrainConfig:
         "Observation key of the vector appended to the image embedding (any shape, flattened; "
         "see proprio_scaling).",
     )
-    encoder: str = _f("csca", "Visuo-tactile encoder (registry name).", choices=ENCODER_NAMES)
+    encoder: str = _f(
+        "csca",
+        "Visuo-tactile encoder: a name in encoders.ENCODERS (csca, ef, lf, so, classes "
+        "registered with @register_encoder, installed tactile_grasp.encoders entry points).",
+        choices=LiveChoices(_encoder_names),
+    )
     encoder_kwargs: dict[str, Any] = field(
         default_factory=dict,
         metadata={
@@ -445,7 +475,12 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     for f in dataclasses.fields(TrainConfig):
         flag = "--" + f.name.replace("_", "-")
         hint = hints[f.name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif callable(f.default_factory):  # narrows away dataclasses.MISSING
+            default = f.default_factory()
+        else:
+            raise TypeError(f"TrainConfig.{f.name} has no default")
         shown = ",".join(default) if isinstance(default, tuple) else repr(default)
         help_text = f"{f.metadata['help']} (paper default: {shown})"
         kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": help_text}

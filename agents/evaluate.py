@@ -1,5 +1,8 @@
 """Evaluate a trained DrQ-SAC policy (deterministic actions) and report outcome rates.
 
+The command line over :func:`agents.policies.load_agent` and
+:func:`agents.policies.evaluate_policy`.
+
 CLI::
 
     python -m agents.evaluate --checkpoint runs/x/checkpoint.pt --episodes 20 \
@@ -11,66 +14,24 @@ from __future__ import annotations
 import argparse
 import json
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
 
-import gymnasium as gym
-import numpy as np
-from tqdm import tqdm
+from agents.checkpoint import load_checkpoint
+from agents.cli import (
+    ArgumentParser,
+    check_device,
+    check_env,
+    check_writable_dir,
+    int_at_least,
+    user_errors,
+)
+from agents.config import TrainConfig, _parse_json_dict
 
-from tactile_core.evaluation import evaluate
+# The library lives in agents.policies; these names stay importable from here for callers
+# written before the split.
+from agents.policies import OUTCOME_FLAGS, evaluate_policy, load_agent
+from agents.training import make_env
 
-__all__ = ["OUTCOME_FLAGS", "evaluate_policy", "load_agent", "main"]
-
-#: Boolean ``info`` keys reported at an episode's end; their means become ``<flag>_rate``.
-OUTCOME_FLAGS = ("success", "dropped", "broken", "sim_error")
-
-
-def evaluate_policy(
-    policy: Any, env: gym.Env, episodes: int, seed: int = 0, progress: bool = False
-) -> dict[str, float]:
-    """Mean return / length and ``<flag>_rate`` over ``episodes`` seeded episodes of
-    ``policy.act(obs, eval=True)`` (deterministic actions).
-
-    Episode ``i`` resets with seed ``seed + i``, so two evaluations with the same seed see the
-    same initial states. The episode loop is the library's one
-    (:func:`tactile_core.evaluation.evaluate`), which works on any env.
-    """
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    with tqdm(total=episodes, desc="eval", disable=not progress, leave=False) as bar:
-        records = evaluate(
-            env,
-            lambda obs: policy.act(obs, eval=True),
-            episodes,
-            seed,
-            progress=lambda _record: bar.update(),
-        )
-    returns = [r.episode_return for r in records]
-    out = {
-        "episodes": float(episodes),
-        "mean_return": float(np.mean(returns)),
-        "std_return": float(np.std(returns)),
-        "mean_length": float(np.mean([r.steps for r in records])),
-    }
-    out.update(
-        {f"{f}_rate": float(np.mean([r.outcome == f for r in records])) for f in OUTCOME_FLAGS}
-    )
-    return out
-
-
-def load_agent(checkpoint: str | Path | dict[str, Any], env: gym.Env, device: str = "auto") -> Any:
-    """The agent saved in ``checkpoint`` (a path, or a dict from ``load_checkpoint``), built for
-    ``env``'s spaces (ValueError if the file is corrupt, foreign, or for other shapes)."""
-    from agents.checkpoint import load_checkpoint
-    from agents.config import TrainConfig
-    from agents.drq_sac import DrQSACAgent
-
-    ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint)
-    config = TrainConfig.from_dict({**ckpt["config"], "device": device})
-    agent = DrQSACAgent(env.observation_space, env.action_space, config)
-    agent.load_state_dict(ckpt["agent"])
-    return agent
+__all__ = ["OUTCOME_FLAGS", "build_parser", "evaluate_policy", "load_agent", "main"]
 
 
 def _markdown(rows: dict[str, float], title: str) -> str:
@@ -81,9 +42,6 @@ def _markdown(rows: dict[str, float], title: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m agents.evaluate`` argument parser (errors are one line, exit code 2)."""
-    from agents.cli import ArgumentParser, int_at_least
-    from agents.config import _parse_json_dict
-
     parser = ArgumentParser(
         prog="python -m agents.evaluate",
         description=__doc__,
@@ -114,8 +72,6 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
 
     A user error (ValueError, OSError) is one line and exit code 2.
     """
-    from agents.cli import user_errors
-
     parser = build_parser()
     args = parser.parse_args(argv)
     with user_errors(parser):
@@ -123,11 +79,6 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
 
 
 def _run(args: argparse.Namespace) -> dict[str, float]:
-    from agents.checkpoint import load_checkpoint
-    from agents.cli import check_device, check_env, check_writable_dir
-    from agents.config import TrainConfig
-    from agents.train import make_env
-
     # Checked before anything slow (checkpoint, env, networks, episodes).
     out = check_writable_dir(args.out) if args.out else None
     check_device(args.device)

@@ -21,7 +21,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -149,10 +149,13 @@ class ReplayBuffer:
                     f"{sorted(obs_space.spaces)}"
                 )
         self.image_keys = list(image_keys)
-        self._bounds = {k: uint8_bounds(obs_space[k]) for k in self.image_keys}
+        # Checked above: every image key is a Box.
+        self._bounds = {k: uint8_bounds(cast(spaces.Box, obs_space[k])) for k in self.image_keys}
         self.rng = np.random.default_rng(seed)
         self.obs: dict[str, np.ndarray] = {}
         for key, space in obs_space.spaces.items():
+            if space.shape is None:
+                raise ValueError(f"obs_space[{key!r}] has no fixed shape ({space})")
             dtype = np.uint8 if key in self.image_keys else np.float32
             self.obs[key] = np.zeros((self.capacity, *space.shape), dtype=dtype)
         self.action = np.zeros((self.capacity, action_dim), dtype=np.float32)
@@ -289,7 +292,8 @@ class ReplayBuffer:
         """Write the filled part of the buffer and its RNG state to ``path`` (npz, atomic)."""
         path = Path(path)
         n = self._size
-        arrays = {f"obs.{k}": v[:n] for k, v in self.obs.items()}
+        # Any values: savez's **kwds would otherwise be checked against its allow_pickle: bool.
+        arrays: dict[str, Any] = {f"obs.{k}": v[:n] for k, v in self.obs.items()}
         arrays.update(
             action=self.action[:n],
             reward=self.reward[:n],
@@ -298,12 +302,10 @@ class ReplayBuffer:
             valid=self.valid[:n],
             meta=np.array(json.dumps(self._meta())),
         )
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:  # a file object: np.savez would otherwise append ".npz"
+        from tactile_core.atomic import atomic_write  # lazy: keeps `import agents` light
+
+        with atomic_write(path) as fh:  # a file object: np.savez would otherwise append ".npz"
             np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
 
     def load(self, path: str | os.PathLike[str]) -> None:
         """Restore a buffer written by :meth:`save` into this (same-shaped) buffer."""

@@ -1,4 +1,4 @@
-"""DrQ-SAC training loop, checkpoint/resume and the training CLI.
+"""The training command line: ``python -m agents.train`` over :class:`agents.training.Trainer`.
 
 CLI::
 
@@ -22,27 +22,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
-import os
-import sys
-import time
-from collections import deque
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
-import torch
-from tqdm import tqdm
-
 from agents import cli
-from agents.checkpoint import (
-    capture_rng_state,
-    load_checkpoint,
-    restore_rng_state,
-    save_checkpoint,
-)
+from agents.checkpoint import load_checkpoint
 from agents.config import (
     KEY_FIELDS,
     PRESETS,
@@ -50,337 +34,22 @@ from agents.config import (
     add_config_arguments,
     config_from_args,
     get_preset,
-    resolve_device,
 )
-from agents.drq_sac import DrQSACAgent
-from agents.evaluate import OUTCOME_FLAGS, evaluate_policy
-from agents.logger import MeanTracker, RunLogger
 from agents.malloc import tune_malloc
-from agents.replay import ReplayBuffer, image_keys_of
 
-__all__ = ["Trainer", "episode_seed", "keys_from_sensors", "main", "make_env"]
+# The library lives in agents.training; these names stay importable from here for callers
+# written before the split.
+from agents.training import CHECKPOINT_NAME, Trainer, episode_seed, keys_from_sensors, make_env
 
-CHECKPOINT_NAME = "checkpoint.pt"
-#: Episodes in the moving window of the logged success / dropped / broken rates.
-RATE_WINDOW = 20
-
-
-def make_env(config: TrainConfig) -> gym.Env:
-    """``gymnasium.make(config.env_id, **config.env_make_kwargs())`` after importing its module,
-    wrapped in ``FrameStackObservation`` when ``config.frame_stack > 1``."""
-    if config.env_module:
-        try:
-            importlib.import_module(config.env_module)
-        except ImportError as exc:
-            raise ValueError(
-                f"TrainConfig.env_module={config.env_module!r} cannot be imported: {exc}"
-            ) from exc
-    try:
-        env = gym.make(config.env_id, **config.env_make_kwargs())
-    except gym.error.Error as exc:
-        raise ValueError(f"TrainConfig.env_id={config.env_id!r}: {exc}") from exc
-    if config.frame_stack > 1:
-        env = gym.wrappers.FrameStackObservation(env, config.frame_stack)
-    return env
-
-
-def keys_from_sensors(
-    sensors: Sequence[str],
-    observation_space: gym.spaces.Dict,
-    frame_stack: int = 1,
-    prefer: TrainConfig | None = None,
-) -> dict[str, str]:
-    """The observation keys of ``sensors`` (registered names) by role, as TrainConfig fields.
-
-    ``vision_key``: a sensor whose observation is a ``(C, S, S)`` image and that is not on the
-    gel pads (a camera); ``tactile_key``: an image sensor on the pads; ``proprio_key``: a 1-D
-    observation. Each role takes ``prefer``'s key (e.g. the default ``proprio``) when that is
-    one of its candidates, else the first candidate in ``sensors`` order. Roles without a
-    candidate, and names that are not registered sensors (another env's), are left out.
-    ``frame_stack`` is the leading stack axis of ``observation_space`` (1 = none).
-    """
-    try:  # deferred: keeps `import agents` light (and free of tactile_core)
-        from tactile_core.sensors import resolve_spec
-        from tactile_core.sensors.base import PAD_ATTACHMENTS
-    except ImportError:
-        return {}
-
-    candidates: dict[str, list[str]] = {field: [] for field in KEY_FIELDS}
-    for name in sensors:
-        try:
-            spec = resolve_spec(name)
-        except (KeyError, ValueError):
-            continue
-        space = observation_space.spaces.get(spec.key)
-        if not isinstance(space, gym.spaces.Box):
-            continue
-        shape = space.shape[1:] if frame_stack > 1 else space.shape
-        if len(shape) == 3 and shape[1] == shape[2]:
-            role = "tactile_key" if spec.attach_to in PAD_ATTACHMENTS else "vision_key"
-        elif len(shape) == 1:
-            role = "proprio_key"
-        else:
-            continue  # e.g. per-pad marker or pressure arrays
-        candidates[role].append(spec.key)
-    found = {}
-    for field, keys in candidates.items():
-        if keys:
-            preferred = getattr(prefer, field) if prefer is not None else None
-            found[field] = preferred if preferred in keys else keys[0]
-    return found
-
-
-def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
-    """Reset seed of episode ``episode`` (stream 0 = training, 1 = evaluation)."""
-    return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
-
-
-class Trainer:
-    """Owns the env, agent, replay buffer and logger of one run.
-
-    Args:
-        config: run configuration (ignored for the networks when resuming: the checkpoint's
-            encoder must match, see :func:`agents.checkpoint.load_checkpoint`).
-        resume: path of a checkpoint to continue from.
-        derive_keys: TrainConfig key fields (``vision_key``, ``tactile_key``, ``proprio_key``)
-            to pick from the env's sensors (:func:`keys_from_sensors`) instead of the config;
-            the resulting config is :attr:`config` (and is what checkpoints store).
-
-    Logs follow the checkpoint: a checkpoint is taken at the end of a step, after everything
-    that step logs (episode, train and eval rows), with the logs flushed first and the
-    not-yet-logged means of the update metrics inside it. A Trainer therefore opens the logs in
-    ``config.out`` cut to its starting step (see :class:`agents.logger.RunLogger`'s
-    ``resume_step``): a resumed run drops what a killed run logged after its checkpoint and
-    logs it again, so its CSVs and TensorBoard scalars equal an uninterrupted run's (apart from
-    the wall-clock ``sps``); a fresh run (step 0) starts the logs of ``config.out`` afresh.
-    """
-
-    def __init__(
-        self,
-        config: TrainConfig,
-        resume: str | os.PathLike[str] | None = None,
-        derive_keys: Sequence[str] = (),
-    ) -> None:
-        unknown = sorted(set(derive_keys) - set(KEY_FIELDS))
-        if unknown:
-            raise ValueError(f"derive_keys: {unknown} are not among {list(KEY_FIELDS)}")
-        self.config = config
-        self.out = Path(config.out)
-        ckpt = load_checkpoint(resume, expected_encoder=config.encoder) if resume else None
-        # Process-wide torch settings, restored by close() (matters when used as a library).
-        self._saved_torch = (
-            torch.get_num_threads(),
-            torch.are_deterministic_algorithms_enabled(),
-            torch.is_deterministic_algorithms_warn_only_enabled(),
-        )
-        if config.num_threads:
-            torch.set_num_threads(config.num_threads)
-        if config.deterministic:
-            if resolve_device(config.device).startswith("cuda"):
-                # cuBLAS reads this before its first call; deterministic GEMMs need it.
-                os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
-            torch.use_deterministic_algorithms(True, warn_only=True)
-        self.env = make_env(config)
-        if derive_keys:
-            found = keys_from_sensors(
-                config.sensors, self.env.observation_space, config.frame_stack, prefer=config
-            )
-            config = dataclasses.replace(
-                config, **{k: v for k, v in found.items() if k in derive_keys}
-            )
-            self.config = config
-        self.eval_env: gym.Env | None = None
-        obs_space = self.env.observation_space
-        self.agent = DrQSACAgent(obs_space, self.env.action_space, config)
-        self.replay = ReplayBuffer(
-            obs_space,
-            self.agent.action_dim,
-            config.replay_capacity,
-            n_step=config.n_step,
-            gamma=config.gamma,
-            seed=config.seed,
-            image_keys=list(dict.fromkeys((*image_keys_of(obs_space), *self.agent.image_keys))),
-        )
-        # Exploration actions come from our own generator (not action_space.sample()), so that
-        # its state is part of the checkpoint.
-        self.rng = np.random.default_rng([config.seed, 7])
-        self.step = 0
-        self.episode = 0
-        self.last_checkpoint_step = 0
-        self.recent: deque[dict[str, Any]] = deque(maxlen=RATE_WINDOW)
-        # Update metrics since the last train row (part of the checkpoint).
-        self.tracker = MeanTracker()
-        if ckpt is not None:
-            self._restore(ckpt, Path(resume))  # type: ignore[arg-type]
-        self.logger = RunLogger(self.out, tensorboard=config.tensorboard, resume_step=self.step)
-
-    # --- loop ----------------------------------------------------------------------------------
-
-    def train(self) -> dict[str, Any]:
-        """Run until ``config.total_steps`` env steps; returns the last metrics."""
-        cfg = self.config
-        tracker = self.tracker
-        last: dict[str, Any] = {}
-        bar = tqdm(
-            total=cfg.total_steps,
-            initial=self.step,
-            disable=not cfg.progress,
-            desc="train",
-            dynamic_ncols=True,
-        )
-        t_log, s_log = time.perf_counter(), self.step
-        obs = self._reset() if self.step < cfg.total_steps else {}
-        ep_return, ep_len = 0.0, 0
-        random_action = np.zeros(self.env.action_space.shape, np.float32)  # drawn at ep_len 0
-        while self.step < cfg.total_steps:
-            if self.step < cfg.random_steps:
-                if ep_len % cfg.random_action_repeat == 0:
-                    random_action = self.rng.uniform(
-                        self.env.action_space.low, self.env.action_space.high
-                    ).astype(np.float32)
-                action = random_action
-            else:
-                action = self.agent.act(obs, eval=False)
-            obs, reward, terminated, truncated, info = self.env.step(action)
-            self.replay.add(action, float(reward), obs, bool(terminated), bool(truncated))
-            self.step += 1
-            ep_return += float(reward)
-            ep_len += 1
-            bar.update(1)
-
-            if self.step > cfg.random_steps and self.step % cfg.update_every == 0:
-                for _ in range(cfg.update_every * cfg.updates_per_step):
-                    tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
-
-            episode_over = bool(terminated or truncated)
-            if episode_over:
-                self.episode += 1
-                self.recent.append({f: bool(info.get(f, False)) for f in OUTCOME_FLAGS})
-                record = {"episode": self.episode, "return": ep_return, "length": ep_len}
-                record.update(self._rates())
-                self.logger.log("episode", self.step, record)
-                bar.set_postfix(ret=f"{ep_return:.3g}", succ=f"{record['success_rate']:.2f}")
-                ep_return, ep_len = 0.0, 0
-
-            if self.step % cfg.log_every == 0:
-                now = time.perf_counter()
-                means = tracker.pop()
-                # Fixed columns (NaN before the first update): the CSV header is the first row's.
-                row = {k: means.get(k, float("nan")) for k in DrQSACAgent.METRICS}
-                row.update(sps=(self.step - s_log) / max(now - t_log, 1e-9))
-                row.update(episode=self.episode, updates=self.agent.num_updates)
-                row.update(self._rates())
-                self.logger.log("train", self.step, row)
-                last = row
-                t_log, s_log = now, self.step
-            if cfg.eval_every and self.step % cfg.eval_every == 0:
-                last_eval = self.evaluate()
-                bar.write(
-                    f"step {self.step}: eval "
-                    + ", ".join(f"{k}={v:.3g}" for k, v in last_eval.items() if k != "episodes")
-                )
-            # Checkpoints at episode ends, after this step's rows: a resume starts from the
-            # next step with the same logs (see the class docstring), and resets the env itself.
-            if episode_over:
-                if self.step - self.last_checkpoint_step >= cfg.checkpoint_every:
-                    self.save()
-                if self.step < cfg.total_steps:
-                    obs = self._reset()
-        bar.close()
-        self.save()
-        return last
-
-    def evaluate(self, episodes: int | None = None) -> dict[str, float]:
-        """Deterministic-policy evaluation on a separate env instance (logged as ``eval``).
-
-        It uses its own reset seeds and no training random stream, so evaluating does not
-        change the training run.
-        """
-        if self.eval_env is None:
-            self.eval_env = make_env(self.config)
-        n = episodes or self.config.eval_episodes
-        seed = episode_seed(self.config.seed, self.step, stream=1)
-        result = evaluate_policy(self.agent, self.eval_env, n, seed=seed)
-        self.logger.log("eval", self.step, result)
-        return result
-
-    def close(self) -> None:
-        """Close envs and log files."""
-        self.env.close()
-        if self.eval_env is not None:
-            self.eval_env.close()
-        self.logger.close()
-        threads, deterministic, warn_only = self._saved_torch
-        torch.set_num_threads(threads)
-        torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
-
-    def _reset(self) -> dict[str, np.ndarray]:
-        obs, _ = self.env.reset(seed=episode_seed(self.config.seed, self.episode))
-        self.replay.start_episode(obs)
-        return obs
-
-    def _rates(self) -> dict[str, float]:
-        if not self.recent:
-            return {f"{f}_rate": float("nan") for f in OUTCOME_FLAGS}
-        return {f"{f}_rate": float(np.mean([r[f] for r in self.recent])) for f in OUTCOME_FLAGS}
-
-    # --- checkpoints ---------------------------------------------------------------------------
-
-    def save(self, path: str | os.PathLike[str] | None = None) -> Path:
-        """Write the checkpoint (and, if configured, the replay buffer) atomically.
-
-        The logs are flushed first, so every row up to this step is on disk before a
-        checkpoint that a resume would cut the logs back to.
-        """
-        path = Path(path) if path else self.out / CHECKPOINT_NAME
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.logger.flush()
-        replay_file = None
-        if self.config.save_replay:
-            # Step-tagged name: the checkpoint points at the replay file written with it, so a
-            # crash between the two writes never pairs a checkpoint with a newer buffer.
-            replay_file = f"{path.stem}-replay-{self.step}.npz"
-            self.replay.save(path.parent / replay_file)
-        payload = {
-            "encoder": self.config.encoder,
-            "config": self.config.to_dict(),
-            "agent": self.agent.state_dict(),
-            "counters": {
-                "step": self.step,
-                "episode": self.episode,
-                "updates": self.agent.num_updates,
-                "last_checkpoint_step": self.step,
-            },
-            "rng": {**capture_rng_state(), "explore": self.rng.bit_generator.state},
-            "recent_episodes": list(self.recent),
-            "tracker": self.tracker.state_dict(),
-            "replay_file": replay_file,
-            "replay_len": len(self.replay),
-        }
-        save_checkpoint(path, payload)
-        self.last_checkpoint_step = self.step
-        for old in path.parent.glob(f"{path.stem}-replay-*.npz"):
-            if old.name != replay_file:
-                old.unlink(missing_ok=True)
-        return path
-
-    def _restore(self, ckpt: dict[str, Any], path: Path) -> None:
-        self.agent.load_state_dict(ckpt["agent"])
-        counters = ckpt["counters"]
-        self.step, self.episode = int(counters["step"]), int(counters["episode"])
-        self.last_checkpoint_step = int(counters["last_checkpoint_step"])
-        restore_rng_state(ckpt["rng"])
-        self.rng.bit_generator.state = ckpt["rng"]["explore"]
-        self.recent.extend(ckpt.get("recent_episodes", []))
-        self.tracker.load_state_dict(ckpt.get("tracker", {"sum": {}, "count": {}}))
-        if ckpt.get("replay_file"):
-            self.replay.load(path.parent / ckpt["replay_file"])
-            if len(self.replay) != ckpt["replay_len"]:
-                raise ValueError(f"{ckpt['replay_file']} does not belong to {path}")
-        elif self.step >= self.config.random_steps:
-            print(
-                "warning: checkpoint has no replay buffer; it refills from scratch", file=sys.stderr
-            )
+__all__ = [
+    "CHECKPOINT_NAME",
+    "Trainer",
+    "build_parser",
+    "episode_seed",
+    "keys_from_sensors",
+    "main",
+    "make_env",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -88,7 +88,7 @@ def bench_object(
 ) -> dict[str, Any]:
     """Time one object; see the module doc."""
     obj = get_object(name)
-    sim = SimulationSpec(physics_dt_s=physics_dt_s)
+    sim = SimulationSpec(physics_dt_s={"pybullet": physics_dt_s})
     scene = SceneSpec(
         robot=get_robot(robot),
         object=obj,
@@ -125,7 +125,7 @@ def bench_object(
             holding, lift_from = True, k + 5
     rise = float(s.object_com[2] - obj.size_m[2] / 2.0)
     backend.close()
-    substeps = sim.substeps
+    substeps = sim.substeps_for("pybullet")
     env_ms = 1e3 * statistics.mean(step_wall)
     state_ms = 1e3 * statistics.mean(state_wall)
     in_step_ms = 1e3 * timer.seconds / max(1, timer.calls)
@@ -160,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bare-steps", type=int, default=300, help="bare stepSimulation calls")
     parser.add_argument("--objects", nargs="+", default=["cylinder", "box"])
     parser.add_argument("--robot", default="floating_2f85", help="floating_2f85 or arm6_2f85")
-    parser.add_argument("--physics-dt", type=float, default=SimulationSpec().physics_dt_s)
+    default_dt_s = SimulationSpec().physics_dt_for("pybullet")
+    parser.add_argument("--physics-dt", type=float, default=default_dt_s)
     parser.add_argument("--out", default=str(REPO_ROOT / "benchmarks" / "out"))
     args = parser.parse_args(argv)
     if args.steps < 30:

@@ -1,9 +1,10 @@
 """Cross-engine report: policies on every backend and scenario, side by side.
 
 For each (backend, scenario, policy): success / dropped / broken rates, mean return, mean peak
-pad force and env steps per second over seeded episodes. ``--policy`` takes the built-in
-``scripted`` baseline, ``close`` (always +1), ``open`` (always -1), or ``checkpoint:PATH`` for a
-policy saved by ``python -m agents.train``.
+pad force and env steps per second over seeded episodes. ``--policies`` takes any form
+:func:`agents.policies.load_policy` reads: the built-in ``scripted`` baseline, ``random``
+(seeded with ``--seed``), ``close`` (always +1), ``open`` (always -1), or ``checkpoint:PATH`` for
+a policy saved by ``python -m agents.train``.
 
     python -m benchmarks.policy_report --backends pybullet sapien --episodes 20
     python -m benchmarks.policy_report --backends pybullet sapien --robot panda --scenarios basic
@@ -22,26 +23,19 @@ from typing import Any
 from tqdm import tqdm
 
 import tactile_core as tc
+from agents.policies import POLICY_FORMS, PolicySpec, load_policy
 from tactile_core.env import TactileGraspEnv
-from tactile_core.evaluation import Policy, evaluate, summarise
+from tactile_core.evaluation import evaluate, summarise
 
 from .common import markdown_table, write_outputs
 
 
-def load_policy(name: str, env: TactileGraspEnv) -> Policy:
-    """A built-in policy by name, or ``checkpoint:PATH`` (built for ``env``'s spaces)."""
-    if name == "scripted":
-        return tc.ScriptedGraspPolicy.for_robot(env.robot)
-    if name == "close":
-        return tc.ConstantPolicy(1.0)
-    if name == "open":
-        return tc.ConstantPolicy(-1.0)
-    if name.startswith("checkpoint:"):
-        from agents.evaluate import load_agent  # torch only when asked for
-
-        agent = load_agent(name.split(":", 1)[1], env)
-        return lambda obs: agent.act(obs, eval=True)
-    raise ValueError(f"unknown policy {name!r}; valid: scripted, close, open, checkpoint:PATH")
+def _policy_name(text: str) -> str:
+    try:
+        PolicySpec.parse(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
+    return text
 
 
 def run(args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -64,7 +58,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
             image_size=args.image_size,
             renderer=args.renderer,
         )
-        policy = load_policy(policy_name, env)
+        policy = load_policy(policy_name, env, seed=args.seed)
         records = evaluate(
             env, policy, args.episodes, seed=args.seed, progress=lambda _r: bar.update()
         )
@@ -91,7 +85,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--objects", nargs="+", default=None, help="one row per object (instead of scenarios)"
     )
-    parser.add_argument("--policies", nargs="+", default=["scripted"])
+    parser.add_argument(
+        "--policies",
+        nargs="+",
+        type=_policy_name,  # checked here, before any env is built
+        default=["scripted"],
+        help=f"any of {', '.join(POLICY_FORMS)}",
+    )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--image-size", type=int, default=64)

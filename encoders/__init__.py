@@ -33,6 +33,10 @@ Example:
     >>> bool(((weights >= 0) & (weights <= 1)).all())
     True
 
+Add your own with ``@register_encoder("mine")`` on a subclass, or from another distribution
+with a ``tactile_grasp.encoders`` entry point naming the class; :data:`ENCODERS` is the
+registry (the library's one :class:`tactile_core.registry.Registry` type).
+
 The Stable-Baselines3 adapter lives in :mod:`encoders.sb3` (needs the ``sb3`` extra).
 """
 
@@ -45,9 +49,16 @@ from encoders.fusion import (
     LateFusionEncoder,
     SegmentationOnlyEncoder,
 )
-from encoders.registry import available_encoders, make_encoder, register_encoder
+from encoders.registry import (
+    ENCODERS,
+    available_encoders,
+    encoder_class,
+    make_encoder,
+    register_encoder,
+)
 
 __all__ = [
+    "ENCODERS",
     "IMAGE_SIZE_RANGE",
     "CSCABlock",
     "CSCAEncoder",
@@ -61,6 +72,7 @@ __all__ = [
     "VisuoTactileEncoder",
     "available_encoders",
     "conv_output_size",
+    "encoder_class",
     "make_encoder",
     "register_encoder",
 ]

@@ -91,40 +91,75 @@ def _upsample(x: Tensor, size: tuple[int, int]) -> Tensor:
     return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
 
 
+def _pixels(x: Tensor) -> Tensor:
+    """(B, C, h, w) -> the (B, h, w, C) view of its channels-last layout (copied if needed)."""
+    return x.contiguous(memory_format=torch.channels_last).permute(0, 2, 3, 1)
+
+
 class _Mix(torch.autograd.Function):
-    """``(F_a, F_b, logit) -> (F_agg, (F_agg + F_a) / 2, (F_agg + F_b) / 2)`` with
-    ``F_agg = W F_a + (1 - W) F_b``, ``W = sigmoid(logit)`` (one weight per pixel).
+    """CFA's weighting and the block's feedback in one pass over the full-resolution maps.
 
-    Written out because autograd would run about twice as many full-resolution passes (every
-    intermediate map is ~25 MB at batch 216); the maths is that of the composed ops, which the
-    test suite checks against autograd."""
+    Inputs: ``F_a``, ``F_b`` (B, C, h, w), the difference weights ``w_a``, ``w_b`` (C,) of the
+    logit ``F_a . w_a + F_b . w_b + extra`` and ``extra`` (B, 1, h, w) (bias plus the upsampled
+    attention term). With ``W = sigmoid(logit)`` and ``F_agg = W F_a + (1 - W) F_b`` it returns
+    ``((F_agg + F_a) / 2, (F_agg + F_b) / 2)``, or ``F_agg`` alone when ``feedback`` is False
+    (the last block).
 
-    @staticmethod
-    def forward(ctx: Any, fa: Tensor, fb: Tensor, logit: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        weight = torch.sigmoid(logit)
-        diff = fa - fb
-        aggregated = torch.addcmul(fb, weight, diff)
-        ctx.save_for_backward(weight, diff)
-        return aggregated, fa.lerp(aggregated, 0.5), fb.lerp(aggregated, 0.5)
+    Written out because autograd runs about twice as many full-resolution passes (separate
+    projections, broadcasts and gradient accumulations; each map is ~25 MB at batch 216); the
+    test suite checks it against the composed ops and with ``gradcheck``.
+    """
 
     @staticmethod
-    def backward(
-        ctx: Any, g_agg: Tensor | None, g_a: Tensor | None, g_b: Tensor | None
-    ) -> tuple[Tensor | None, Tensor | None, Tensor | None]:
-        weight, diff = ctx.saved_tensors
-        # Total gradient reaching F_agg (directly and through both next-layer maps).
-        total = torch.zeros_like(diff) if g_agg is None else g_agg
-        if g_a is not None:
-            total = torch.add(total, g_a, alpha=0.5)
-        if g_b is not None:
-            total = torch.add(total, g_b, alpha=0.5)
-        weighted = total * weight
-        grad_fa = weighted if g_a is None else torch.add(weighted, g_a, alpha=0.5)
-        grad_fb = total - weighted
-        if g_b is not None:
-            grad_fb.add_(g_b, alpha=0.5)
-        grad_logit = (total * diff).sum(dim=1, keepdim=True) * weight * (1.0 - weight)
-        return grad_fa, grad_fb, grad_logit
+    def forward(
+        ctx: Any, fa: Tensor, fb: Tensor, w_a: Tensor, w_b: Tensor, extra: Tensor, feedback: bool
+    ) -> Any:
+        pa, pb = _pixels(fa), _pixels(fb)  # (B, h, w, C)
+        logit = torch.matmul(pa, w_a.reshape(-1, 1))
+        logit = logit.add_(torch.matmul(pb, w_b.reshape(-1, 1))).add_(_pixels(extra))
+        weight = logit.sigmoid_()  # (B, h, w, 1)
+        diff = pa - pb
+        ctx.feedback = feedback
+        ctx.save_for_backward(pa, pb, diff, weight, w_a, w_b)
+        if not feedback:
+            return torch.addcmul(pb, weight, diff).permute(0, 3, 1, 2)
+        # (F_agg + F_a) / 2 = F_a - (1 - W) / 2 (F_a - F_b);  (F_agg + F_b) / 2 = F_b + W / 2 (...)
+        next_a = torch.addcmul(pa, (weight - 1.0) * 0.5, diff)
+        next_b = torch.addcmul(pb, weight * 0.5, diff)
+        return next_a.permute(0, 3, 1, 2), next_b.permute(0, 3, 1, 2)
+
+    @staticmethod
+    def backward(ctx: Any, *grads: Tensor | None) -> Any:
+        pa, pb, diff, weight, w_a, w_b = ctx.saved_tensors
+        channels = pa.shape[-1]
+        slope = weight * (1.0 - weight)  # d W / d logit
+        if ctx.feedback:
+            g_a = torch.zeros_like(pa) if grads[0] is None else _pixels(grads[0])
+            g_b = torch.zeros_like(pb) if grads[1] is None else _pixels(grads[1])
+            both = g_a + g_b
+            grad_logit = (both * diff).sum(-1, keepdim=True).mul_(0.5).mul_(slope)
+            # dL/dF_a = g_a + m, dL/dF_b = g_b - m with m = (W (g_a + g_b) - g_a) / 2.
+            half = torch.addcmul(-g_a, weight, both).mul_(0.5)
+            grad_a, grad_b = g_a + half, g_b - half
+        else:
+            g = torch.zeros_like(pa) if grads[0] is None else _pixels(grads[0])
+            grad_logit = (g * diff).sum(-1, keepdim=True).mul_(slope)
+            grad_a = g * weight
+            grad_b = g - grad_a
+        # Through the logit's projections, accumulated in place (no extra full-size maps).
+        flat_logit = grad_logit.reshape(-1, 1)
+        grad_a.reshape(-1, channels).addmm_(flat_logit, w_a.reshape(1, -1))
+        grad_b.reshape(-1, channels).addmm_(flat_logit, w_b.reshape(1, -1))
+        grad_w_a = (pa.reshape(-1, channels).T @ flat_logit).reshape(w_a.shape)
+        grad_w_b = (pb.reshape(-1, channels).T @ flat_logit).reshape(w_b.shape)
+        return (
+            grad_a.permute(0, 3, 1, 2),
+            grad_b.permute(0, 3, 1, 2),
+            grad_w_a,
+            grad_w_b,
+            grad_logit.permute(0, 3, 1, 2),
+            None,
+        )
 
 
 class SpatialCrossAttention(nn.Module):
@@ -141,9 +176,9 @@ class SpatialCrossAttention(nn.Module):
     def __init__(
         self,
         channels: int,
-        attention_grid: int = 16,
+        attention_grid: int = 8,
         attention_heads: int = 1,
-        query_grid: int | None = 16,
+        query_grid: int | None = 8,
     ) -> None:
         super().__init__()
         self.channels = check_int("channels", channels, 1)
@@ -240,7 +275,7 @@ class CrossFusionAggregation(nn.Module):
 class CSCAOutput(NamedTuple):
     """Result of a :class:`CSCABlock`."""
 
-    aggregated: Tensor  #: F_agg, (B, C, h, w)
+    aggregated: Tensor | None  #: F_agg, (B, C, h, w) (None if skipped: return_aggregated)
     next_a: Tensor | None  #: (F_agg + F_a) / 2, input of branch a's next layer (None if skipped)
     next_b: Tensor | None  #: (F_agg + F_b) / 2, input of branch b's next layer (None if skipped)
     weights: Tensor  #: (B, 2, h, w) modality weights [W_a, W_b], detached
@@ -263,28 +298,33 @@ class CSCABlock(nn.Module):
     def __init__(
         self,
         channels: int,
-        attention_grid: int = 16,
+        attention_grid: int = 8,
         attention_heads: int = 1,
-        query_grid: int | None = 16,
+        query_grid: int | None = 8,
     ) -> None:
         super().__init__()
         self.sca = SpatialCrossAttention(channels, attention_grid, attention_heads, query_grid)
         self.cfa = CrossFusionAggregation(channels)
 
-    def forward(self, fa: Tensor, fb: Tensor, return_next: bool = True) -> CSCAOutput:
-        """Fuse ``fa`` and ``fb``; ``return_next=False`` skips the next-layer maps (last block)."""
+    def forward(
+        self, fa: Tensor, fb: Tensor, return_next: bool = True, return_aggregated: bool = True
+    ) -> CSCAOutput:
+        """Fuse ``fa`` and ``fb``; ``return_next=False`` skips the next-layer maps (last block),
+        ``return_aggregated=False`` skips ``F_agg`` where only the next-layer maps are used."""
         att_a, att_b = self.sca.coarse(fa, fb)
         w_a, w_b, bias = self.cfa.logit_difference_weights()
         # logit(F + gamma up(A)) = logit(F) + up(gamma logit_nobias(A)) for 1x1 conv + bilinear.
         coarse_logit = self.sca.gamma_a * F.conv2d(att_a, w_a) + self.sca.gamma_b * F.conv2d(
             att_b, w_b
         )
-        logit = _project(fa, w_a, bias) + _project(fb, w_b)
-        logit = logit + _upsample(coarse_logit, (fa.shape[-2], fa.shape[-1]))
-        with torch.no_grad():
-            weight_a = torch.sigmoid(logit)
+        extra = _upsample(coarse_logit, (fa.shape[-2], fa.shape[-1])) + bias.reshape(1, 1, 1, 1)
+        outputs = _Mix.apply(fa, fb, w_a.reshape(-1), w_b.reshape(-1), extra, return_next)
+        with torch.no_grad():  # the recorded modality weights (cheap: one channel)
+            weight_a = torch.sigmoid(_project(fa, w_a) + _project(fb, w_b) + extra)
             weights = torch.cat((weight_a, 1.0 - weight_a), dim=1)
         if not return_next:  # last block: F_agg only
-            return CSCAOutput(torch.addcmul(fb, torch.sigmoid(logit), fa - fb), None, None, weights)
-        aggregated, next_a, next_b = _Mix.apply(fa, fb, logit)
+            return CSCAOutput(outputs, None, None, weights)
+        next_a, next_b = outputs
+        # F_agg = next_a + next_b - (F_a + F_b) / 2; the encoder skips it between blocks.
+        aggregated = (next_a + next_b).sub_(fa + fb, alpha=0.5) if return_aggregated else None
         return CSCAOutput(aggregated, next_a, next_b, weights)

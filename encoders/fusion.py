@@ -113,9 +113,9 @@ class CSCAEncoder(VisuoTactileEncoder):
     def __init__(
         self,
         *,
-        attention_grid: int = 16,
+        attention_grid: int = 8,
         attention_heads: int = 1,
-        query_grid: int | None = 16,
+        query_grid: int | None = 8,
         num_blocks: int = 3,
         **kwargs: Any,
     ) -> None:
@@ -147,10 +147,14 @@ class CSCAEncoder(VisuoTactileEncoder):
             fa, fb = self.seg_cnn.layer(layer, fa), self.tactile_cnn.layer(layer, fb)
             if layer < self.first_block_layer:
                 continue
+            last = layer == NUM_LAYERS - 1
             out = self.blocks[layer - self.first_block_layer](
-                fa, fb, return_next=layer < NUM_LAYERS - 1
+                fa, fb, return_next=not last, return_aggregated=last
             )
             weights.append(out.weights.detach())
-            aggregated, fa, fb = out.aggregated, out.next_a, out.next_b
+            if last and out.aggregated is not None:
+                aggregated = out.aggregated
+            elif out.next_a is not None and out.next_b is not None:
+                fa, fb = out.next_a, out.next_b
         self._modality_weights = weights
         return flatten_features(aggregated)

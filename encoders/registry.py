@@ -1,4 +1,7 @@
-"""Name -> encoder class registry behind :func:`make_encoder`."""
+"""The encoder registry behind :func:`make_encoder`: a :class:`tactile_core.registry.Registry`
+of :class:`VisuoTactileEncoder` subclasses, with the same semantics as every other registry
+(exact names, ``ValueError`` for every refusal, entry points of the ``tactile_grasp.encoders``
+group loaded on first lookup)."""
 
 from __future__ import annotations
 
@@ -6,11 +9,17 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 from encoders.base import VisuoTactileEncoder
+from tactile_core.registry import ENTRY_POINT_PREFIX, Registry
 
-__all__ = ["available_encoders", "make_encoder", "register_encoder"]
+__all__ = ["ENCODERS", "available_encoders", "encoder_class", "make_encoder", "register_encoder"]
 
 _EncoderT = TypeVar("_EncoderT", bound=type[VisuoTactileEncoder])
-_REGISTRY: dict[str, type[VisuoTactileEncoder]] = {}
+
+ENCODERS: Registry[type[VisuoTactileEncoder]] = Registry(
+    "encoder", VisuoTactileEncoder, subclass=True, group=ENTRY_POINT_PREFIX + "encoders"
+)
+"""Encoder classes by name: the built-ins, ``@register_encoder`` classes and the
+``tactile_grasp.encoders`` entry points of installed distributions."""
 
 
 def register_encoder(name: str, *, overwrite: bool = False) -> Callable[[_EncoderT], _EncoderT]:
@@ -19,34 +28,26 @@ def register_encoder(name: str, *, overwrite: bool = False) -> Callable[[_Encode
     Re-registering a taken name raises ValueError unless ``overwrite=True``, so that a plugin
     cannot silently replace a built-in encoder.
     """
-    if not isinstance(name, str) or not name.strip():
+    if not isinstance(name, str) or not name:
         raise ValueError(f"encoder name must be a non-empty string, got {name!r}")
-    key = name.strip().lower()
 
     def decorator(cls: _EncoderT) -> _EncoderT:
-        if not (isinstance(cls, type) and issubclass(cls, VisuoTactileEncoder)):
-            raise TypeError(f"register_encoder({name!r}) expects a VisuoTactileEncoder subclass")
-        if key in _REGISTRY and _REGISTRY[key] is not cls and not overwrite:
-            raise ValueError(
-                f"encoder name {key!r} is already registered to {_REGISTRY[key].__name__}; "
-                "pass overwrite=True to replace it"
-            )
-        _REGISTRY[key] = cls
+        ENCODERS.add(name, cls, overwrite=overwrite)
         return cls
 
     return decorator
 
 
 def available_encoders() -> list[str]:
-    """Registered encoder names, sorted."""
-    return sorted(_REGISTRY)
+    """Registered encoder names, sorted (installed plugins included, none imported)."""
+    return ENCODERS.names()
+
+
+def encoder_class(name: str) -> type[VisuoTactileEncoder]:
+    """The class registered as ``name`` (ValueError listing the valid names otherwise)."""
+    return ENCODERS.get(name)
 
 
 def make_encoder(name: str, **kwargs: Any) -> VisuoTactileEncoder:
-    """Build the encoder registered as ``name`` (case-insensitive) with keyword ``kwargs``."""
-    key = name.strip().lower() if isinstance(name, str) else name
-    if key not in _REGISTRY:
-        raise ValueError(
-            f"unknown encoder {name!r}; valid names: {', '.join(available_encoders())}"
-        )
-    return _REGISTRY[key](**kwargs)
+    """Build the encoder registered as ``name`` with keyword ``kwargs``."""
+    return encoder_class(name)(**kwargs)

@@ -15,8 +15,17 @@ from .backend import (
     make_backend,
     register_backend,
 )
-from .catalogue import OBJECTS, ROBOTS, TRAIN_OBJECTS, UNSEEN_OBJECTS, get_object, get_robot
-from .meshing import TetMesh, tetrahedralize
+from .catalogue import (
+    OBJECTS,
+    ROBOTS,
+    TRAIN_OBJECTS,
+    UNSEEN_OBJECTS,
+    get_object,
+    get_robot,
+    register_object,
+    register_robot,
+)
+from .meshing import TetMesh, object_mesh, tetrahedralize
 from .registry import Registry
 from .specs import (
     ArmSpec,
@@ -56,7 +65,10 @@ __all__ = [
     "get_object",
     "get_robot",
     "make_backend",
+    "object_mesh",
     "register_backend",
+    "register_object",
+    "register_robot",
     "tetrahedralize",
 ]
 

@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from .registry import Registry
+from .registry import ENTRY_POINT_PREFIX, Registry
 from .specs import ObjectSpec, RobotSpec, SceneSpec
 from .validation import require_finite
 
@@ -69,14 +69,37 @@ class GripperCommand:
         )
 
 
+def require_command(command: object) -> GripperCommand:
+    """``command`` if it is a :class:`GripperCommand` (which validated itself when it was
+    made), else ``ValueError``: the one check of every backend's :meth:`PhysicsBackend.step`,
+    so every engine refuses a bad command with the same message."""
+    if not isinstance(command, GripperCommand):
+        raise ValueError(
+            f"step() needs a GripperCommand(tcp_target, finger_speed_mps), got "
+            f"{type(command).__name__} {command!r}"
+        )
+    return command
+
+
 @dataclass(frozen=True)
 class VisualMesh:
-    """A piece of robot geometry for rendering: a mesh fixed in one link's frame."""
+    """A piece of robot geometry for rendering: a mesh fixed in one link's frame.
 
-    link_index: int
-    """Index into :attr:`BackendState.link_poses`."""
+    The core reads these from the robot's URDF (:func:`tactile_core.urdf.robot_visuals`), the
+    same for every engine; a backend only reports where each link is
+    (:attr:`BackendState.link_poses`, rows named by :meth:`PhysicsBackend.link_names`)."""
+
+    link: str
+    """URDF name of the link whose frame the mesh is fixed in."""
     mesh: trimesh.Trimesh
-    """Geometry in the link frame (m)."""
+    """Geometry in the link frame (m); shared and read-only (copy it to change it)."""
+
+
+def pad_gap(pad_poses: NDArray[np.float64], tcp_pose: NDArray[np.float64]) -> float:
+    """Distance (m) between the left and right pad surfaces (the pad frame origins, see
+    :class:`tactile_core.specs.TactileSensorSpec`) along the TCP closing (x) axis: what every
+    backend reports as :attr:`BackendState.pad_gap_m`."""
+    return float((pad_poses[1, :3, 3] - pad_poses[0, :3, 3]) @ tcp_pose[:3, 0])
 
 
 @dataclass(frozen=True)
@@ -91,17 +114,19 @@ class BackendState:
     finger_velocities_mps: NDArray[np.float64]
     """(2,) jaw closing speed, left and right (m/s)."""
     pad_gap_m: float
-    """Distance between the two pad surfaces along the closing axis (m)."""
+    """Distance between the two pad surfaces along the closing axis (m): :func:`pad_gap` of
+    ``pad_poses`` and ``tcp_pose``."""
     pad_forces_n: NDArray[np.float64]
     """(2,) normal force that the object exerts on each pad (N), >= 0."""
     pad_poses: NDArray[np.float64]
     """(2, 4, 4) world poses of the left and right pad frames."""
     link_poses: NDArray[np.float64]
-    """(L, 4, 4) world poses of the robot links that :meth:`PhysicsBackend.robot_visuals` uses."""
+    """(L, 4, 4) world poses of the robot's URDF link frames, one row per name of
+    :meth:`PhysicsBackend.link_names`; the core poses the URDF's visuals with them."""
     object_vertices: NDArray[np.float64]
-    """(N, 3) deformed positions (world) of all the nodes of the object's
-    :class:`tactile_core.meshing.TetMesh`, in its node order; ``TetMesh.surface_faces`` index
-    them."""
+    """(N, 3) deformed positions (world) of the nodes of the object's shared mesh
+    (:func:`tactile_core.meshing.object_mesh`), row i being node i of ``TetMesh.vertices``:
+    the node order is the core's, and ``TetMesh.surface_faces`` index these rows."""
     object_com: NDArray[np.float64]
     """(3,) object centre of mass (world)."""
 
@@ -123,12 +148,19 @@ class PhysicsBackend(Protocol):
 
     def load(self, scene: SceneSpec) -> None:
         """(Re)build the world from scratch: floor, robot at its start pose (fingers open),
-        object resting at its pose. Calling it again resets; no state survives."""
+        object resting at its pose. Calling it again resets; no state survives.
+
+        The object is built from the core's shared mesh of ``scene.object``
+        (:func:`tactile_core.meshing.object_mesh`), whose node order
+        :attr:`BackendState.object_vertices` keeps; an engine that renumbers nodes maps them
+        back, checked once here. The physics step is
+        ``scene.simulation.physics_dt_for(name)``."""
         ...
 
     def step(self, command: GripperCommand) -> None:
         """Advance one control period (``scene.simulation.control_dt_s``).
 
+        ``command`` validated itself; anything else is refused by :func:`require_command`.
         Never raises for a numerical blow-up: a diverged simulation shows in :meth:`state`
         (NaN, inf or far-flung values); an engine failure raises :class:`SimulationError`."""
         ...
@@ -137,13 +169,10 @@ class PhysicsBackend(Protocol):
         """The current snapshot."""
         ...
 
-    def robot_visuals(self) -> list[VisualMesh]:
-        """Robot geometry for rendering (constant after :meth:`load`)."""
-        ...
-
     def link_names(self) -> list[str]:
         """URDF name of every row of :attr:`BackendState.link_poses` (constant after
-        :meth:`load`); link-mounted sensors find their link by it."""
+        :meth:`load`): the core matches the URDF's visuals and link-mounted sensors to the
+        rows by it, so every link with a ``<visual>`` must be listed."""
         ...
 
     def close(self) -> None:
@@ -151,13 +180,29 @@ class PhysicsBackend(Protocol):
         ...
 
 
-BACKENDS: Registry[type[PhysicsBackend]] = Registry("backend")
-"""Registered backends by name. Engine packages register lazily (see ``register_backend``)."""
+def _backend_class_check(name: str, cls: object) -> None:
+    """Entries of :data:`BACKENDS`: classes that define every :class:`PhysicsBackend` method."""
+    if not isinstance(cls, type):
+        raise ValueError(
+            f"backend {name!r} must be a class implementing PhysicsBackend, "
+            f"got {type(cls).__name__} {cls!r}"
+        )
+    missing = [m for m in PROTOCOL_METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise ValueError(f"backend {name!r}: {cls.__name__} lacks PhysicsBackend methods {missing}")
 
-_LAZY_BACKENDS: dict[str, str] = {
-    "pybullet": "backends.pybullet",
-    "sapien": "backends.sapien",
-}
+
+BACKENDS: Registry[type[PhysicsBackend]] = Registry(
+    "backend",
+    # The shipped engines are imported on first lookup, so `import tactile_core` imports none.
+    builtins={"pybullet": "backends.pybullet", "sapien": "backends.sapien"},
+    group=ENTRY_POINT_PREFIX + "backends",
+    check=_backend_class_check,
+    install_hint="install the '{name}' extra: pip install 'tactile-grasp[{name}]'",
+)
+"""Registered backends by name: the shipped engines (lazy), ``@register_backend`` classes and
+the ``tactile_grasp.backends`` entry points of installed distributions (see
+:mod:`tactile_core.registry`)."""
 
 
 CAPABILITIES: dict[str, str] = {
@@ -172,13 +217,14 @@ PROTOCOL_METHODS: tuple[str, ...] = (
     "load",
     "step",
     "state",
-    "robot_visuals",
     "link_names",
     "close",
 )
 
 
-def register_backend(name: str) -> Callable[[type[PhysicsBackend]], type[PhysicsBackend]]:
+def register_backend(
+    name: str, *, overwrite: bool = False
+) -> Callable[[type[PhysicsBackend]], type[PhysicsBackend]]:
     """Class decorator: ``@register_backend("myengine")`` makes ``backend="myengine"`` work.
 
     The class must define every method of :class:`PhysicsBackend`; anything else is refused.
@@ -190,38 +236,19 @@ def register_backend(name: str) -> Callable[[type[PhysicsBackend]], type[Physics
                 f"register_backend({name!r}) decorates a class implementing PhysicsBackend, "
                 f"got {type(cls).__name__} {cls!r}"
             )
-        missing = [m for m in PROTOCOL_METHODS if not callable(getattr(cls, m, None))]
-        if missing:
-            raise ValueError(
-                f"backend {name!r}: {cls.__name__} lacks PhysicsBackend methods {missing}"
-            )
-        BACKENDS.add(name, cls)
+        BACKENDS.add(name, cls, overwrite=overwrite)
         return cls
 
     return decorator
 
 
 def backend_names() -> list[str]:
-    """Every backend name, imported or not."""
-    return sorted(set(BACKENDS.names()) | set(_LAZY_BACKENDS))
+    """Every backend name, imported or not (imports nothing)."""
+    return BACKENDS.names()
 
 
 def backend_class(name: str) -> type[PhysicsBackend]:
     """The backend class registered as ``name``, importing its engine package only now."""
-    if not isinstance(name, str):
-        raise ValueError(f"unknown backend {name!r}; valid names: {', '.join(backend_names())}")
-    if name not in BACKENDS and name in _LAZY_BACKENDS:
-        import importlib
-
-        try:
-            importlib.import_module(_LAZY_BACKENDS[name])
-        except ImportError as err:
-            raise ValueError(
-                f"backend {name!r} needs its engine installed ({err}); "
-                f"install the '{name}' extra: pip install 'tactile-grasp[{name}]'"
-            ) from err
-    if name not in BACKENDS:
-        raise ValueError(f"unknown backend {name!r}; valid names: {', '.join(backend_names())}")
     return BACKENDS.get(name)
 
 

@@ -2,23 +2,82 @@
 
 Objects: two shapes (cylinder, box) at three sizes. The base size weighs 0.5 kg (the two
 training objects), 0.8x size 0.25 kg, 1.2x size 2 kg (the paper's figures); each has its own
-colour. Burst forces grow with the weight that the grip has to carry. Register your own with
-``OBJECTS.add(name, spec)`` or ``@register_object``-style calls on the registries.
+colour. Burst forces grow with the weight that the grip has to carry.
+
+Register your own under the spec's name with :func:`register_object` / :func:`register_robot`
+(on a spec, or as a decorator of a zero-argument function returning one), with
+``OBJECTS.add(name, spec)``, or from another distribution through the ``tactile_grasp.objects``
+and ``tactile_grasp.robots`` entry points (a spec, or such a function)::
+
+    @register_object
+    def soft_box() -> ObjectSpec:
+        return replace(get_object("box"), name="soft_box", mass_kg=0.3)
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
-from .registry import Registry
+from .registry import ENTRY_POINT_PREFIX, Registry, require_named
 from .specs import ArmSpec, GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
 
 ASSETS_DIR = Path(__file__).resolve().parent / "assets"
 ROBOTS_DIR = ASSETS_DIR / "robots"
 
-OBJECTS: Registry[ObjectSpec] = Registry("object", ObjectSpec)
-ROBOTS: Registry[RobotSpec] = Registry("robot", RobotSpec)
+
+def _call_factory(name: str, loaded: Any) -> Any:
+    # An entry point may name the spec or a zero-argument function that builds it.
+    if isinstance(loaded, (ObjectSpec, RobotSpec)) or not callable(loaded):
+        return loaded
+    return loaded()
+
+
+OBJECTS: Registry[ObjectSpec] = Registry(
+    "object",
+    ObjectSpec,
+    group=ENTRY_POINT_PREFIX + "objects",
+    adapt=_call_factory,
+    check=require_named("object"),
+)
+"""Registered objects by name (each under its spec's own name)."""
+ROBOTS: Registry[RobotSpec] = Registry(
+    "robot",
+    RobotSpec,
+    group=ENTRY_POINT_PREFIX + "robots",
+    adapt=_call_factory,
+    check=require_named("robot"),
+)
+"""Registered robots by name (each under its spec's own name)."""
+
+
+def _register_spec(registry: Registry[Any], item: Any, overwrite: bool) -> Any:
+    spec = _call_factory("", item)
+    registry.add(getattr(spec, "name", repr(spec)), spec, overwrite=overwrite)
+    return item
+
+
+def register_object(spec: Any = None, *, overwrite: bool = False) -> Any:
+    """Register an object under its spec's name.
+
+    ``register_object(spec)`` returns the spec; ``@register_object`` (or
+    ``@register_object(overwrite=True)``) on a zero-argument function returning an
+    :class:`ObjectSpec` registers what the function returns, and returns the function
+    unchanged. A taken name is refused unless ``overwrite``; anything but a spec is refused.
+    """
+    if spec is None:
+        return lambda factory: _register_spec(OBJECTS, factory, overwrite)
+    return _register_spec(OBJECTS, spec, overwrite)
+
+
+def register_robot(spec: Any = None, *, overwrite: bool = False) -> Any:
+    """:func:`register_object` for robots: a :class:`RobotSpec`, or as a decorator of a
+    zero-argument function returning one."""
+    if spec is None:
+        return lambda factory: _register_spec(ROBOTS, factory, overwrite)
+    return _register_spec(ROBOTS, spec, overwrite)
+
 
 # Neo-Hookean mu ~3e4 Pa, lambda ~4.5e4 Pa: the soft material that PyBullet's FEM holds stably.
 SOFT_SHELL = MaterialSpec(

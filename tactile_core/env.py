@@ -3,80 +3,18 @@
 >>> import gymnasium, tactile_core  # doctest: +SKIP
 >>> env = gymnasium.make("TactileGrasp-v0", backend="pybullet", scenario="basic")  # doctest: +SKIP
 
-## Action space
-``Box(-1, 1, (1,), float32)``: the jaw speed as a fraction of the gripper's maximum closing
-speed (> 0 closes, < 0 opens, 0 holds). Out-of-range actions are clipped to [-1, 1]; a NaN or
-infinite action, or one of another shape, raises ``ValueError``.
-
-## Observation space
-A ``Dict`` with one entry per sensor (``sensors=``; see :mod:`tactile_core.sensors`). The
-default, the paper's three observations:
-
-| key | shape | dtype | bounds | meaning |
-|---|---|---|---|---|
-| ``segmentation`` | (1, S, S) | uint8 | [0, 2] | 0 background, 1 robot, 2 object |
-| ``tactile`` | (1, S, S) | float32 | [0, 1] | left and right pad gel depth |
-| ``proprio`` | (7,) | float32 | see below | TCP pose (world), jaw travel |
-
-``tactile`` is uint8 in [0, 255] with ``tactile_dtype="uint8"``. ``proprio`` bounds: x, y, z in
-[-10, 10] m; roll, pitch, yaw in [-pi, pi] rad; mean jaw travel in [0, stroke / 2] m.
-
-## Rewards
-r = r_s + r_f + r_c (:mod:`tactile_core.task.reward`): 1 on success; -0.3 when broken, -0.7
-when dropped; on every non-terminal step P / T (P: the fraction of gel-depth pixels >= 0.3, read
-from the gel-depth pads whatever the observed sensors are). A simulation fault pays
-:data:`SIM_ERROR_REWARD` (0) on the step that ends the episode.
-
-## Starting state
-At construction, the env refuses (``ValueError`` with the numbers) a robot or object the
-backend does not declare it can run (:func:`tactile_core.backend.check_capabilities`), and an
-object the gripper cannot grasp (:class:`tactile_core.placement.GraspLimits`: too low for the
-fingertips to clear the floor, too tall, or too wide for the stroke): the fixed ``object``, or
-else every object of the scenario (a scenario's object set is resolved then, against the live
-registry). An object picked by ``reset(options={"object": ...})`` is checked at that reset.
-
-``reset()`` loads the world with the object on its rest pose (:mod:`tactile_core.placement`:
-a mesh turned onto its most stable face unless ``rest_pose="as_given"``), centred under the
-gripper, descends the open gripper to the grasp height (:meth:`TactileGraspEnv.grasp_height_m`)
-around it while it settles (scripted), and refuses an object that collapsed under its own
-weight (``ValueError``).
-
-## Episode end
-- ``terminated``: success (the last step of the hold is reached with the object held), dropped,
-  broken, or a simulation fault (``info["sim_error"]``, with ``info["sim_error_reason"]``).
-- ``truncated``: the env judges its last step (T = ``task.max_steps``, 64 by default) as
-  success or failure, so that step is *terminated*; ``truncated`` comes only from a
-  ``TimeLimit`` wrapper. ``gym.make`` adds one of T (the registered horizon), so a task of
-  another horizon needs ``gym.make(..., max_episode_steps=task.max_steps)``.
-- After the end, ``step()`` raises ``RuntimeError`` until ``reset()``.
-
-## The fault contract
-Every backend report is checked (:func:`tactile_core.task.state_check.state_fault`) before
-anything is rendered: a non-finite or malformed field, a negative force or gap, an object node
-flung beyond ``task.blowup_distance_m``, or a :class:`~tactile_core.backend.SimulationError`
-from the engine ends the episode with ``sim_error=True``, the last valid observation (inside the
-space) and reward 0; the next ``reset()`` reloads the world.
-
-## Info
-``success``, ``dropped``, ``broken``, ``sim_error`` (and ``is_success``), the episode's
-``peak_pad_force_n`` and ``peak_compression`` so far, the step's ``contact_fraction``,
-``object`` and ``phase``.
-
-## Arguments
-See :class:`TactileGraspEnv`. ``reset(seed=..., options={"object": NAME})``: a seed is None or
-an int >= 0; ``object`` picks a registered object for this episode; other keys are refused.
-
-Rendering defaults to the numpy rasteriser: on a CPU it was measured 3-4x faster than pyrender
-through EGL for these small images (``benchmarks/bench_render.py``), and gives the same images.
-``renderer="auto"`` prefers pyrender and falls back to numpy, with a one-line warning, where no
-GL context can be made.
+Everything a user of the env needs (action and observation spaces with bounds, rewards,
+starting state, episode end, arguments, ``reset`` options, ``info`` keys) is documented once, in
+the :class:`TactileGraspEnv` docstring (``help(tactile_core.env.TactileGraspEnv)``). This module
+also holds the helpers the env composes: the sensor suite (:mod:`tactile_core.observation`),
+the task phases and reward (:mod:`tactile_core.task`) and the backend (by name).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal, cast
 
 import gymnasium as gym
 import numpy as np
@@ -93,7 +31,7 @@ from .backend import (
 )
 from .catalogue import OBJECTS, ROBOTS
 from .geometry import pose_from_rpy
-from .meshing import TetMesh, tetrahedralize
+from .meshing import TetMesh, object_mesh
 from .observation import SensorSuite, scene_geometry
 from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
 from .placement import GraspLimits, rest_object
@@ -103,7 +41,7 @@ from .specs import CameraSpec, ObjectSpec, SceneSpec, SimulationSpec, TactileSen
 from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, step_reward
 from .task.grasp import Outcome
 from .task.state_check import state_fault
-from .urdf import robot_link_names
+from .urdf import robot_link_names, robot_visuals
 from .validation import require_choice, require_instance, require_int_range
 
 SIM_ERROR_REWARD = 0.0
@@ -140,9 +78,174 @@ def check_reset_options(options: object) -> dict[str, Any]:
 
 
 class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
-    """Grasp a soft object, then hold it while the arm lifts it along a scripted path."""
+    """Grasp a soft object, then hold it while the arm lifts it along a scripted path.
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    ## Description
+
+    The deformable-object grasp task of the paper. A two-finger gripper (the Robotiq 2F-85 by
+    default) starts open around a soft object (an FEM body on PyBullet, particles and springs on
+    SAPIEN) resting on the floor. The agent controls only the jaw speed; the arm follows a
+    scripted path: ``task.grasp_steps`` steps still (20 for the 2F-85, 1 s), ``task.lift_steps``
+    (40) steps lifting ``task.lift_height_m`` (0.3 m) to the goal, ``task.hold_steps`` (4) steps
+    holding there. The agent must squeeze hard enough not to drop the object and gently enough
+    not to break it, seeing the scene camera's segmentation, the gel pads' tactile images and its
+    own state. One step is ``simulation.control_dt_s`` (0.05 s) of simulation on any registered
+    backend; the observation code is the same on every engine.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``:
+
+    | index | meaning | range | units |
+    |---|---|---|---|
+    | 0 | jaw speed: > 0 closes, < 0 opens, 0 holds | [-1, 1] | x ``max_closing_speed_mps`` |
+
+    The unit is the gripper's maximum closing speed per jaw (``robot.gripper``: 0.05 m/s for the
+    2F-85, 0.2 m/s for the Panda hand). Out-of-range values are clipped to [-1, 1]; a NaN or
+    infinite action, or one of another shape than (1,), raises ``ValueError``.
+
+    ## Observation Space
+
+    A ``Dict`` with one key per sensor. The default sensors (the paper's three), with S the
+    ``image_size``:
+
+    | key | shape | dtype | bounds | meaning |
+    |---|---|---|---|---|
+    | ``segmentation`` | (1, S, S) | uint8 | [0, 2] | labels: 0 background, 1 robot, 2 object |
+    | ``tactile`` | (1, S, S) | float32 | [0, 1] | gel penetration, left and right pad |
+    | ``proprio`` | (7,) | float32 | per index, below | TCP pose (world) and jaw travel |
+
+    - ``segmentation``: from the fixed scene camera (``camera``), framed to hold the object on the
+      floor and the gripper at the goal.
+    - ``tactile``: the two pads side by side, each S x S/2; a pixel is
+      (gel_depth_m - d) / gel_depth_m clipped to [0, 1], d the distance from the pad surface to
+      the object (0 no contact, 1 the object on the pad through the full 3 mm gel); row 0 is the
+      palm edge, column 0 the pad's -x edge (:class:`~tactile_core.specs.TactileSensorSpec`).
+      ``tactile_dtype="uint8"``: uint8 in [0, 255] (x 255, rounded).
+    - ``proprio``: 0-2 TCP position x, y, z in [-10, 10] m; 3-5 TCP roll, pitch, yaw in
+      [-pi, pi] rad (extrinsic xyz); 6 the mean jaw travel from fully open in [0, stroke / 2] m
+      (0.0425 m for the 2F-85, 0.04 m for the Panda hand). Values are clipped into the bounds.
+
+    ``sensors=`` replaces the default set with registered sensors (names or specs; see
+    :mod:`tactile_core.sensors`): one key per sensor (its spec's ``key``) with that sensor's
+    shape, dtype and bounds, e.g. ``gel_rgb`` and ``wrist_rgb`` (3, S, S) uint8 in [0, 255],
+    ``scene_depth`` (1, S, S) float32 metres in [near_m, far_m], ``gel_markers`` and
+    ``pad_pressure`` (2, 16, 8, 3) float32, ``pad_force`` (2,) float32 N. Two sensors with one
+    key are refused. For Stable-Baselines3, wrap the env in
+    :class:`tactile_core.wrappers.SB3ImageObservation` (every image as uint8 in [0, 255], so
+    ``MultiInputPolicy`` gives each one a NatureCNN).
+
+    ## Rewards
+
+    r = r_s + r_f + r_c (:mod:`tactile_core.task.reward`, configured by ``task.reward``):
+    r_s = 1 on success; r_f = -0.3 when broken, -0.7 when dropped; r_c = P / T on every
+    non-terminal step, with P the fraction of gel-depth pixels >= 0.3 (read from the gel-depth
+    pads whatever sensors are observed) and T = ``task.max_steps``. The best return is just
+    under 2. The step on which a simulation fault ends the episode pays
+    :data:`SIM_ERROR_REWARD` (0).
+
+    ## Starting State
+
+    ``reset()`` draws the object uniformly from the scenario's objects (``basic`` and
+    ``random_move``: ``cylinder``, ``box``; ``more_objects``: every graspable registered object
+    without a group; ``novel_shapes``: the ``"everyday"`` group), unless ``object`` fixes it or
+    ``options={"object": ...}`` picks it. The object is loaded in its rest pose (a mesh turned
+    onto its most stable face unless ``rest_pose="as_given"``), centred under the gripper. The
+    open gripper starts ``task.descent_m`` (5 cm) above the grasp pose and descends to it in
+    ``task.descent_steps`` (6) scripted steps while the object settles; the grasp height is the
+    object's mid-height, raised so the fingertips clear the floor (:meth:`grasp_height_m`).
+    Randomness (the object, ``random_move``'s three way points and goal, the engine's seed)
+    comes from the env's ``np_random``. An object that collapsed under its own weight while
+    settling is refused (``ValueError``); a fault while settling raises
+    :class:`~tactile_core.backend.SimulationError`. At construction, an object the gripper cannot
+    grasp (:class:`tactile_core.placement.GraspLimits`) or the backend cannot run is refused.
+
+    ## Episode End
+
+    - Termination: success (the last of the T steps is reached with the object held); dropped
+      (during lift or hold the object drifts more than ``task.drop_distance_m``, 4 cm, from where
+      it sat relative to the TCP when the lift began, or neither pad touches it for
+      ``task.contact_loss_steps``, 3, steps); broken (a pad force above the object's burst force,
+      a compression 1 - gap / rest width above its limit while both pads touch, or the volume
+      below ``task.collapse_volume_fraction``, 0.5, of rest); or a simulation fault.
+    - Simulation fault: a backend report with a non-finite or malformed field, a negative force,
+      an object node more than ``task.blowup_distance_m`` (1 m) from the TCP, or a
+      :class:`~tactile_core.backend.SimulationError` from the engine ends the episode:
+      ``terminated=True``, ``info["sim_error"]`` and ``info["sim_error_reason"]``, reward 0 and
+      the last valid observation (inside the space). The next ``reset()`` reloads the world.
+    - Truncation: the env judges its own last step (success or failure) and terminates there,
+      so by itself it never truncates. ``gym.make`` adds gymnasium's ``TimeLimit`` of 64 steps
+      (the default T), which also sets ``truncated=True`` on that last, terminated step; with a
+      ``task`` of another T pass ``gym.make(..., max_episode_steps=task.max_steps)``.
+    - After the end, ``step()`` raises ``RuntimeError`` until ``reset()``.
+
+    ## Arguments
+
+    ``gym.make("TactileGrasp-v0", backend="pybullet", scenario="basic", image_size=128, seed=0)``
+    (every argument is a keyword; a bad one raises ``ValueError`` naming it):
+
+    - ``backend="pybullet"``: a registered backend (:func:`tactile_core.backend_names`:
+      ``pybullet``, ``sapien`` and plug-ins).
+    - ``scenario="basic"``: a registered scenario, its objects and lift path (``basic``,
+      ``random_move``, ``more_objects``, ``novel_shapes`` and plug-ins).
+    - ``object=None``: a registered object name to use in every episode instead of the draw.
+    - ``robot="floating_2f85"``: a registered robot (``floating_2f85``, ``arm6_2f85``, ``panda``).
+    - ``image_size=128``: S, the side of every image in pixels, even, in [16, 512].
+    - ``seed=None``: None or an int >= 0; seeds the first ``reset()`` that gives no seed, and
+      the sensors' noise.
+    - ``renderer="numpy"``: ``"numpy"``, ``"pyrender"`` or ``"auto"`` (pyrender, else numpy with
+      a one-line warning); numpy is measured 3-4x faster on a CPU and gives the same images.
+    - ``tactile_dtype="float32"``: ``"float32"`` or ``"uint8"``, the default ``tactile`` dtype.
+    - ``task=None``: a :class:`~tactile_core.task.GraspTaskConfig` (phases, thresholds, reward);
+      None: the default, its grasp phase sized for the gripper
+      (:meth:`~tactile_core.task.GraspTaskConfig.for_gripper`).
+    - ``simulation=None``: a :class:`~tactile_core.specs.SimulationSpec` (control period,
+      physics steps per backend, gravity); None: the default.
+    - ``sensor=None``: a :class:`~tactile_core.specs.TactileSensorSpec` for the reward's pads
+      and the default ``tactile`` sensor; None: the robot's pads with a 3 mm gel.
+    - ``camera=None``: a :class:`~tactile_core.specs.CameraSpec` for the default
+      ``segmentation`` camera and the render view; None: the default pose.
+    - ``render_mode=None``: None or ``"rgb_array"``.
+    - ``sensors=None``: registered sensor names or specs that compose the observation; None:
+      the default three. ``camera`` and ``tactile_dtype`` configure the default sensors only and
+      are refused with ``sensors=...`` (put them in the specs).
+
+    ## Reset options
+
+    ``reset(seed=None, options=None)``: ``seed`` is None or an int >= 0; ``options`` is None or
+    a dict of these keys (:data:`RESET_OPTIONS`; any other key is refused, naming the valid ones):
+
+    - ``"object"``: a registered object name for this episode, checked as ``object`` is.
+
+    ## Info keys
+
+    ``reset()`` and ``step()`` return:
+
+    - ``success`` (and the same value as ``is_success``), ``dropped``, ``broken``,
+      ``sim_error``: bools, how the episode ended (all False before the end);
+    - ``sim_error_reason``: str, only on the step that ends in a simulation fault;
+    - ``peak_pad_force_n``: float, the largest pad force so far this episode (N);
+    - ``peak_compression``: float, the largest compression so far while both pads touched;
+    - ``contact_fraction``: float, this step's P (0 on a fault step);
+    - ``object``: str, the episode's object;
+    - ``phase``: str, ``"grasp"``, ``"lift"`` or ``"hold"`` for the step just taken (``"grasp"``
+      after ``reset()``).
+
+    ## Rendering
+
+    ``render_mode="rgb_array"``: ``render()`` returns a 256 x 256 x 3 uint8 colour view from the
+    segmentation camera (``metadata["render_fps"]`` 20). ``gymnasium.wrappers.RecordVideo``
+    writes it through moviepy: ``pip install 'tactile-grasp[video]'``.
+
+    ## Version History
+
+    - v0: the paper's task; observations composed from sensor plug-ins, the default three
+      bit-identical to the original ones.
+    """
+
+    # Not a ClassVar: gymnasium.Env declares ``metadata`` an instance attribute (mypy refuses
+    # the override), though every env sets it on the class.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012
 
     def __init__(
         self,
@@ -230,8 +333,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         )
         self._backend: PhysicsBackend | None = None
         self._default_seed = seed
-        self._meshes: dict[ObjectSpec, TetMesh] = {}
-        self.observation_space = self.sensors.observation_space
+        # gymnasium types a Dict space as Space[dict[str, Space]]; its samples are arrays.
+        self.observation_space = cast(
+            "gym.spaces.Space[dict[str, NDArray]]", self.sensors.observation_space
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
         self._step_count = 0
         self._last_state: BackendState | None = None
@@ -260,11 +365,6 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.grasp_limits.check(obj)
         return obj
 
-    def _mesh(self, obj: ObjectSpec) -> TetMesh:
-        if obj not in self._meshes:
-            self._meshes[obj] = tetrahedralize(obj)
-        return self._meshes[obj]
-
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray], dict[str, Any]]:
@@ -278,7 +378,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             obj = self._checked_object(options["object"])
         if obj is None:
             obj = self._scenario_specs[int(self.np_random.integers(len(self._scenario_specs)))]
-        mesh = self._mesh(obj)
+        mesh = object_mesh(obj)  # the backend loads this same mesh, in this node order
         cfg = self.task
 
         grasp = np.array([0.0, 0.0, self.grasp_height_m(obj)])
@@ -302,9 +402,11 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             self._backend = make_backend(self.backend_name)
         self._last_state = None  # no episode runs until this reset has succeeded
         self._backend.load(scene)
+        # The robot's visuals come from its URDF, the same for every engine; the backend only
+        # says which row of link_poses is which link.
         self.sensors.bind(
             scene_geometry(
-                self._backend.robot_visuals(), mesh, obj, self._backend.link_names(), self.robot
+                robot_visuals(self.robot), mesh, obj, self._backend.link_names(), self.robot
             )
         )
         # Scripted descent to the aligned pose while the object settles, fingers held open.
@@ -396,7 +498,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     def _check_settled(self, obj: ObjectSpec, mesh: TetMesh, state: BackendState) -> None:
         """Refuse an object that collapsed under its own weight while settling."""
         volume = mesh.volume(state.object_vertices) / mesh.volume()
-        height = float(np.ptp(state.object_vertices[:, 2])) / obj.size_m[2]
+        height = float(np.ptp(state.object_vertices[:, 2])) / obj.resolved_size_m[2]
         limit = self.task.collapse_volume_fraction
         if volume < limit or height < limit:
             e = obj.material.youngs_modulus_pa

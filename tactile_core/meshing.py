@@ -21,8 +21,10 @@ in the user's cache folder (:func:`mesh_cache_dir`). The same spec thus gives th
 the same order in every call and every process on a machine, and the shipped shapes on every
 machine.
 
-The node order is the contract with the backends: a backend reports the deformed positions of
-``TetMesh.vertices`` in this order, and the core renders ``surface_faces`` over them.
+The node order is the contract with the backends: :func:`object_mesh` gives the env, the sensors
+and every backend the same read-only mesh of an object (built once per process), a backend
+reports the deformed positions of its ``vertices`` in this order, and the core renders
+``surface_faces`` over them.
 """
 
 from __future__ import annotations
@@ -32,9 +34,9 @@ import hashlib
 import importlib.util
 import math
 import os
-import tempfile
 import time
 import warnings
+from collections import OrderedDict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import ModuleType
@@ -45,6 +47,7 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay
 
+from .atomic import atomic_path
 from .specs import MESH_EXTENT_RANGE_M, ObjectSpec
 
 
@@ -92,7 +95,7 @@ def tetrahedralize(spec: ObjectSpec) -> TetMesh:
     nodes in the same order in every call and every process (see the module docstring);
     ``ValueError`` naming the file or generator when its surface cannot be used. Callers get
     their own copies of the arrays."""
-    sx, sy, sz = spec.size_m
+    sx, sy, sz = spec.resolved_size_m
     h = spec.mesh_resolution_m
     layers = max(2, math.ceil(sz / h))
     if spec.shape == "box":
@@ -104,6 +107,46 @@ def tetrahedralize(spec: ObjectSpec) -> TetMesh:
         points = _disk_points(sx / 2, h)
         return _extrude(points, Delaunay(points).simplices, sz, layers)
     return _mesh_object(spec)
+
+
+OBJECT_MESH_CACHE_SIZE = 64
+"""Shared meshes :func:`object_mesh` keeps (least recently used dropped first)."""
+_SHARED_MESHES: OrderedDict[tuple[Any, ...], TetMesh] = OrderedDict()
+
+
+def object_mesh(spec: ObjectSpec) -> TetMesh:
+    """The one tetrahedral mesh of ``spec`` in this process, shared by the env, the sensors
+    and every backend: equal specs (and specs that differ only in fields the geometry does
+    not depend on, such as mass or material) give the same object (``is``), with read-only
+    arrays. Its node order is the contract: backends report
+    :attr:`tactile_core.backend.BackendState.object_vertices` row i as node i of its
+    ``vertices``. Use :func:`tetrahedralize` for a private, writable copy."""
+    stamp = _file_stamp(spec.mesh_file) if spec.mesh_file is not None else None
+    key = (_geometry_key(spec), stamp)
+    mesh = _SHARED_MESHES.get(key)
+    if mesh is not None:
+        _SHARED_MESHES.move_to_end(key)
+        return mesh
+    mesh = tetrahedralize(spec)
+    for array in (mesh.vertices, mesh.tets, mesh.surface_faces):
+        array.setflags(write=False)  # shared: a consumer that writes would move everyone's
+    _SHARED_MESHES[key] = mesh
+    while len(_SHARED_MESHES) > OBJECT_MESH_CACHE_SIZE:
+        _SHARED_MESHES.popitem(last=False)
+    return mesh
+
+
+def _geometry_key(spec: ObjectSpec) -> tuple[Any, ...]:
+    # The fields tetrahedralize reads; the rest (name, mass, material, colour) do not change
+    # the nodes, so objects that differ only there share one mesh.
+    return (
+        spec.shape,
+        spec.size_m,
+        spec.mesh_file,
+        spec.mesh_generator,
+        spec.node_budget,
+        spec.mesh_resolution_m,
+    )
 
 
 def load_scaled_mesh(path: str | Path, size_m: tuple[float, float, float]) -> trimesh.Trimesh:
@@ -350,7 +393,7 @@ def check_mesh_source(spec: ObjectSpec) -> None:
     ``size_m`` extent in :data:`~tactile_core.specs.MESH_EXTENT_RANGE_M`."""
     _check_source_exists(spec)
     low, high = MESH_EXTENT_RANGE_M
-    for axis, extent in zip("xyz", spec.size_m, strict=True):
+    for axis, extent in zip("xyz", spec.resolved_size_m, strict=True):
         if not low <= extent <= high:
             raise ValueError(
                 f"size_m.{axis} of mesh object {spec.name!r} ({mesh_source(spec)}) must be in "
@@ -387,7 +430,7 @@ def object_surface(spec: ObjectSpec) -> trimesh.Trimesh:
     """The closed surface of a ``shape="mesh"`` spec, scaled to ``size_m`` with its
     bounding box's bottom-centre at the origin (a fresh copy)."""
     vertices, faces = _native_surface(spec)
-    return _scaled(vertices, faces, spec.size_m)
+    return _scaled(vertices, faces, spec.resolved_size_m)
 
 
 def read_mesh_file(path: str | Path) -> trimesh.Trimesh:
@@ -535,6 +578,7 @@ def mesh_cache_dir() -> Path:
 def clear_mesh_cache() -> None:
     """Forget the meshes held in memory (the on-disk caches stay)."""
     _MEMORY_CACHE.clear()
+    _SHARED_MESHES.clear()
     _surface_and_key.cache_clear()
 
 
@@ -606,19 +650,9 @@ def _store(path: Path, mesh: TetMesh) -> tuple[NDArray[np.float64], NDArray[np.i
         a.setflags(write=False)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        os.close(fd)
-        save_tet_mesh(tmp, mesh)
-        try:
-            os.link(tmp, path)  # atomic, and fails if the file exists: the first one wins
-        except FileExistsError:
-            pass
-        except OSError:  # no hard links on this file system: rename, rarely racing
-            if not path.exists():
-                os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        # overwrite=False: published only if absent, so the first process to write wins.
+        with atomic_path(path, unique=True, overwrite=False) as tmp:
+            save_tet_mesh(tmp, mesh)
     except OSError as err:
         if not _WARNED_CACHE:
             warnings.warn(
@@ -781,7 +815,8 @@ def _ftetwild_module() -> ModuleType:
     """pytetwild's compiled fTetWild wrapper. Loaded on its own: ``import pytetwild`` also
     imports PyVista (for its accessor), which this library neither needs nor declares."""
     spec = importlib.util.find_spec("pytetwild")
-    folder = None if spec is None else (spec.submodule_search_locations or [None])[0]
+    locations = None if spec is None else spec.submodule_search_locations
+    folder = locations[0] if locations else None
     found = sorted(Path(folder).glob("PyfTetWildWrapper*")) if folder else []
     if not found:
         raise ImportError(

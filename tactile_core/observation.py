@@ -50,22 +50,32 @@ __all__ = [
 
 
 def scene_geometry(
-    visuals: list[VisualMesh],
+    visuals: Sequence[VisualMesh],
     mesh: TetMesh,
     obj: ObjectSpec,
     link_names: Sequence[str],
     robot: RobotSpec | None = None,
 ) -> SceneGeometry:
-    """Pack the robot visuals once, so posing them each frame is one batched transform."""
+    """Pack the robot visuals once, each matched by its link name to the row of
+    ``BackendState.link_poses`` that ``link_names`` (the backend's) gives it, so posing them
+    each frame is one batched transform. ``ValueError`` naming the link and the backend's
+    links when a visual's link is not among them."""
     if not visuals:
-        raise ValueError("robot_visuals must hold at least one mesh")
+        raise ValueError("the robot must have at least one visual mesh")
+    rows = {name: i for i, name in enumerate(link_names)}
     vertices, faces, links = [], [], []
     offset = 0
     for visual in visuals:
+        if visual.link not in rows:
+            owner = f"robot {robot.name!r}" if robot is not None else "the robot"
+            raise ValueError(
+                f"link {visual.link!r} of {owner} has a visual but the backend reports no "
+                f"pose for it; its links: {', '.join(link_names)}"
+            )
         v = np.asarray(visual.mesh.vertices, dtype=np.float64)
         vertices.append(v)
         faces.append(np.asarray(visual.mesh.faces, dtype=np.int64) + offset)
-        links.append(np.full(len(v), visual.link_index, dtype=np.int64))
+        links.append(np.full(len(v), rows[visual.link], dtype=np.int64))
         offset += len(v)
     return SceneGeometry(
         object=obj,

@@ -39,6 +39,7 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from .atomic import atomic_write
 from .geometry import pose_from_rpy, transform_points
 from .meshing import object_surface
 from .specs import ObjectSpec, RobotSpec
@@ -178,9 +179,8 @@ def rest_object(obj: ObjectSpec) -> ObjectSpec:
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", obj.name)
     path = _rest_dir() / f"{stem}_{key}.ply"
     if not path.is_file():
-        staging = path.with_suffix(".tmp.ply")
-        turned.export(str(staging))
-        staging.replace(path)
+        with atomic_write(path, unique=True) as fh:  # concurrent workers may race here
+            turned.export(file_obj=fh, file_type="ply")
     # The file as read back (float32 vertices) fixes size_m, so meshing it scales by 1.
     read = trimesh.load(str(path), force="mesh")
     lo, hi = read.bounds

@@ -43,7 +43,7 @@ from .specs import ObjectSpec
 SurfaceGenerator = Callable[[], trimesh.Trimesh]
 """``() -> trimesh.Trimesh``: a closed surface in metres, the same every call."""
 
-SURFACES: Registry[SurfaceGenerator] = Registry("mesh_generator")
+SURFACES: Registry[SurfaceGenerator] = Registry("mesh_generator", group="tactile_grasp.surfaces")
 """Closed surfaces built by code, by name: ``ObjectSpec.mesh_generator`` names one."""
 
 

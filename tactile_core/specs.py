@@ -9,8 +9,9 @@ number never reaches a physics engine. Specs are immutable: derive variants with
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from numbers import Real
 from typing import Literal
 
 from .validation import (
@@ -158,9 +159,17 @@ class ObjectSpec:
             require_name("group", self.group)
 
     @property
+    def resolved_size_m(self) -> tuple[float, float, float]:
+        """``size_m`` of a built spec: ``__post_init__`` always sets it (a ``None`` is
+        replaced by the surface's own size), so this only narrows its type."""
+        if self.size_m is None:
+            raise ValueError(f"object {self.name!r}: size_m is unset")
+        return self.size_m
+
+    @property
     def rest_width_m(self) -> float:
         """Width along the closing axis (x) before any squeeze (m)."""
-        return self.size_m[0]
+        return self.resolved_size_m[0]
 
 
 @dataclass(frozen=True)
@@ -353,34 +362,124 @@ class RobotSpec:
         return self.arm is None
 
 
+PHYSICS_DT_S: tuple[tuple[str, float], ...] = (("pybullet", 0.001), ("sapien", 1.0 / 240.0))
+"""Default physics step of each shipped engine (s): PyBullet's FEM sinks and explodes above
+about 1 ms; SAPIEN's particle springs are calibrated at 240 Hz (at 1 kHz the same gain comes
+out ~1.3x stiffer and costs ~4x as much)."""
+DT_MULTIPLE_TOLERANCE = 1e-6
+"""Largest distance of control_dt_s / step from an integer that still counts as a multiple."""
+
+
+def _physics_steps(value: object, control_dt_s: float) -> tuple[tuple[str, float], ...]:
+    """The given ``physics_dt_s`` entries as sorted (backend, step) pairs, each checked."""
+    if isinstance(value, bool | str | bytes) or isinstance(value, Real):
+        raise ValueError(
+            f"physics_dt_s is one step per backend, a mapping like {{'pybullet': 0.001}}; got "
+            f"{type(value).__name__} {value!r}. Backends left out keep their defaults "
+            f"({', '.join(f'{n}: {dt:.6g}' for n, dt in PHYSICS_DT_S)})"
+        )
+    pairs: list[tuple[object, object]] | None = None
+    if isinstance(value, Mapping):
+        pairs = list(value.items())
+    elif isinstance(value, Iterable):
+        entries = list(value)
+        if all(isinstance(e, tuple | list) and len(e) == 2 for e in entries):
+            pairs = [(e[0], e[1]) for e in entries]
+    if pairs is None:
+        raise ValueError(
+            f"physics_dt_s must map backend names to steps (s), e.g. {{'pybullet': 0.001}}, "
+            f"got {type(value).__name__} {value!r}"
+        )
+    steps: dict[str, float] = {}
+    for key, dt in pairs:
+        name = require_name("physics_dt_s key (a backend name)", key)
+        field_name = f"physics_dt_s[{name!r}]"
+        steps[name] = require_range(
+            field_name,
+            dt,  # type: ignore[arg-type]  # require_range refuses what is not a number
+            0.0,
+            control_dt_s,
+            low_inclusive=False,
+        )
+        ratio = control_dt_s / steps[name]
+        if abs(ratio - round(ratio)) > DT_MULTIPLE_TOLERANCE:
+            n = math.ceil(ratio)
+            raise ValueError(
+                f"control_dt_s ({control_dt_s}) must be a multiple of {field_name} "
+                f"({steps[name]:.6g}); e.g. {control_dt_s / n:.6g} ({n} steps per control "
+                f"period)"
+            )
+    return tuple(sorted(steps.items()))
+
+
+def _fitted(control_dt_s: float, longest_s: float) -> float:
+    """The longest step that divides ``control_dt_s`` into equal steps no longer than
+    ``longest_s`` (``longest_s`` itself where control_dt_s is a multiple of it)."""
+    ratio = control_dt_s / longest_s
+    if round(ratio) >= 1 and abs(ratio - round(ratio)) <= DT_MULTIPLE_TOLERANCE:
+        return longest_s
+    return control_dt_s / max(1, math.ceil(ratio))
+
+
 @dataclass(frozen=True)
 class SimulationSpec:
-    """Time stepping shared by all backends."""
+    """Time stepping: one control period for every backend, and each engine's own physics
+    step within it."""
 
     control_dt_s: float = 0.05
     """Duration of one env step (s), in (0, 1]."""
-    physics_dt_s: float = 0.001
-    """Largest physics step (s), in (0, control_dt_s]; control_dt_s must be a multiple of it.
-    A backend may step finer or, where its solver is calibrated at another rate, use its own
-    (SAPIEN runs at 240 Hz); every backend advances exactly control_dt_s per env step."""
+    physics_dt_s: Mapping[str, float] | tuple[tuple[str, float], ...] = ()
+    """Physics steps (s) chosen per backend, given as a mapping ``{backend name: step}`` (or
+    (name, step) pairs) and stored as sorted read-only pairs. Each lies in
+    (0, control_dt_s], and control_dt_s must be a multiple of it. A backend without an entry
+    runs at its default (:data:`PHYSICS_DT_S` for the shipped engines, else the backend's
+    own), its longest step: shortened to the fewest equal steps per control period where
+    control_dt_s is not a multiple of it. Read one with :meth:`physics_dt_for`, all the
+    shipped ones with :attr:`physics_steps`."""
     gravity_mps2: float = 9.81
 
     def __post_init__(self) -> None:
         require_range("control_dt_s", self.control_dt_s, 0.0, 1.0, low_inclusive=False)
-        require_range(
-            "physics_dt_s", self.physics_dt_s, 0.0, self.control_dt_s, low_inclusive=False
+        object.__setattr__(
+            self, "physics_dt_s", _physics_steps(self.physics_dt_s, self.control_dt_s)
         )
-        ratio = self.control_dt_s / self.physics_dt_s
-        if abs(ratio - round(ratio)) > 1e-6:
-            raise ValueError(
-                f"control_dt_s ({self.control_dt_s}) must be a multiple of physics_dt_s "
-                f"({self.physics_dt_s})"
-            )
         require_non_negative("gravity_mps2", self.gravity_mps2)
 
+    def physics_dt_for(self, backend: str, default: float | None = None) -> float:
+        """The physics step (s) that backend ``backend`` takes: its :attr:`physics_dt_s`
+        entry; else its default from :data:`PHYSICS_DT_S`, else ``default`` (a third-party
+        backend's own longest step), fitted to the control period. ``ValueError`` naming the
+        backend when there is none of these."""
+        given = dict(self._given_steps)
+        if backend in given:
+            return given[backend]
+        longest = dict(PHYSICS_DT_S).get(backend, default)
+        if longest is None:
+            raise ValueError(
+                f"SimulationSpec has no physics step for backend {backend!r} (it has "
+                f"{', '.join(self.physics_steps)}); give one, physics_dt_s={{{backend!r}: "
+                f"...}}, or pass the backend's own default"
+            )
+        field_name = f"the default physics step of backend {backend!r}"
+        return _fitted(self.control_dt_s, require_positive(field_name, longest))
+
+    def substeps_for(self, backend: str, default: float | None = None) -> int:
+        """Physics steps per control period of backend ``backend`` (see
+        :meth:`physics_dt_for`)."""
+        return round(self.control_dt_s / self.physics_dt_for(backend, default))
+
     @property
-    def substeps(self) -> int:
-        return round(self.control_dt_s / self.physics_dt_s)
+    def _given_steps(self) -> tuple[tuple[str, float], ...]:
+        # __post_init__ stored the given entries as sorted, checked pairs.
+        assert isinstance(self.physics_dt_s, tuple)
+        return self.physics_dt_s
+
+    @property
+    def physics_steps(self) -> dict[str, float]:
+        """The step (s) of every shipped backend and of every backend given an entry (a new
+        dict each call)."""
+        names = sorted({*dict(PHYSICS_DT_S), *dict(self._given_steps)})
+        return {name: self.physics_dt_for(name) for name in names}
 
 
 @dataclass(frozen=True)

@@ -8,9 +8,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import trimesh
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from .backend import VisualMesh
 from .catalogue import resolve_robot_file
 from .specs import RobotSpec
 
@@ -213,13 +215,7 @@ def urdf_pad_size(urdf: str | Path, pad_links: tuple[str, ...]) -> tuple[float, 
     """(width, length) of the first pad link's box in a URDF (relative to the robots asset
     folder unless absolute)."""
     file = resolve_robot_file(str(urdf))
-    try:
-        mtime = file.stat().st_mtime_ns
-    except OSError:
-        raise ValueError(
-            f"robot file {str(file)!r} cannot be read as URDF: it does not exist"
-        ) from None
-    return _pad_size_cached(str(file), mtime, tuple(pad_links))
+    return _pad_size_cached(str(file), _file_version(file), tuple(pad_links))
 
 
 def check_pad_spec(robot: RobotSpec, pad_size_m: tuple[float, float]) -> None:
@@ -298,6 +294,135 @@ def check_robot_urdf(robot: RobotSpec) -> tuple[PadGeometry, PadGeometry]:
             f"midpoint is at {np.round(mid, 4).tolist()} m in its frame"
         )
     return left, right
+
+
+# ---------------------------------------------------------------------------- visuals
+CYLINDER_SECTIONS = 24
+"""Facets around a cylinder visual (what the PyBullet backend rendered before the core read
+the visuals: the golden observations were recorded with it)."""
+SPHERE_SUBDIVISIONS = 2
+"""Icosphere subdivisions of a sphere visual (320 triangles)."""
+VISUAL_GEOMETRIES: tuple[str, ...] = ("box", "cylinder", "sphere", "capsule", "mesh")
+"""``<visual><geometry>`` elements the core turns into triangles."""
+
+
+def robot_visuals(robot: RobotSpec) -> tuple[VisualMesh, ...]:
+    """The visual geometry of the robot's description file (the arm's if it has an arm, else
+    the gripper's), one :class:`VisualMesh` per ``<visual>`` in file order, each in its link's
+    frame. Engine-free and the same for every backend: the core poses them with the
+    backend's :attr:`BackendState.link_poses`, matched by link name. Parsed once per file
+    version; the meshes are shared and read-only."""
+    return urdf_visuals(robot_file(robot))
+
+
+def urdf_visuals(path: str | Path) -> tuple[VisualMesh, ...]:
+    """Every ``<visual>`` of a URDF as a :class:`VisualMesh` (see :func:`robot_visuals`):
+    boxes, cylinders, spheres, capsules and mesh files (any format trimesh reads, relative to
+    the URDF's folder, ``<mesh scale>`` applied), placed by the ``<origin>``. ``ValueError``
+    naming the file and the link for geometry it cannot build."""
+    file = Path(path)
+    return _urdf_visuals_cached(str(file), _file_version(file))
+
+
+def _file_version(file: Path) -> int:
+    """The file's modification time (ns): part of every per-file cache key here, so an edited
+    robot file is read again."""
+    try:
+        return file.stat().st_mtime_ns
+    except OSError:
+        raise ValueError(
+            f"robot file {str(file)!r} cannot be read as URDF: it does not exist"
+        ) from None
+
+
+@functools.lru_cache(maxsize=16)
+def _urdf_visuals_cached(file: str, mtime_ns: int) -> tuple[VisualMesh, ...]:
+    root = read_urdf(Path(file))
+    out = []
+    for link in root.iter("link"):
+        name = str(link.get("name"))
+        for visual in link.findall("visual"):
+            geometry = visual.find("geometry")
+            if geometry is None or len(geometry) == 0:
+                continue  # a visual without geometry draws nothing
+            mesh = _visual_geometry(geometry[0], Path(file), name)
+            mesh.apply_transform(_origin(visual.find("origin")))
+            for array in (mesh.vertices, mesh.faces):
+                array.setflags(write=False)
+            out.append(VisualMesh(link=name, mesh=mesh))
+    return tuple(out)
+
+
+def _visual_geometry(element: ET.Element, file: Path, link: str) -> trimesh.Trimesh:
+    """Triangles of one ``<geometry>`` child in the visual frame."""
+    where = f"link {link!r} of robot file {str(file)!r}"
+
+    def number(attribute: str) -> float:
+        try:
+            return float(element.get(attribute, ""))
+        except ValueError:
+            raise ValueError(
+                f"<{element.tag}> visual of {where} needs a number {attribute}=, got "
+                f"{element.get(attribute)!r}"
+            ) from None
+
+    if element.tag == "box":
+        size = [float(v) for v in element.get("size", "").split()]
+        if len(size) != 3:
+            raise ValueError(f"<box> visual of {where} needs size='x y z'")
+        return trimesh.creation.box(extents=size)
+    if element.tag == "cylinder":
+        return trimesh.creation.cylinder(
+            radius=number("radius"), height=number("length"), sections=CYLINDER_SECTIONS
+        )
+    if element.tag == "sphere":
+        return trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=number("radius"))
+    if element.tag == "capsule":
+        return trimesh.creation.capsule(height=number("length"), radius=number("radius"))
+    if element.tag == "mesh":
+        mesh = _mesh_file(_visual_mesh_path(element.get("filename", ""), file, where)).copy()
+        scale = [float(v) for v in element.get("scale", "1 1 1").split()]
+        if len(scale) == 1:
+            scale *= 3
+        if len(scale) != 3:
+            raise ValueError(f"<mesh> visual of {where} needs scale='x y z'")
+        if scale != [1.0, 1.0, 1.0]:
+            mesh.apply_scale(scale)
+        return mesh
+    raise ValueError(
+        f"visual geometry <{element.tag}> of {where} is not supported; supported: "
+        f"{', '.join(VISUAL_GEOMETRIES)}"
+    )
+
+
+def _visual_mesh_path(name: str, file: Path, where: str) -> Path:
+    """A ``<mesh filename>``: absolute, ``file://``, relative to the URDF's folder, or
+    ``package://PKG/...`` looked up under the URDF's folder and its parents."""
+    if name.startswith("file://"):
+        name = name[len("file://") :]
+    candidates = [Path(name) if Path(name).is_absolute() else file.parent / name]
+    if name.startswith("package://"):
+        package, _, rest = name[len("package://") :].partition("/")
+        candidates = [file.parent / rest]
+        candidates += [folder / package / rest for folder in file.parents]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise ValueError(
+        f"mesh file {name!r} of the visual of {where} does not exist (looked in "
+        f"{', '.join(str(c) for c in candidates[:3])})"
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _mesh_file(path: Path) -> trimesh.Trimesh:
+    try:
+        mesh = trimesh.load(str(path), force="mesh")
+    except Exception as err:  # trimesh raises many types for unreadable files
+        raise ValueError(f"mesh file {str(path)!r} cannot be read: {err}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ValueError(f"mesh file {str(path)!r} holds no triangles")
+    return mesh
 
 
 def finger_joint_limits(robot: RobotSpec) -> dict[str, dict[str, float]]:

@@ -21,7 +21,7 @@ import torch.utils.tensorboard  # warm import for the children
 import tqdm
 
 from agents.config import TrainConfig
-from agents.train import CHECKPOINT_NAME, Trainer
+from agents.training import CHECKPOINT_NAME, Trainer
 
 #: The process that imported this module: the fork server when the preload worked.
 IMPORTED_BY = os.getpid()

@@ -13,15 +13,18 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-import trimesh
 
 import tactile_core as tc
-from tactile_core import BackendState, GripperCommand, SceneSpec, VisualMesh
+from tactile_core import BackendState, GripperCommand, SceneSpec
+from tactile_core.backend import pad_gap, require_command
 from tactile_core.geometry import pose_from_rpy
+from tactile_core.meshing import object_mesh
+from tactile_core.urdf import robot_file, urdf_link_poses
 
 HOLD_FORCE_N = 0.5
 LINKS = ("palm", "left_finger", "left_pad", "right_finger", "right_pad")
-FINGER_LENGTH_M = 0.05  # fingers reach 25 mm below the TCP, as on the shipped gripper
+"""The links of the shipped 2F-85 gripper file (and of robots made from it): the core draws
+their URDF visuals at the poses reported here."""
 
 
 class KinematicBackend:
@@ -34,7 +37,13 @@ class KinematicBackend:
     def load(self, scene: SceneSpec) -> None:
         self.scene = scene
         obj = scene.object
-        self.rest_nodes = tc.tetrahedralize(obj).vertices + np.asarray(scene.object_position_m)
+        self.rest_nodes = object_mesh(obj).vertices + np.asarray(scene.object_position_m)
+        # Each finger is rigidly fixed to its pad: its frame in the pad's, from the URDF.
+        frames = urdf_link_poses(robot_file(scene.robot))
+        self.finger_in_pad = [
+            np.linalg.inv(frames[pad]) @ frames[finger]
+            for finger, pad in (("left_finger", "left_pad"), ("right_finger", "right_pad"))
+        ]
         self.nodes = self.rest_nodes.copy()
         self.tcp = pose_from_rpy(scene.gripper_start_pose[:3], scene.gripper_start_pose[3:])
         self.travel = np.zeros(2)
@@ -50,6 +59,7 @@ class KinematicBackend:
         return np.clip(self.stiffness_npm * passed, 0.0, g.force_limit_n)
 
     def step(self, command: GripperCommand) -> None:
+        command = require_command(command)
         g = self.scene.robot.gripper
         dt = self.scene.simulation.control_dt_s
         speed = float(
@@ -84,31 +94,20 @@ class KinematicBackend:
 
     def state(self) -> BackendState:
         pads = self._pad_poses()
-        fingers = pads.copy()
+        fingers = [pads[i] @ self.finger_in_pad[i] for i in range(2)]
         links = np.stack([self.tcp, fingers[0], pads[0], fingers[1], pads[1]])
         return BackendState(
             time_s=self.time_s,
             tcp_pose=self.tcp.copy(),
             finger_positions_m=self.travel.copy(),
             finger_velocities_mps=self.speed.copy(),
-            pad_gap_m=float((pads[1, :3, 3] - pads[0, :3, 3]) @ self.tcp[:3, 0]),
+            pad_gap_m=pad_gap(pads, self.tcp),
             pad_forces_n=self._forces(),
             pad_poses=pads,
             link_poses=links,
             object_vertices=self.nodes.copy(),
             object_com=self.nodes.mean(axis=0),
         )
-
-    def robot_visuals(self) -> list[VisualMesh]:
-        palm = trimesh.creation.box((0.1, 0.03, 0.02))
-        palm.apply_translation((0.0, 0.0, self.scene.robot.gripper.palm_height_m + 0.01))
-        out = [VisualMesh(0, palm)]
-        for link in (1, 3):
-            # In its pad's frame: along pad y (the finger's length), behind the pad surface.
-            finger = trimesh.creation.box((0.02, FINGER_LENGTH_M, 0.008))
-            finger.apply_translation((0.0, 0.0, -0.004))
-            out.append(VisualMesh(link, finger))
-        return out
 
     def link_names(self) -> list[str]:
         return list(LINKS)

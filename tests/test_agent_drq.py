@@ -18,10 +18,16 @@ import torch
 from fake_envs import ENV_ID, TactileSignEnv
 from gymnasium import spaces
 
-from agents import DrQSACAgent, ReplayBuffer, TrainConfig, load_checkpoint
-from agents.evaluate import evaluate_policy, load_agent
+from agents import (
+    DrQSACAgent,
+    ReplayBuffer,
+    TrainConfig,
+    Trainer,
+    evaluate_policy,
+    load_agent,
+    load_checkpoint,
+)
 from agents.evaluate import main as evaluate_main
-from agents.train import Trainer
 from agents.train import main as train_main
 
 REPO = Path(__file__).resolve().parents[1]

@@ -28,7 +28,7 @@ import pytest
 from test_agent_drq import assert_same_checkpoint, log_table, tb_scalars, tiny_config
 
 from agents import load_checkpoint
-from agents.train import CHECKPOINT_NAME
+from agents.training import CHECKPOINT_NAME
 
 HERE = Path(__file__).resolve().parent
 TIMED_KILLS = 20

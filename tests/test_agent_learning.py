@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from test_agent_drq import tiny_config
 
-from agents.train import Trainer
+from agents.training import Trainer
 
 EPISODE_LENGTH = 8
 

@@ -19,8 +19,9 @@ from gymnasium.wrappers import FrameStackObservation
 from agents import DrQSACAgent, ReplayBuffer, TrainConfig, load_checkpoint
 from agents.config import DEFAULT_SENSORS, config_from_args
 from agents.replay import to_uint8_image, uint8_bounds
-from agents.train import Trainer, build_parser, keys_from_sensors
+from agents.train import build_parser
 from agents.train import main as train_main
+from agents.training import Trainer, keys_from_sensors
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

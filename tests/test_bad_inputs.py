@@ -36,8 +36,7 @@ import pytest
 import torch
 
 import tactile_core as tc
-from agents import TrainConfig, get_preset, load_checkpoint, save_checkpoint
-from agents.evaluate import evaluate_policy
+from agents import TrainConfig, evaluate_policy, get_preset, load_checkpoint, save_checkpoint
 from benchmarks.grasp.presets import SweepPreset
 from tactile_core.task import GraspTaskConfig
 from tactile_core.task.reward import RewardSpec
@@ -175,7 +174,7 @@ BAD_INPUTS = [
     ),
     api(
         "simulation-dt-ratio",
-        lambda c: tc.SimulationSpec(control_dt_s=0.05, physics_dt_s=0.003),
+        lambda c: tc.SimulationSpec(control_dt_s=0.05, physics_dt_s={"pybullet": 0.003}),
         "multiple of physics_dt_s",
     ),
     api("task-reward-str", lambda c: GraspTaskConfig(reward="1"), "reward must be a RewardSpec"),

@@ -11,7 +11,8 @@ import pytest
 import trimesh
 
 import tactile_core as tc
-from tactile_core.meshing import tetrahedralize, write_vtk
+from tactile_core.backend import pad_gap
+from tactile_core.meshing import object_mesh, tetrahedralize, write_vtk
 from tactile_core.task import (
     SCENARIOS,
     EpisodeMonitor,
@@ -35,8 +36,10 @@ def test_import_tactile_core_imports_no_engine() -> None:
 
 def test_catalogue_has_the_papers_six_objects() -> None:
     papers = {"cylinder", "box", "cylinder_small", "box_small", "cylinder_large", "box_large"}
-    # Besides them: the shipped everyday shapes (tactile_core.shapes), in their own group.
-    assert set(tc.OBJECTS.names()) == papers | set(tc.shapes.NOVEL_SHAPES)
+    # Besides them: the shipped everyday shapes (tactile_core.shapes), in their own group, and
+    # whatever installed plugins declare (the example plugin of tests/plugin_pkg in CI).
+    shipped = set(tc.OBJECTS.names()) - set(tc.OBJECTS.entry_point_names())
+    assert shipped == papers | set(tc.shapes.NOVEL_SHAPES)
     assert all(tc.get_object(n).group is None for n in papers)
     assert set(tc.TRAIN_OBJECTS) == {"cylinder", "box"}
     assert set(tc.TRAIN_OBJECTS).isdisjoint(tc.UNSEEN_OBJECTS)
@@ -82,8 +85,8 @@ def test_other_specs_validate() -> None:
         tc.TactileSensorSpec(gel_depth_m=0.0)
     with pytest.raises(ValueError, match="resolution_px"):
         tc.TactileSensorSpec(resolution_px=(4, 64))
-    with pytest.raises(ValueError, match="multiple of physics_dt_s"):
-        tc.SimulationSpec(control_dt_s=0.05, physics_dt_s=0.003)
+    with pytest.raises(ValueError, match=r"multiple of physics_dt_s\['pybullet'\]"):
+        tc.SimulationSpec(control_dt_s=0.05, physics_dt_s={"pybullet": 0.003})
     with pytest.raises(ValueError, match="force_limit_n"):
         replace(tc.get_robot("floating_2f85").gripper, force_limit_n=-1)
     with pytest.raises(ValueError, match="fov_y_deg"):
@@ -136,6 +139,73 @@ def test_tetrahedral_meshes_are_valid(name: str) -> None:
     assert lo[2] == pytest.approx(0.0) and len(mesh.vertices) < 200  # cheap enough for FEM
     edges = mesh.edges()
     assert (edges[:, 0] < edges[:, 1]).all() and len(np.unique(edges, axis=0)) == len(edges)
+
+
+def test_object_mesh_is_one_read_only_mesh_per_geometry() -> None:
+    box = tc.get_object("box")
+    mesh = object_mesh(box)
+    # Equal specs, and specs that differ only where the geometry does not, share the object.
+    assert object_mesh(replace(box)) is mesh
+    assert object_mesh(replace(box, name="heavy_box", mass_kg=2.0)) is mesh
+    assert object_mesh(replace(box, size_m=(0.06, 0.05, 0.06))) is not mesh
+    for array in (mesh.vertices, mesh.tets, mesh.surface_faces):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0
+    # tetrahedralize still hands out a private, writable copy of the same nodes.
+    private = tetrahedralize(box)
+    np.testing.assert_array_equal(private.vertices, mesh.vertices)
+    private.vertices[0] = 1.0
+    assert not np.array_equal(private.vertices, mesh.vertices)
+
+
+def test_pad_gap_is_measured_along_the_tcp_closing_axis() -> None:
+    tcp = tc.geometry.pose_from_rpy((0.1, 0.2, 0.3), (0.0, 0.0, np.pi / 2))  # x along world y
+    pads = np.repeat(tcp[None], 2, axis=0)
+    pads[0, :3, 3] -= 0.03 * tcp[:3, 0]
+    pads[1, :3, 3] += 0.03 * tcp[:3, 0] + [0.0, 0.0, 0.01]  # an offset along z is no gap
+    assert pad_gap(pads, tcp) == pytest.approx(0.06, abs=1e-12)
+
+
+def test_physics_steps_are_per_backend() -> None:
+    sim = tc.SimulationSpec()
+    # The defaults are what each engine ran before: 50 x 1 ms on PyBullet, 12 x 1/240 s on SAPIEN.
+    assert sim.physics_dt_for("pybullet") == 0.001 and sim.substeps_for("pybullet") == 50
+    assert sim.physics_dt_for("sapien") == 1.0 / 240.0 and sim.substeps_for("sapien") == 12
+    assert sim.physics_steps == {"pybullet": 0.001, "sapien": 1.0 / 240.0}
+    # An entry replaces that backend's default only, and survives replace().
+    sim = tc.SimulationSpec(physics_dt_s={"pybullet": 0.0025})
+    assert sim.physics_dt_for("pybullet") == 0.0025 and sim.substeps_for("pybullet") == 20
+    assert sim.physics_dt_for("sapien") == 1.0 / 240.0
+    assert replace(sim, gravity_mps2=1.0).physics_dt_for("pybullet") == 0.0025
+    assert sim == tc.SimulationSpec(physics_dt_s=[("pybullet", 0.0025)]) and hash(sim)
+    # A third-party backend reads its own entry, or falls back to the default it passes.
+    assert tc.SimulationSpec(physics_dt_s={"mine": 0.01}).physics_dt_for("mine") == 0.01
+    assert sim.physics_dt_for("mine", default=0.005) == 0.005
+    with pytest.raises(ValueError, match=r"no physics step for backend 'mine'.*pybullet, sapien"):
+        sim.physics_dt_for("mine")
+    # A default is the longest step: a control period it does not divide is cut into the
+    # fewest equal steps no longer than it (SAPIEN: 0.02 s in 5 x 4 ms).
+    short = tc.SimulationSpec(control_dt_s=0.02)
+    assert short.physics_dt_for("sapien") == pytest.approx(0.004)
+    assert short.substeps_for("sapien") == 5
+    assert sim.physics_dt_for("mine", default=0.03) == pytest.approx(0.025)
+
+
+@pytest.mark.parametrize(
+    ("value", "pattern"),
+    [
+        (0.001, r"one step per backend, a mapping like \{'pybullet': 0.001\}"),
+        ({"sapien": 0.003}, r"multiple of physics_dt_s\['sapien'\] \(0.003\)"),
+        ({"pybullet": 0.0}, r"physics_dt_s\['pybullet'\] must be in \(0.0, 0.05\]"),
+        ({"pybullet": 0.1}, r"physics_dt_s\['pybullet'\] must be in \(0.0, 0.05\]"),
+        ({"pybullet": "fast"}, r"physics_dt_s\['pybullet'\] must be a real number"),
+        ({"": 0.001}, "physics_dt_s key .* must be a non-empty string"),
+        ([0.001, 0.002], "must map backend names to steps"),
+    ],
+)
+def test_bad_physics_steps_name_the_entry(value: object, pattern: str) -> None:
+    with pytest.raises(ValueError, match=pattern):
+        tc.SimulationSpec(physics_dt_s=value)  # type: ignore[arg-type]
 
 
 def test_watertight_mesh_file_is_meshed(tmp_path) -> None:

@@ -30,12 +30,27 @@ def test_projection_equals_one_by_one_conv() -> None:
     torch.testing.assert_close(_project(x, weight, bias), F.conv2d(x, weight, bias))
 
 
-@pytest.mark.parametrize("outputs", [slice(0, 3), slice(0, 1), slice(1, 2), slice(2, 3)])
-def test_mixing_backward_matches_autograd(outputs: slice) -> None:
+@pytest.mark.parametrize(
+    ("feedback", "outputs"), [(True, (0, 1)), (True, (0,)), (True, (1,)), (False, ())]
+)
+def test_mixing_backward_matches_finite_differences(feedback: bool, outputs: tuple) -> None:
+    """``_Mix`` (weights, projections and feedback with a hand-written backward) passes
+    ``gradcheck`` for every input, the channels-last layout included."""
     torch.manual_seed(0)
-    args = [torch.randn(2, 3, 4, 5, dtype=torch.float64, requires_grad=True) for _ in range(2)]
-    logit = torch.randn(2, 1, 4, 5, dtype=torch.float64, requires_grad=True)
-    assert torch.autograd.gradcheck(lambda a, b, s: _Mix.apply(a, b, s)[outputs], (*args, logit))
+    fa, fb = (
+        torch.randn(2, 3, 4, 5, dtype=torch.float64)
+        .contiguous(memory_format=torch.channels_last)
+        .requires_grad_()
+        for _ in range(2)
+    )
+    w_a, w_b = (torch.randn(3, dtype=torch.float64, requires_grad=True) for _ in range(2))
+    extra = torch.randn(2, 1, 4, 5, dtype=torch.float64, requires_grad=True)
+
+    def mix(*args: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        out = _Mix.apply(*args, feedback)
+        return tuple(out[k] for k in outputs) if feedback else (out,)
+
+    assert torch.autograd.gradcheck(mix, (fa, fb, w_a, w_b, extra))
 
 
 def _reference_sca(sca: SpatialCrossAttention, fa: torch.Tensor, fb: torch.Tensor) -> tuple:

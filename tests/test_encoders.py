@@ -24,7 +24,7 @@ from encoders import (
     make_encoder,
     register_encoder,
 )
-from encoders import registry as registry_module
+from encoders.registry import ENCODERS
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 NAMES = ["csca", "ef", "lf", "so"]
@@ -221,7 +221,7 @@ def test_same_seed_same_output(name: str) -> None:
 def test_import_does_not_pull_simulators_or_sb3() -> None:
     code = (
         "import sys, encoders\n"
-        "bad = {'pybullet', 'sapien', 'tactile_core', 'stable_baselines3'}\n"
+        "bad = {'pybullet', 'sapien', 'stable_baselines3', 'tactile_core.env', 'backends'}\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in bad))\n"
     )
     proc = subprocess.run(
@@ -333,10 +333,8 @@ def test_make_encoder_unknown_name_lists_valid_names() -> None:
         make_encoder("transformer")
 
 
-def test_register_custom_encoder(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(registry_module, "_REGISTRY", dict(registry_module._REGISTRY))
-
-    @register_encoder("Mean")
+def test_register_custom_encoder() -> None:
+    @register_encoder("mean")
     class MeanEncoder(VisuoTactileEncoder):
         def __init__(self, **kwargs: object) -> None:
             super().__init__(**kwargs)
@@ -346,18 +344,26 @@ def test_register_custom_encoder(monkeypatch: pytest.MonkeyPatch) -> None:
         def _encode(self, segmentation: torch.Tensor, tactile: torch.Tensor) -> torch.Tensor:
             return torch.stack((segmentation.mean((1, 2, 3)), tactile.mean((1, 2, 3))), dim=1)
 
-    enc = make_encoder("mean", image_size=64, embed_dim=4)
-    assert isinstance(enc, MeanEncoder)
-    assert enc(*_inputs()).shape == (2, 4)
-    assert "mean" in available_encoders()
-    with pytest.raises(ValueError, match="already registered"):
-        register_encoder("csca")(MeanEncoder)
-    register_encoder("csca", overwrite=True)(MeanEncoder)
-    assert isinstance(make_encoder("csca", image_size=64), MeanEncoder)
-    with pytest.raises(TypeError):
-        register_encoder("bad")(torch.nn.Linear)
-    with pytest.raises(ValueError, match="name"):
-        register_encoder("")
+    builtin_csca = ENCODERS.get("csca")
+    try:
+        enc = make_encoder("mean", image_size=64, embed_dim=4)
+        assert isinstance(enc, MeanEncoder)
+        assert enc(*_inputs()).shape == (2, 4)
+        assert "mean" in available_encoders()
+        with pytest.raises(ValueError, match="unknown encoder 'Mean'"):
+            make_encoder("Mean")  # names are exact, as in every registry
+        with pytest.raises(ValueError, match="already registered"):
+            register_encoder("csca")(MeanEncoder)
+        register_encoder("csca", overwrite=True)(MeanEncoder)
+        assert isinstance(make_encoder("csca", image_size=64), MeanEncoder)
+        with pytest.raises(ValueError, match="VisuoTactileEncoder"):
+            register_encoder("bad")(torch.nn.Linear)
+        with pytest.raises(ValueError, match="name"):
+            register_encoder("")
+    finally:
+        ENCODERS.remove("mean")
+        register_encoder("csca", overwrite=True)(builtin_csca)
+    assert "bad" not in ENCODERS and ENCODERS.get("csca") is builtin_csca
 
 
 def test_docstring_examples_run() -> None:

@@ -8,10 +8,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from kinematic_backend import register as register_kinematic
 
 import tactile_core as tc
+from tactile_core import make_backend
+from tactile_core.backend import pad_gap
+from tactile_core.env import TactileGraspEnv
+from tactile_core.meshing import object_mesh
 
-BACKENDS = tc.backend_names()
+BACKENDS = ["pybullet", "sapien"]  # shipped engines; plugins: tests/test_backend_conformance.py
 
 
 def make(backend: str, **kwargs) -> gym.Env:
@@ -109,3 +114,69 @@ def test_observation_layout() -> None:
     assert left.max() > 0 and right.max() > 0  # both pads touch after closing
     assert proprio.shape == (7,) and proprio[6] > 0.005  # jaws travelled
     np.testing.assert_allclose(proprio[3:6], 0.0, atol=0.02)  # pointing down
+
+
+# -- the core / backend contract -----------------------------------------------------------
+ENGINES = ["pybullet", "sapien"]
+
+
+@pytest.mark.parametrize("backend", ENGINES)
+def test_env_and_backend_share_one_mesh_and_its_node_order(backend: str) -> None:
+    env = TactileGraspEnv(backend=backend, object="box", image_size=32, seed=0)
+    try:
+        env.reset(seed=0)
+        mesh = object_mesh(env._object)
+        # One mesh object for the env's judge, its sensors and the engine.
+        assert env._monitor.mesh is mesh
+        assert env.sensors.scene is not None
+        assert env.sensors.scene.object_faces is mesh.surface_faces
+        assert env._backend.object_mesh is mesh  # type: ignore[union-attr]
+    finally:
+        env.close()
+    # A fresh load with the object moved and turned: row i of the reported nodes is node i of
+    # the shared mesh (SAPIEN has settled it for 0.3 s by then: a sag under a millimetre).
+    engine = make_backend(backend)
+    yaw = 0.4
+    scene = tc.SceneSpec(
+        robot=tc.get_robot("floating_2f85"),
+        object=tc.get_object("box"),
+        object_position_m=(0.01, -0.02, 0.0),
+        object_yaw_rad=yaw,
+        gripper_start_pose=(0.0, 0.0, 0.2, 0.0, 0.0, 0.0),
+    )
+    try:
+        engine.load(scene)
+        state = engine.state()
+    finally:
+        engine.close()
+    pose = tc.geometry.pose_from_rpy(scene.object_position_m, (0.0, 0.0, yaw))
+    placed = mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
+    distance = np.linalg.norm(state.object_vertices[:, None] - placed[None], axis=2)
+    np.testing.assert_array_equal(distance.argmin(axis=1), np.arange(len(placed)))
+    assert np.diag(distance).max() < 2e-3
+    assert state.pad_gap_m == pad_gap(state.pad_poses, state.tcp_pose)  # the core's formula
+
+
+def test_a_bad_command_is_refused_with_one_message_on_every_engine() -> None:
+    scene = tc.SceneSpec(
+        robot=tc.get_robot("floating_2f85"),
+        object=tc.get_object("box_small"),
+        gripper_start_pose=(0.0, 0.0, 0.2, 0.0, 0.0, 0.0),
+    )
+    messages = {}
+    for backend in [*ENGINES, register_kinematic()]:
+        engine = make_backend(backend)
+        try:
+            engine.load(scene)
+            with pytest.raises(ValueError, match=r"step\(\) needs a GripperCommand") as err:
+                engine.step((np.eye(4), 0.01))  # type: ignore[arg-type]
+            messages[backend] = str(err.value)
+            assert engine.state().time_s == 0.0  # refused before anything moved
+        finally:
+            engine.close()
+    assert len(set(messages.values())) == 1, messages
+    # What a command holds is checked once, when it is made.
+    with pytest.raises(ValueError, match="tcp_target must be a finite 4x4 pose matrix"):
+        tc.GripperCommand(np.eye(3), 0.0)
+    with pytest.raises(ValueError, match="finger_speed_mps must be a finite number"):
+        tc.GripperCommand(np.eye(4), float("nan"))

@@ -69,9 +69,6 @@ def faulty_backend(inner: str) -> str:
                 self.fault = None  # one faulty report, then the engine is healthy again
             return state
 
-        def robot_visuals(self):
-            return self.inner.robot_visuals()
-
         def link_names(self) -> list[str]:
             return self.inner.link_names()
 

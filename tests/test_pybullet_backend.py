@@ -12,10 +12,14 @@ import dataclasses
 
 import numpy as np
 import pytest
+import trimesh
 
 pytest.importorskip("pybullet")
 
+import pybullet as p
+
 from backends.pybullet import PyBulletBackend
+from backends.pybullet.gripper import pose_from_pos_quat
 from backends.pybullet.softbody import COLLISION_MARGIN_M, _match_nodes, rest_pose
 from tactile_core import (
     BackendState,
@@ -28,6 +32,7 @@ from tactile_core import (
     make_backend,
     tetrahedralize,
 )
+from tactile_core.urdf import robot_visuals
 
 DT = SimulationSpec().control_dt_s
 
@@ -123,9 +128,11 @@ def test_load_shapes_and_node_order(backend: PyBulletBackend) -> None:
     np.testing.assert_allclose(s.pad_poses[0, :3, 2], [1, 0, 0], atol=1e-6)
     np.testing.assert_allclose(s.pad_poses[1, :3, 2], [-1, 0, 0], atol=1e-6)
     np.testing.assert_allclose(s.pad_poses[:, :3, 1], [[0, 0, 1], [0, 0, 1]], atol=1e-6)
-    visuals = backend.robot_visuals()
+    # The core's URDF visuals all find their link among the rows the backend reports.
+    visuals = robot_visuals(scene.robot)
     assert len(visuals) == 6  # palm (2 boxes), 2 fingers, 2 pads
-    assert all(0 <= v.link_index < len(s.link_poses) for v in visuals)
+    assert {v.link for v in visuals} <= set(backend.link_names())
+    assert len(backend.link_names()) == len(s.link_poses)
 
 
 def test_node_permutation_is_recovered_or_refused() -> None:
@@ -143,14 +150,60 @@ def test_visuals_match_collision_geometry(backend: PyBulletBackend) -> None:
     backend.load(scene_for("cylinder"))
     s = backend.state()
     by_link = {}
-    for v in backend.robot_visuals():
-        by_link.setdefault(v.link_index, []).append(v.mesh)
+    for v in robot_visuals(get_robot("floating_2f85")):
+        by_link.setdefault(v.link, []).append(v.mesh)
     # The pad link's box spans 3 mm behind its frame: its front face is the pad surface.
-    pad_link = next(i for i, m in enumerate(s.link_poses) if np.allclose(m, s.pad_poses[0]))
-    (pad_box,) = by_link[pad_link]
+    pad_row = next(i for i, m in enumerate(s.link_poses) if np.allclose(m, s.pad_poses[0]))
+    (pad_box,) = by_link[backend.link_names()[pad_row]]
     np.testing.assert_allclose(
         pad_box.bounds, [[-0.01, -0.02, -0.003], [0.01, 0.02, 0.0]], atol=1e-9
     )
+
+
+def _pybullet_visuals(backend: PyBulletBackend) -> dict[str, list[trimesh.Trimesh]]:
+    """PyBullet's own reading of the loaded robot's visuals (getVisualShapeData), turned into
+    triangles the way this backend rendered them before the core read the URDF itself."""
+    names = backend.link_names()
+    out: dict[str, list[trimesh.Trimesh]] = {}
+    for shape in p.getVisualShapeData(backend._robot, physicsClientId=backend.client_id):
+        link, geom, dims = shape[1], shape[2], shape[3]
+        if geom == p.GEOM_BOX:
+            mesh = trimesh.creation.box(extents=dims[:3])
+        elif geom == p.GEOM_CYLINDER:
+            mesh = trimesh.creation.cylinder(radius=dims[1], height=dims[0], sections=24)
+        elif geom == p.GEOM_SPHERE:
+            mesh = trimesh.creation.icosphere(subdivisions=2, radius=dims[0])
+        else:
+            assert geom == p.GEOM_MESH
+            mesh = trimesh.load(shape[4].decode(), force="mesh")
+            if tuple(dims[:3]) != (1.0, 1.0, 1.0):
+                mesh.apply_scale(dims[:3])
+        mesh.apply_transform(pose_from_pos_quat(shape[5], shape[6]))
+        out.setdefault(names[link + 1], []).append(mesh)
+    return out
+
+
+@pytest.mark.parametrize("robot", ["floating_2f85", "arm6_2f85", "panda"])
+def test_core_visuals_are_what_pybullet_reads_from_the_urdf(robot: str) -> None:
+    """Primitives (boxes, cylinders) and meshes (the Panda's, turned by their origins): the
+    core's triangles are PyBullet's to the bit, so PyBullet's images did not change."""
+    # A client of its own: after loading the Panda, a PyBullet client reloading another
+    # scene is not bit-identical to a fresh one (test_deterministic_... uses the shared one).
+    backend = PyBulletBackend()
+    try:
+        backend.load(scene_for("box_small", z=0.3, robot=robot))
+        theirs = _pybullet_visuals(backend)
+    finally:
+        backend.close()
+    ours: dict[str, list[trimesh.Trimesh]] = {}
+    for visual in robot_visuals(get_robot(robot)):
+        ours.setdefault(visual.link, []).append(visual.mesh)
+    assert ours.keys() == theirs.keys()
+    for link, meshes in ours.items():
+        assert len(meshes) == len(theirs[link]), link
+        for mine, engine in zip(meshes, theirs[link], strict=True):
+            np.testing.assert_array_equal(mine.faces, engine.faces)
+            np.testing.assert_array_equal(mine.vertices, engine.vertices)
 
 
 def test_reload_resets_everything(backend: PyBulletBackend) -> None:
@@ -308,12 +361,26 @@ def test_deterministic_across_loads_and_instances(backend: PyBulletBackend) -> N
         other.close()
 
 
+def test_physics_step_is_read_from_its_entry_in_the_spec(backend: PyBulletBackend) -> None:
+    def fixed_step(sim: SimulationSpec) -> float:
+        backend.load(scene_for("cylinder_small", simulation=sim))
+        params = p.getPhysicsEngineParameters(physicsClientId=backend.client_id)
+        return params["fixedTimeStep"]
+
+    assert fixed_step(SimulationSpec()) == pytest.approx(0.001)
+    assert fixed_step(SimulationSpec(physics_dt_s={"pybullet": 0.0005})) == pytest.approx(5e-4)
+    # Another engine's entry is not PyBullet's.
+    assert fixed_step(SimulationSpec(physics_dt_s={"sapien": 0.0025})) == pytest.approx(0.001)
+    backend.step(GripperCommand(backend.state().tcp_pose, 0.0))
+    assert backend.state().time_s == pytest.approx(DT)
+
+
 def test_stiff_object_does_not_raise(backend: PyBulletBackend) -> None:
     obj = get_object("cylinder_small")
     stiff = dataclasses.replace(
         obj, material=dataclasses.replace(obj.material, youngs_modulus_pa=5e8)
     )
-    sim = SimulationSpec(control_dt_s=0.05, physics_dt_s=0.05)  # split internally into 1 ms
+    sim = SimulationSpec(control_dt_s=0.05, physics_dt_s={"pybullet": 0.05})  # split into 1 ms
     backend.load(
         SceneSpec(
             robot=get_robot("floating_2f85"),
@@ -338,7 +405,7 @@ def test_arm_starts_at_pose_and_tracks(backend: PyBulletBackend) -> None:
     target[:3, 3] += [0.01, 0.0, -0.03]
     s = run(backend, target, 0.0, 4)
     np.testing.assert_allclose(s.tcp_pose[:3, 3], target[:3, 3], atol=3e-3)
-    assert len(backend.robot_visuals()) > 6
+    assert {v.link for v in robot_visuals(get_robot("arm6_2f85"))} <= set(backend.link_names())
     with pytest.raises(ValueError, match="out of reach"):
         backend.load(scene_for("cylinder", z=1.5, robot="arm6_2f85"))
 

@@ -19,6 +19,9 @@ import tactile_core as tc
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot, make_backend
 from tactile_core.catalogue import ROBOTS_DIR
 from tactile_core.env import TactileGraspEnv
+from tactile_core.meshing import object_mesh
+from tactile_core.observation import SensorSuite, scene_geometry
+from tactile_core.sensors.base import SensorContext
 from tactile_core.task.grasp import grasp_steps_for
 from tactile_core.urdf import (
     check_pad_spec,
@@ -26,13 +29,22 @@ from tactile_core.urdf import (
     finger_joint_limits,
     finger_link_names,
     pad_geometry,
+    robot_visuals,
     sensor_pad_size,
     urdf_pad_size,
+    urdf_visuals,
 )
 
 F2F85 = get_robot("floating_2f85")
 PANDA = get_robot("panda")
 GRIPPER_2F85_URDF = ROBOTS_DIR / "gripper_2f85" / "gripper_2f85.urdf"
+MESH_PALM_URDF = Path(__file__).parent / "mesh_visual_robot" / "gripper_mesh_palm.urdf"
+MESH_PALM = dataclasses.replace(
+    F2F85,
+    name="mesh_palm_test",
+    gripper=dataclasses.replace(F2F85.gripper, urdf=str(MESH_PALM_URDF)),
+)
+"""floating_2f85 whose palm is drawn by a mesh file (scaled, turned) instead of two boxes."""
 
 
 def _renamed_pads_robot(tmp_path: Path) -> tuple[tc.RobotSpec, Path]:
@@ -181,8 +193,10 @@ def test_panda_loads_with_facing_pads_and_its_tcp_follows_a_lift(backend: str) -
         np.testing.assert_allclose(s.pad_poses[:, :3, 3].mean(0), s.tcp_pose[:3, 3], atol=1e-4)
         names = b.link_names()
         assert {"panda_link0", "panda_hand", "panda_left_pad", "panda_tcp"} <= set(names)
-        # Every link with geometry is drawn, meshes included (13 of the 15 links).
-        assert len({v.link_index for v in b.robot_visuals()}) == 13
+        # Every link with geometry is drawn, meshes included (13 of the 15 links), from the
+        # core's reading of the URDF; each finds its pose among the backend's links.
+        visual_links = {v.link for v in robot_visuals(PANDA)}
+        assert len(visual_links) == 13 and visual_links <= set(names)
         target = s.tcp_pose.copy()
         for k in range(1, 11):  # 10 cm up in 0.5 s, with a 2 cm sideways swerve
             target[:3, 3] = [0.02 * np.sin(np.pi * k / 10), 0.0, 0.1 + 0.01 * k]
@@ -247,3 +261,92 @@ def test_panda_scripted_grasp_on_pybullet() -> None:
         assert info["success"], info
     finally:
         env.close()
+
+
+# --------------------------------------------------------------------------- visuals
+def test_mesh_visuals_are_read_scaled_and_placed_from_the_urdf() -> None:
+    visuals = robot_visuals(MESH_PALM)
+    assert [v.link for v in visuals] == [
+        "palm",
+        "left_finger",
+        "left_pad",
+        "right_finger",
+        "right_pad",
+    ]
+    palm = visuals[0].mesh
+    # palm.obj is the unit octahedron; the URDF scales it by (0.08, 0.02, 0.03), turns it
+    # 0.3 rad about z and lifts it 7 cm.
+    unit = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    c, s = np.cos(0.3), np.sin(0.3)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    expected = (unit * [0.08, 0.02, 0.03]) @ turn.T + [0.0, 0.0, 0.07]
+    distance = np.linalg.norm(palm.vertices[:, None] - expected[None], axis=2)
+    assert len(palm.vertices) == 6 and distance.min(axis=0).max() < 1e-12  # each one there
+    assert len(palm.faces) == 8 and palm.is_watertight
+    with pytest.raises(ValueError, match="read-only"):
+        palm.vertices[0] = 0.0  # shared by every env: nobody may move it
+    assert robot_visuals(MESH_PALM)[0] is visuals[0]  # parsed once
+
+
+@pytest.mark.parametrize(
+    ("geometry", "pattern"),
+    [
+        ('<cone radius="0.01"/>', r"<cone> of link 'palm' .* supported: box, cylinder"),
+        ('<mesh filename="nowhere.obj"/>', r"mesh file 'nowhere.obj' .* of link 'palm'"),
+        ('<box size="0.1 0.1"/>', r"<box> visual of link 'palm' .* needs size='x y z'"),
+        ('<sphere radius="big"/>', r"<sphere> visual of link 'palm' .* needs a number radius="),
+    ],
+)
+def test_unusable_visual_geometry_names_the_link_and_file(
+    tmp_path: Path, geometry: str, pattern: str
+) -> None:
+    urdf = tmp_path / "bad.urdf"
+    urdf.write_text(
+        f'<robot name="bad"><link name="palm"><visual><geometry>{geometry}</geometry>'
+        f"</visual></link></robot>"
+    )
+    with pytest.raises(ValueError, match=pattern):
+        urdf_visuals(urdf)
+
+
+def test_a_mesh_visual_robot_renders_the_same_on_both_engines() -> None:
+    obj = get_object("box")
+    scene = SceneSpec(robot=MESH_PALM, object=obj, gripper_start_pose=(0, 0, 0.2, 0, 0, 0))
+    states, names = {}, {}
+    for backend in ("pybullet", "sapien"):
+        engine = make_backend(_engine(backend))
+        try:
+            engine.load(scene)
+            states[backend], names[backend] = engine.state(), engine.link_names()
+        finally:
+            engine.close()
+    # The engines list the links in different orders; the core matches visuals by name.
+    assert names["pybullet"] != names["sapien"]
+    assert sorted(names["pybullet"]) == sorted(names["sapien"])
+
+    def segmentation(backend: str, state: tc.BackendState, visuals=None) -> np.ndarray:
+        suite = SensorSuite(("segmentation",), SensorContext(image_size_px=96, robot=MESH_PALM))
+        visuals = robot_visuals(MESH_PALM) if visuals is None else visuals
+        suite.bind(scene_geometry(visuals, object_mesh(obj), obj, names[backend], MESH_PALM))
+        return suite.observe(state)[0]["segmentation"]
+
+    # One state (PyBullet's), its link rows put in SAPIEN's order: the same image.
+    at_pybullet = states["pybullet"]
+    rows = [names["pybullet"].index(name) for name in names["sapien"]]
+    as_sapien = dataclasses.replace(at_pybullet, link_poses=at_pybullet.link_poses[rows])
+    image = segmentation("pybullet", at_pybullet)
+    np.testing.assert_array_equal(segmentation("sapien", as_sapien), image)
+    # The palm mesh is in it: without that visual the robot covers fewer pixels.
+    no_palm = [v for v in robot_visuals(MESH_PALM) if v.link != "palm"]
+    assert (segmentation("pybullet", at_pybullet, no_palm) == 1).sum() < (image == 1).sum()
+    # Each engine at its own state: the links sit where the URDF puts them on both, so the
+    # images differ at most on a few outline pixels.
+    for name in names["sapien"]:
+        np.testing.assert_allclose(
+            states["sapien"].link_poses[names["sapien"].index(name)],
+            at_pybullet.link_poses[names["pybullet"].index(name)],
+            atol=1e-4,
+        )
+    robot = (image == 1) | (segmentation("sapien", states["sapien"]) == 1)
+    differ = (segmentation("sapien", states["sapien"]) == 1) != (image == 1)
+    assert differ.sum() <= 0.02 * robot.sum()

@@ -18,6 +18,7 @@ if importlib.util.find_spec("sapien") is None:
 import tactile_core as tc
 from tactile_core import GripperCommand, SceneSpec
 from tactile_core.geometry import pose_from_rpy
+from tactile_core.urdf import robot_visuals
 
 ROBOT = tc.get_robot("floating_2f85")
 
@@ -161,9 +162,9 @@ def test_load_shapes(name: str) -> None:
     np.testing.assert_allclose(s.finger_positions_m, 0.0, atol=1e-6)
     assert s.pad_gap_m == pytest.approx(ROBOT.gripper.stroke_m, abs=1e-5)
     np.testing.assert_allclose(s.pad_forces_n, 0.0)
-    visuals = backend.robot_visuals()
-    assert len(visuals) == 6
-    assert s.link_poses.shape == (max(v.link_index for v in visuals) + 1, 4, 4)
+    # One pose per reported link; every link with a URDF visual among them.
+    assert s.link_poses.shape == (len(backend.link_names()), 4, 4)
+    assert {v.link for v in robot_visuals(ROBOT)} <= set(backend.link_names())
     # Pad frames: +z of the left pad points at the right one, the TCP midway between.
     assert s.pad_poses[0, :3, 2] @ s.tcp_pose[:3, 0] == pytest.approx(1.0, abs=1e-5)
     np.testing.assert_allclose(s.pad_poses[:, :3, 3].mean(0), s.tcp_pose[:3, 3], atol=1e-6)
@@ -171,6 +172,20 @@ def test_load_shapes(name: str) -> None:
     s.object_vertices[:] = 0.0
     assert np.abs(backend.state().object_vertices).max() > 0.01
     backend.close()
+
+
+def test_substep_is_read_from_its_entry_in_the_spec() -> None:
+    backend = tc.make_backend("sapien")
+    try:
+        backend.load(_scene("box"))
+        assert backend.physics_dt_s == 0.05 / 12  # the default, 1/240 s
+        sim = tc.SimulationSpec(physics_dt_s={"sapien": 0.0025, "pybullet": 0.0005})
+        backend.load(_scene("box", simulation=sim))
+        assert backend.physics_dt_s == pytest.approx(0.0025)
+        backend.step(GripperCommand(backend.state().tcp_pose, 0.0))
+        assert backend.state().time_s == pytest.approx(0.05)  # 20 substeps, one period
+    finally:
+        backend.close()
 
 
 def test_object_rests_stably() -> None:

@@ -467,7 +467,7 @@ def test_bad_attachments_links_types_and_renderers_are_refused():
 # ---------------------------------------------------------------------------------- env
 
 
-@pytest.mark.parametrize("backend", tc.backend_names())
+@pytest.mark.parametrize("backend", ["pybullet", "sapien"])
 def test_the_wrist_camera_sees_the_object_during_the_grasp(backend):
     env = gym.make(
         "TactileGrasp-v0",

@@ -15,9 +15,10 @@ import pytest
 import trimesh
 
 import tactile_core as tc
-from tactile_core import GripperCommand, SceneSpec, make_backend, tetrahedralize
+from tactile_core import GripperCommand, SceneSpec, make_backend
 from tactile_core.backend import BackendState
 from tactile_core.geometry import invert, pose_from_rpy
+from tactile_core.meshing import object_mesh
 from tactile_core.observation import scene_geometry
 from tactile_core.sensors import (
     GelMarkersSensor,
@@ -28,6 +29,7 @@ from tactile_core.sensors import (
     SensorContext,
 )
 from tactile_core.sensors.tracking import shared_tracker
+from tactile_core.urdf import robot_visuals
 
 CONTEXT = SensorContext(image_size_px=64)
 GEL = 0.003
@@ -383,7 +385,7 @@ def test_markers_and_shear_point_the_way_the_object_slips(backend: str, motion: 
     try:
         engine.load(SceneSpec(robot=ROBOT, object=obj, gripper_start_pose=(0, 0, z, 0, 0, 0)))
         scene = scene_geometry(
-            engine.robot_visuals(), tetrahedralize(obj), obj, engine.link_names(), ROBOT
+            robot_visuals(ROBOT), object_mesh(obj), obj, engine.link_names(), ROBOT
         )
         context = SensorContext(image_size_px=64, robot=ROBOT)
         markers = GelMarkersSensor(GelMarkersSpec(), context)

@@ -34,7 +34,7 @@ def test_plugin_is_small_and_outside_the_packages(plugin) -> None:
     assert not PLUGIN_FILE.resolve().is_relative_to(Path(tc.__file__).resolve().parent)
 
 
-@pytest.mark.parametrize("backend", tc.backend_names())
+@pytest.mark.parametrize("backend", ["pybullet", "sapien"])
 def test_plugin_sensor_works_in_the_env(plugin, backend: str) -> None:
     env = gym.make(
         tc.ENV_ID,
@@ -66,7 +66,7 @@ def test_agent_trains_on_the_plugin_sensor(plugin, tmp_path: Path) -> None:
     import torch
     from test_agent_drq import tiny_config
 
-    from agents.train import Trainer
+    from agents import Trainer
 
     cfg = tiny_config(
         tmp_path / "run",

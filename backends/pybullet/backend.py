@@ -18,12 +18,14 @@ from tactile_core.backend import (
     BackendState,
     GripperCommand,
     SimulationError,
-    VisualMesh,
+    pad_gap,
     register_backend,
+    require_command,
 )
 from tactile_core.catalogue import resolve_robot_file
 from tactile_core.geometry import pose_from_rpy
-from tactile_core.specs import SceneSpec
+from tactile_core.meshing import TetMesh
+from tactile_core.specs import PHYSICS_DT_S, SceneSpec
 
 from .arm import ArmDrive
 from .gripper import (
@@ -32,9 +34,7 @@ from .gripper import (
     jaw_mass_kg,
     joint_and_link_indices,
     link_frames,
-    pad_gap,
     require_names,
-    visual_meshes,
 )
 from .softbody import SoftObject, load_soft_object, quiet_stdout
 
@@ -61,6 +61,9 @@ class PyBulletBackend:
     name: ClassVar[str] = "pybullet"
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
     """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
+    default_physics_dt_s: ClassVar[float] = dict(PHYSICS_DT_S)["pybullet"]
+    """Physics step (s) where the spec gives none for :attr:`name` (a subclass registered
+    under another name steps like PyBullet)."""
 
     def __init__(self) -> None:
         self._client: int | None = None
@@ -80,12 +83,13 @@ class PyBulletBackend:
         # load (bad robot file, ...) cannot leave a half-built world looking usable.
         self._scene = None
         sim = scene.simulation
+        dt = sim.physics_dt_for(self.name, self.default_physics_dt_s)
         p.resetSimulation(p.RESET_USE_DEFORMABLE_WORLD, physicsClientId=c)
         # PyBullet's FEM sinks and explodes above ~1 ms per step: a longer physics step is
-        # split into internal substeps (the jaw servo still runs once per physics_dt_s).
-        internal = max(1, int(np.ceil(sim.physics_dt_s / MAX_INTERNAL_DT_S - 1e-9)))
+        # split into internal substeps (the jaw servo still runs once per physics step).
+        internal = max(1, int(np.ceil(dt / MAX_INTERNAL_DT_S - 1e-9)))
         p.setPhysicsEngineParameter(
-            fixedTimeStep=sim.physics_dt_s,
+            fixedTimeStep=dt,
             numSubSteps=internal if internal > 1 else 0,
             deterministicOverlappingPairs=1,
             physicsClientId=c,
@@ -110,7 +114,6 @@ class PyBulletBackend:
         )
         self._time = 0.0
         self._forces = np.zeros(2)
-        self._visuals = visual_meshes(self._robot, c)
         self._scene = scene
 
     def _load_robot(self, scene: SceneSpec) -> None:
@@ -158,7 +161,7 @@ class PyBulletBackend:
             fingers,
             grip.max_finger_travel_m,
             grip.force_limit_n,
-            scene.simulation.physics_dt_s,
+            scene.simulation.physics_dt_for(self.name, self.default_physics_dt_s),
             jaw_mass_kg(body, fingers, c),
         )
         if robot.arm is None:
@@ -205,16 +208,12 @@ class PyBulletBackend:
         """One control period: the TCP target is approached linearly (and by slerp) over the
         physics steps while the jaws run their servo at every step."""
         c, scene = self._require_loaded()
-        target = np.asarray(command.tcp_target, dtype=np.float64)
-        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
-            raise ValueError("command.tcp_target must be a finite 4x4 pose matrix")
-        speed = float(command.finger_speed_mps)
-        if not np.isfinite(speed):
-            raise ValueError(f"command.finger_speed_mps must be finite, got {speed}")
+        command = require_command(command)
+        target = command.tcp_target
         # The jaw actuator cannot go faster than the gripper's rated speed.
         vmax = scene.robot.gripper.max_closing_speed_mps
-        speed = min(max(speed, -vmax), vmax)
-        n = scene.simulation.substeps
+        speed = min(max(command.finger_speed_mps, -vmax), vmax)
+        n = scene.simulation.substeps_for(self.name, self.default_physics_dt_s)
         start = self._tcp_target
         rots = Rotation.from_matrix(np.stack([start[:3, :3], target[:3, :3]]))
         alphas = np.arange(1, n + 1) / n
@@ -278,11 +277,6 @@ class PyBulletBackend:
                 return True
         return False
 
-    def robot_visuals(self) -> list[VisualMesh]:
-        """Primitive robot geometry per link (index into ``BackendState.link_poses``)."""
-        self._require_loaded()
-        return list(self._visuals)
-
     def link_names(self) -> list[str]:
         """Base link, then every link in PyBullet order (the rows of ``link_poses``)."""
         c, _ = self._require_loaded()
@@ -290,6 +284,13 @@ class PyBulletBackend:
         return [name for name, _ in sorted(links.items(), key=lambda item: item[1])]
 
     # ------------------------------------------------------------------ extras
+    @property
+    def object_mesh(self) -> TetMesh:
+        """The shared mesh of the loaded object (:func:`tactile_core.meshing.object_mesh`),
+        whose node order ``state().object_vertices`` follows."""
+        self._require_loaded()
+        return self._object.mesh
+
     @property
     def client_id(self) -> int:
         """The PyBullet physics client id (for debugging and benchmarks)."""

@@ -1,4 +1,5 @@
-"""The two-jaw gripper: name lookup, jaw drive, floating-base drive, pads and visuals.
+"""The two-jaw gripper: name lookup, jaw drive, floating-base drive and link frames (the core
+reads the visuals from the URDF and poses them with these frames).
 
 Jaw drive. PyBullet's built-in joint motors (velocity or position control) stop pushing once a
 soft body resists, so they never squeeze it. The jaws therefore run a hand-written servo on
@@ -13,16 +14,12 @@ gains, so at rest on an object their forces are equal (symmetric control, no gea
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
-import trimesh
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
-
-from tactile_core.backend import VisualMesh
 
 JAW_MASS_KG = 0.06
 """Finger + pad mass of one jaw in the project's 2F-85 URDF (kg); the default of the servo
@@ -86,46 +83,6 @@ def link_frames(body: int, client: int) -> NDArray[np.float64]:
         for j, s in enumerate(states):
             out[j + 1] = pose_from_pos_quat(s[4], s[5])
     return out
-
-
-def visual_meshes(body: int, client: int) -> list[VisualMesh]:
-    """Box, cylinder and sphere visuals of a body as trimesh meshes in their link frames.
-
-    Link index i of PyBullet maps to ``link_index`` i + 1 (0 is the base), matching
-    :func:`link_frames`. Mesh-file visuals are loaded with trimesh (scaled as in the URDF).
-    """
-    out: list[VisualMesh] = []
-    for shape in p.getVisualShapeData(body, physicsClientId=client):
-        link, geom, dims = shape[1], shape[2], shape[3]
-        if geom == p.GEOM_BOX:
-            mesh = trimesh.creation.box(extents=dims[:3])
-        elif geom == p.GEOM_CYLINDER:
-            mesh = trimesh.creation.cylinder(radius=dims[1], height=dims[0], sections=24)
-        elif geom == p.GEOM_SPHERE:
-            mesh = trimesh.creation.icosphere(subdivisions=2, radius=dims[0])
-        elif geom == p.GEOM_MESH and shape[4]:
-            mesh = _mesh_file(shape[4].decode(), tuple(float(v) for v in dims[:3]))
-        else:
-            continue
-        # Visual frames from getVisualShapeData are relative to the URDF link frame.
-        mesh.apply_transform(pose_from_pos_quat(shape[5], shape[6]))
-        rgba = (np.clip(np.asarray(shape[7]), 0.0, 1.0) * 255).astype(np.uint8)
-        mesh.visual.face_colors = np.tile(rgba, (len(mesh.faces), 1))
-        out.append(VisualMesh(link_index=link + 1, mesh=mesh))
-    return out
-
-
-def _mesh_file(path: str, scale: tuple[float, float, float]) -> trimesh.Trimesh:
-    """A visual mesh file as one trimesh, scaled (a fresh copy: callers colour it)."""
-    mesh = _load_mesh(path).copy()
-    if scale != (1.0, 1.0, 1.0):
-        mesh.apply_scale(scale)
-    return mesh
-
-
-@functools.lru_cache(maxsize=64)
-def _load_mesh(path: str) -> trimesh.Trimesh:
-    return trimesh.load(path, force="mesh")
 
 
 def jaw_mass_kg(body: int, finger_links: tuple[int, int], client: int) -> float:
@@ -247,8 +204,3 @@ class FloatingBase:
 def pos_quat(m: NDArray[np.float64]) -> tuple[list[float], list[float]]:
     """Position and (x, y, z, w) quaternion lists of a 4x4 transform, as PyBullet takes them."""
     return m[:3, 3].tolist(), Rotation.from_matrix(m[:3, :3]).as_quat().tolist()
-
-
-def pad_gap(pad_poses: NDArray[np.float64], tcp_pose: NDArray[np.float64]) -> float:
-    """Distance between the two pad surfaces along the TCP closing (x) axis (m)."""
-    return float((pad_poses[1, :3, 3] - pad_poses[0, :3, 3]) @ tcp_pose[:3, 0])

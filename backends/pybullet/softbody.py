@@ -1,9 +1,10 @@
 """FEM deformable objects: an :class:`ObjectSpec` becomes a PyBullet Neo-Hookean soft body.
 
-The core's :class:`~tactile_core.meshing.TetMesh` node order is the contract with the renderer,
-so this module writes exactly that mesh to a ``.vtk`` file, loads it, and checks (once per
-load) where PyBullet put every node. PyBullet 3.2.7 keeps the VTK order, but the check costs
-one nearest-neighbour query and protects the contract against a different engine build.
+The core's shared mesh of the object (:func:`~tactile_core.meshing.object_mesh`) and its node
+order are the contract with the renderer, so this module writes exactly that mesh to a ``.vtk``
+file, loads it, and checks (once per load) where PyBullet put every node, mapping a renumbered
+node back. PyBullet 3.2.7 keeps the VTK order, but the check costs one comparison (a
+nearest-neighbour query when it fails) and protects the contract against another engine build.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import pybullet as p
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from tactile_core.meshing import TetMesh, tetrahedralize, write_vtk
+from tactile_core.meshing import TetMesh, object_mesh, write_vtk
 from tactile_core.specs import ObjectSpec
 
 COLLISION_MARGIN_M = 0.001
@@ -30,23 +31,16 @@ COLLISION_MARGIN_M = 0.001
 rigid pads tunnel into the mesh at 1 ms steps, larger ones leave a visible air gap."""
 
 _CACHE_DIR: Path | None = None
-_MESH_CACHE: dict[str, tuple[TetMesh, Path]] = {}
+_VTK_FILES: dict[str, Path] = {}
+"""``.vtk`` file of each shared mesh written so far, by a digest of its nodes and tets."""
 
 
-def _spec_key(spec: ObjectSpec) -> str:
-    # Only the fields that change the tetrahedra matter for the file; the rest (mass,
-    # material) are passed to loadSoftBody directly.
-    text = repr(
-        (
-            spec.shape,
-            spec.size_m,
-            spec.mesh_file,
-            spec.mesh_generator,
-            spec.node_budget,
-            spec.mesh_resolution_m,
-        )
-    )
-    return hashlib.sha1(text.encode()).hexdigest()[:16]
+def _mesh_key(mesh: TetMesh) -> str:
+    # The file holds exactly the shared mesh: key it by what it holds, so a mesh rebuilt
+    # after the core's cache dropped it never reuses a stale file.
+    h = hashlib.sha1(np.ascontiguousarray(mesh.vertices).tobytes())
+    h.update(np.ascontiguousarray(mesh.tets).tobytes())
+    return h.hexdigest()[:16]
 
 
 def _cache_dir() -> Path:
@@ -57,14 +51,13 @@ def _cache_dir() -> Path:
 
 
 def mesh_and_vtk(spec: ObjectSpec) -> tuple[TetMesh, Path]:
-    """The object's tetrahedral mesh and a ``.vtk`` file of it, built once per geometry."""
-    key = _spec_key(spec)
-    cached = _MESH_CACHE.get(key)
-    if cached is not None and cached[1].is_file():
-        return cached
-    mesh = tetrahedralize(spec)
-    path = write_vtk(mesh, _cache_dir() / f"{spec.name}_{key}.vtk")
-    _MESH_CACHE[key] = (mesh, path)
+    """The object's shared tetrahedral mesh and a ``.vtk`` file of it, written once."""
+    mesh = object_mesh(spec)
+    key = _mesh_key(mesh)
+    path = _VTK_FILES.get(key)
+    if path is None or not path.is_file():
+        path = write_vtk(mesh, _cache_dir() / f"{spec.name}_{key}.vtk")
+        _VTK_FILES[key] = path
     return mesh, path
 
 

@@ -1,9 +1,8 @@
 """The SAPIEN 3 physics backend (CPU PhysX, no rendering device needed).
 
 One :meth:`SapienBackend.step` advances exactly ``scene.simulation.control_dt_s``, in equal
-PhysX substeps of at most :attr:`SapienBackend.max_physics_dt_s` (1/240 s: 12 substeps per
-0.05 s). ``scene.simulation.physics_dt_s`` is not used: its 1 ms default is what PyBullet's FEM
-needs; this model is calibrated at its own substep (a 1 kHz run costs ~4x as much and, with
+PhysX substeps of ``scene.simulation.physics_dt_for("sapien")`` (default 1/240 s: 12 substeps
+per 0.05 s). The model is calibrated at that default (a 1 kHz run costs ~4x as much and, with
 the same spring gain, comes out ~1.3x stiffer). The deformable is a particle-spring network
 (:mod:`.particles`), the gripper a floating articulation (:mod:`.gripper`) or, for a robot
 with an arm, the arm's URDF as a fixed-base articulation driven by IK (:mod:`.arm`).
@@ -20,14 +19,20 @@ import sapien
 import sapien.physx as physx
 from numpy.typing import NDArray
 
-from tactile_core.backend import BackendState, GripperCommand, VisualMesh, register_backend
+from tactile_core.backend import (
+    BackendState,
+    GripperCommand,
+    pad_gap,
+    register_backend,
+    require_command,
+)
 from tactile_core.catalogue import resolve_robot_file
 from tactile_core.geometry import pose_from_rpy
-from tactile_core.meshing import TetMesh, tetrahedralize
-from tactile_core.specs import ObjectSpec, SceneSpec
+from tactile_core.meshing import TetMesh, object_mesh
+from tactile_core.specs import PHYSICS_DT_S, ObjectSpec, SceneSpec
 
 from .arm import ArmGripper
-from .gripper import FloatingGripper, urdf_visuals
+from .gripper import FloatingGripper
 from .particles import ParticleBodies, ParticleModel, build_particle_model, spawn_particles
 
 # Collision groups: word 0 = what a shape is, word 1 = what it collides with. Particles do
@@ -44,16 +49,18 @@ _BLOW_UP_DISTANCE_M = 100.0
 
 _ModelKey = tuple[ObjectSpec, tuple[float, float], float]
 _MODEL_CACHE: dict[_ModelKey, tuple[TetMesh, ParticleModel]] = {}
+_NODE_TOLERANCE_M = 1e-6
+"""Largest distance (m) of a spawned particle from its mesh node (PhysX poses are float32)."""
 
 
 def _particle_model(
     spec: ObjectSpec, pad_size: tuple[float, float], solver_gain: float
 ) -> tuple[TetMesh, ParticleModel]:
-    """Mesh + particle model of a spec, cached: the calibration solve costs ~0.1 s and
-    every reset reloads the same object."""
+    """The shared mesh of a spec and its particle model, cached: the calibration solve costs
+    ~0.1 s and every reset reloads the same object. Particle i is node i of the mesh."""
     key = (spec, pad_size, solver_gain)
-    if key not in _MODEL_CACHE:
-        mesh = tetrahedralize(spec)
+    mesh = object_mesh(spec)
+    if key not in _MODEL_CACHE or _MODEL_CACHE[key][0] is not mesh:
         try:
             model = build_particle_model(spec, mesh, pad_size, solver_gain=solver_gain)
         except ValueError:
@@ -79,9 +86,9 @@ class SapienBackend:
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
     """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
 
-    max_physics_dt_s: ClassVar[float] = 1.0 / 240.0
-    """Largest PhysX substep (s); the control period is split into the fewest equal substeps
-    no longer than this."""
+    default_physics_dt_s: ClassVar[float] = dict(PHYSICS_DT_S)["sapien"]
+    """PhysX substep (s) where the spec gives none for :attr:`name` (a subclass registered
+    under another name steps like this one); the springs are calibrated at it."""
     force_window_s: ClassVar[float] = 0.01
     """Pad forces are the mean contact force over the last substeps of a control period
     spanning this long (s): one particle contact flickers from substep to substep."""
@@ -114,7 +121,6 @@ class SapienBackend:
     def __init__(self) -> None:
         self._scene: sapien.Scene | None = None
         self._spec: SceneSpec | None = None
-        self._visuals: list[VisualMesh] = []
 
     # -- Protocol -----------------------------------------------------------------------------
 
@@ -122,7 +128,7 @@ class SapienBackend:
         """Build floor, gripper (open, at its start pose) and object from scratch."""
         self.close()
         sim = scene.simulation
-        self._substeps = math.ceil(sim.control_dt_s / self.max_physics_dt_s - 1e-9)
+        self._substeps = sim.substeps_for(self.name, self.default_physics_dt_s)
         self._dt = sim.control_dt_s / self._substeps
         self._force_substeps = min(self._substeps, max(1, round(self.force_window_s / self._dt)))
 
@@ -149,7 +155,7 @@ class SapienBackend:
         mu = obj.material.friction
         material = physx.PhysxMaterial(mu, mu, 0.0)
         self._add_ground(world, material)
-        urdf = self._load_robot(world, scene, material)
+        self._load_robot(world, scene, material)
         pad_size = self._pad_size()
         self._mesh, self._model = _particle_model(obj, pad_size, self.solver_stiffness_gain)
         object_pose = pose_from_rpy(scene.object_position_m, (0.0, 0.0, scene.object_yaw_rad))
@@ -161,6 +167,7 @@ class SapienBackend:
             _OBJECT_GROUPS,
             solver_iterations=self.particle_solver_iterations(obj),
         )
+        self._check_node_order(object_pose, obj.name)
 
         self._scene, self._spec = world, scene
         self._pad_of = {}
@@ -171,7 +178,6 @@ class SapienBackend:
         self._forces = np.zeros(2)
         self._finger_speed = np.zeros(2)
         self._blown = False
-        self._visuals = self._make_visuals(urdf)
 
         for _ in range(round(self.settle_time_s / self._dt)):
             self._gripper.update_fingers(self._dt)
@@ -220,12 +226,11 @@ class SapienBackend:
         """Advance one control period: the base moves along a straight line to the commanded
         TCP pose, the jaws follow the commanded speed."""
         world, spec = self._require_loaded()
-        target = np.asarray(command.tcp_target, dtype=np.float64)
-        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
-            raise ValueError(f"tcp_target must be a finite 4x4 matrix, got shape {target.shape}")
-        speed = float(command.finger_speed_mps)
-        if not math.isfinite(speed):
-            raise ValueError(f"finger_speed_mps must be finite, got {speed!r}")
+        command = require_command(command)
+        target = command.tcp_target
+        # The jaw actuator cannot go faster than the gripper's rated speed (as on PyBullet).
+        vmax = spec.robot.gripper.max_closing_speed_mps
+        speed = min(max(command.finger_speed_mps, -vmax), vmax)
         period = spec.simulation.control_dt_s
         self._time += period
         if self._blown:
@@ -262,7 +267,7 @@ class SapienBackend:
         pads = g.pad_poses()
         vertices = self._particles.positions()
         masses = self._model.masses
-        gap = float((pads[1, :3, 3] - pads[0, :3, 3]) @ tcp[:3, 0])
+        gap = pad_gap(pads, tcp)
         state = BackendState(
             time_s=self._time,
             tcp_pose=tcp,
@@ -279,11 +284,6 @@ class SapienBackend:
             state = _nan_state(state)
         return state
 
-    def robot_visuals(self) -> list[VisualMesh]:
-        """Boxes of the URDF visuals, one entry per shape, in its link's frame."""
-        self._require_loaded()
-        return list(self._visuals)
-
     def link_names(self) -> list[str]:
         """The URDF links in ``link_poses`` order."""
         self._require_loaded()
@@ -297,6 +297,13 @@ class SapienBackend:
         self._gripper = None  # type: ignore[assignment]
 
     # -- helpers ------------------------------------------------------------------------------
+
+    @property
+    def object_mesh(self) -> TetMesh:
+        """The shared mesh of the loaded object (:func:`tactile_core.meshing.object_mesh`),
+        whose node order ``state().object_vertices`` follows."""
+        self._require_loaded()
+        return self._mesh
 
     @property
     def particle_model(self) -> ParticleModel:
@@ -385,13 +392,19 @@ class SapienBackend:
         ):
             self._blown = True
 
-    def _make_visuals(self, urdf: Path) -> list[VisualMesh]:
-        meshes = urdf_visuals(urdf)
-        out = []
-        for index, link in enumerate(self._gripper.visual_links):
-            for mesh in meshes.get(link.name, []):
-                out.append(VisualMesh(link_index=index, mesh=mesh))
-        return out
+    def _check_node_order(self, object_pose: NDArray[np.float64], name: str) -> None:
+        """The node-order contract, checked once per load: particle i spawned at node i of
+        the shared mesh (lifted by the contact radius, as :func:`spawn_particles` does)."""
+        expected = self._mesh.vertices @ object_pose[:3, :3].T + object_pose[:3, 3]
+        expected[:, 2] += self._model.contact_radius
+        got = self._particles.positions()
+        error = float(np.abs(got - expected).max()) if got.shape == expected.shape else np.inf
+        if error > _NODE_TOLERANCE_M:
+            raise RuntimeError(
+                f"SAPIEN's particles of {name!r} do not follow the nodes of "
+                f"its tetrahedral mesh (largest mismatch {error:.3g} m); cannot report them "
+                f"in TetMesh order"
+            )
 
 
 def _nan_state(state: BackendState) -> BackendState:

@@ -15,7 +15,7 @@ opening (and so the squeeze) where the hold began. The jaws and the link poses l
 
 SAPIEN's URDF loader builds render materials for ``<visual>`` elements, which needs a
 rendering device; physics must not, so the loader is given a copy of the URDF without visuals
-and the visuals are read here with :mod:`xml.etree` as trimesh geometry for the core renderer.
+(the core reads the visuals itself, :func:`tactile_core.urdf.robot_visuals`, for every engine).
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 import sapien
 import sapien.physx as physx
-import trimesh
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
@@ -74,48 +73,6 @@ def _axis_frame(axis: tuple[float, float, float]) -> sapien.Pose:
     m = np.eye(4)
     m[:3, :3] = np.column_stack([a, b, np.cross(a, b)])
     return sapien.Pose(m.astype(np.float32))
-
-
-def urdf_visuals(urdf_path: Path) -> dict[str, list[trimesh.Trimesh]]:
-    """Visual geometry of every link of a URDF, in the link frame (boxes, cylinders,
-    spheres and meshes)."""
-    root = ET.parse(urdf_path).getroot()
-    out: dict[str, list[trimesh.Trimesh]] = {}
-    for link in root.iter("link"):
-        meshes = []
-        for vis in link.findall("visual"):
-            origin = vis.find("origin")
-            xyz = [
-                float(s)
-                for s in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
-            ]
-            rpy = [
-                float(s)
-                for s in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
-            ]
-            tf = np.eye(4)
-            tf[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
-            tf[:3, 3] = xyz
-            geom = vis.find("geometry")
-            if geom is None or len(geom) == 0:
-                continue
-            g = geom[0]
-            if g.tag == "box":
-                mesh = trimesh.creation.box([float(s) for s in g.get("size").split()])
-            elif g.tag == "cylinder":
-                mesh = trimesh.creation.cylinder(float(g.get("radius")), float(g.get("length")))
-            elif g.tag == "sphere":
-                mesh = trimesh.creation.icosphere(2, float(g.get("radius")))
-            elif g.tag == "mesh":
-                mesh = trimesh.load(str(urdf_path.parent / g.get("filename")), force="mesh")
-                if g.get("scale"):
-                    mesh.apply_scale([float(s) for s in g.get("scale").split()])
-            else:
-                continue
-            mesh.apply_transform(tf)
-            meshes.append(mesh)
-        out[link.get("name")] = meshes
-    return out
 
 
 def _physics_only_urdf(urdf_path: Path, folder: Path) -> Path:

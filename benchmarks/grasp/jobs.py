@@ -22,7 +22,7 @@ def train_job(spec: dict[str, Any]) -> dict[str, Any]:
 
     from agents.config import get_preset
     from agents.malloc import tune_malloc
-    from agents.train import CHECKPOINT_NAME, Trainer
+    from agents.training import CHECKPOINT_NAME, Trainer
 
     tune_malloc()  # jobs run in their own worker processes (see agents.malloc)
     start = time.perf_counter()
@@ -71,18 +71,16 @@ def read_curve(path: Path, column: str) -> dict[str, list[float]]:
 
 
 def _policy(spec: dict[str, Any], env: Any) -> Any:
+    """The job's policy: ``scripted``, or the encoder trained into ``spec["checkpoint"]``."""
+    from agents.policies import PolicySpec, load_policy
+
     if spec["policy"] == "scripted":
-        import tactile_core
-
-        return tactile_core.ScriptedGraspPolicy.for_robot(env.unwrapped.robot)
-    import torch
-
-    from agents.evaluate import load_agent
-
+        return load_policy("scripted", env)
     if spec.get("threads"):
+        import torch
+
         torch.set_num_threads(int(spec["threads"]))
-    agent = load_agent(spec["checkpoint"], env, device="cpu")
-    return lambda obs: agent.act(obs, eval=True)
+    return load_policy(PolicySpec("checkpoint", str(spec["checkpoint"])), env, device="cpu")
 
 
 def eval_job(spec: dict[str, Any]) -> dict[str, Any]:

@@ -9,8 +9,6 @@ from its last checkpoint. A job that raises is recorded with its error and the s
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -22,6 +20,8 @@ from typing import Any
 
 from tqdm import tqdm
 
+from tactile_core.atomic import atomic_write
+
 from .jobs import eval_job, train_job
 from .presets import BASELINE, METHODS, SweepPreset
 
@@ -31,10 +31,9 @@ EVAL_SEED = 10_000
 
 def write_json_atomic(path: Path, data: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
+    # unique: a temp of its own per write, as two sweeps may share a results folder.
+    with atomic_write(path, "w", unique=True) as fh:
         json.dump(data, fh, indent=1)
-    os.replace(tmp, path)
 
 
 def run_job(kind: str, spec: dict[str, Any]) -> dict[str, Any]:

@@ -87,7 +87,9 @@ def _gl_camera(view: PinholeView) -> CameraRenderer:
     return PyrenderCameraRenderer(view)
 
 
-RENDERERS: Registry[RendererBackend] = Registry("renderer", RendererBackend)
+RENDERERS: Registry[RendererBackend] = Registry(
+    "renderer", RendererBackend, group="tactile_grasp.renderers"
+)
 RENDERERS.add("numpy", RendererBackend(tactile=NumpyTactileRenderer, camera=NumpyCameraRenderer))
 RENDERERS.add("pyrender", RendererBackend(tactile=_gl_tactile, camera=_gl_camera))
 

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..backend import BackendState
-from ..registry import Registry
+from ..registry import ENTRY_POINT_PREFIX, Registry
 from ..specs import ObjectSpec, RobotSpec
 from ..validation import require_int_range
 
@@ -83,7 +83,7 @@ class SensorSpec:
                 f"{', '.join((*PAD_ATTACHMENTS, WORLD))} or 'link:NAME', got {self.attach_to!r}"
             )
 
-    def resolved(self, context: SensorContext) -> SensorSpec:
+    def resolved(self: S, context: SensorContext) -> S:
         """This spec with anything left to the robot filled in (e.g. a gel pad's size read
         from the robot's file), checked against it; the default has nothing to fill."""
         return self
@@ -176,7 +176,10 @@ class SceneGeometry:
 class Sensor(Protocol):
     """One observation: built from a spec, bound to each scene, observing backend states."""
 
-    spec: SensorSpec
+    def __init__(self, spec: SensorSpec, context: SensorContext) -> None: ...
+
+    @property
+    def spec(self) -> SensorSpec: ...
 
     @property
     def key(self) -> str: ...
@@ -267,8 +270,58 @@ class SensorEntry:
     default_spec: SensorSpec
 
 
-SENSORS: Registry[SensorEntry] = Registry("sensor", SensorEntry)
-"""Registered sensors by name; ``env(sensors=("name", ...))`` uses their default specs."""
+def sensor_entry(name: str, cls: Any, spec: SensorSpec | None = None) -> SensorEntry:
+    """The :class:`SensorEntry` that registers sensor class ``cls`` as ``name``, checked:
+    ``spec`` is the default spec the name stands for (``cls.spec_type()`` if omitted)."""
+    spec_type = getattr(cls, "spec_type", None)
+    if not (isinstance(spec_type, type) and issubclass(spec_type, SensorSpec)):
+        raise ValueError(
+            f"register_sensor({name!r}): {getattr(cls, '__name__', cls)!r} needs a "
+            f"spec_type class attribute that is a SensorSpec subclass"
+        )
+    for method in ("observe", "bind", "reset", "close"):
+        if not callable(getattr(cls, method, None)):
+            raise ValueError(f"register_sensor({name!r}): {cls.__name__} lacks {method}()")
+    default = spec_type() if spec is None else spec
+    if not isinstance(default, spec_type):
+        raise ValueError(
+            f"register_sensor({name!r}): spec must be a {spec_type.__name__}, "
+            f"got {type(default).__name__}"
+        )
+    return SensorEntry(cls, default)
+
+
+def _adapt_sensor(name: str, loaded: Any) -> SensorEntry:
+    # An entry point may name a SensorEntry or, more simply, the sensor class itself.
+    return loaded if isinstance(loaded, SensorEntry) else sensor_entry(name, loaded)
+
+
+def _one_class_per_spec_type(name: str, entry: SensorEntry) -> None:
+    # Only loaded entries are compared: a sensor not imported yet cannot share the class.
+    spec_type: type = getattr(entry.sensor_class, "spec_type", SensorSpec)
+    for other in SENSORS.loaded_names():
+        taken = SENSORS.get(other).sensor_class
+        if (
+            other != name
+            and taken is not entry.sensor_class
+            and getattr(taken, "spec_type", None) is spec_type
+        ):
+            raise ValueError(
+                f"register_sensor({name!r}): {spec_type.__name__} already belongs to "
+                f"{taken.__name__} (registered as {other!r})"
+            )
+
+
+SENSORS: Registry[SensorEntry] = Registry(
+    "sensor",
+    SensorEntry,
+    group=ENTRY_POINT_PREFIX + "sensors",
+    adapt=_adapt_sensor,
+    check=_one_class_per_spec_type,
+)
+"""Registered sensors by name; ``env(sensors=("name", ...))`` uses their default specs. Filled
+by ``@register_sensor`` and by the ``tactile_grasp.sensors`` entry points of installed
+distributions (a sensor class or a :class:`SensorEntry`)."""
 
 
 def register_sensor(
@@ -282,33 +335,7 @@ def register_sensor(
     """
 
     def decorator(cls: type[Any]) -> type[Any]:
-        spec_type = getattr(cls, "spec_type", None)
-        if not (isinstance(spec_type, type) and issubclass(spec_type, SensorSpec)):
-            raise ValueError(
-                f"register_sensor({name!r}): {getattr(cls, '__name__', cls)!r} needs a "
-                f"spec_type class attribute that is a SensorSpec subclass"
-            )
-        for method in ("observe", "bind", "reset", "close"):
-            if not callable(getattr(cls, method, None)):
-                raise ValueError(f"register_sensor({name!r}): {cls.__name__} lacks {method}()")
-        default = spec_type() if spec is None else spec
-        if not isinstance(default, spec_type):
-            raise ValueError(
-                f"register_sensor({name!r}): spec must be a {spec_type.__name__}, "
-                f"got {type(default).__name__}"
-            )
-        for other in SENSORS.names():
-            entry = SENSORS.get(other)
-            if (
-                other != name
-                and entry.sensor_class is not cls
-                and getattr(entry.sensor_class, "spec_type", None) is spec_type
-            ):
-                raise ValueError(
-                    f"register_sensor({name!r}): {spec_type.__name__} already belongs to "
-                    f"{entry.sensor_class.__name__} (registered as {other!r})"
-                )
-        SENSORS.add(name, SensorEntry(cls, default), overwrite=overwrite)
+        SENSORS.add(name, sensor_entry(name, cls, spec), overwrite=overwrite)
         return cls
 
     return decorator
@@ -345,11 +372,13 @@ def resolve_spec(item: str | SensorSpec) -> SensorSpec:
 
 def sensor_class_for(spec: SensorSpec) -> type[Sensor]:
     """The registered class that builds sensors from specs of ``type(spec)``."""
-    sensor_names()
-    for name in SENSORS.names():
-        entry = SENSORS.get(name)
-        if getattr(entry.sensor_class, "spec_type", None) is type(spec):
-            return entry.sensor_class
+    # A spec's class is imported, so its sensor is normally loaded: look there first, and
+    # import the other lazy sensors only if none takes it.
+    for names in (SENSORS.loaded_names(), SENSORS.names()):
+        for name in names:
+            entry = SENSORS.get(name)
+            if getattr(entry.sensor_class, "spec_type", None) is type(spec):
+                return entry.sensor_class
     raise ValueError(
         f"no registered sensor takes a {type(spec).__name__}; registered sensors: "
         f"{', '.join(SENSORS.names())}"

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,7 +30,8 @@ def look_at(position: ArrayLike, target: ArrayLike, up: ArrayLike) -> NDArray[np
     right = np.cross(forward, np.asarray(up, dtype=np.float64))
     norm = float(np.linalg.norm(right))
     if norm < 1e-9:
-        raise ValueError(f"up {tuple(up)} must not be parallel to the viewing direction")
+        shown = tuple(cast("Iterable[Any]", up))  # iterable: np.cross took it as a vector
+        raise ValueError(f"up {shown} must not be parallel to the viewing direction")
     right /= norm
     down = np.cross(forward, right)
     m = np.eye(4)

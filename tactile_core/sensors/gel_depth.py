@@ -9,7 +9,7 @@ Observation (``attach_to="pads"``): (1, S, S), the left and right pad images sid
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import ClassVar, Literal
+from typing import ClassVar, Literal, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -38,6 +38,9 @@ PAD_INDEX = {"left_pad": (0,), "right_pad": (1,), "pads": (0, 1)}
 def image_side_px(spec_size: int | None, context: SensorContext) -> int:
     """An image sensor's side: its spec's, else the env's."""
     return context.image_size_px if spec_size is None else spec_size
+
+
+_P = TypeVar("_P", bound="GelPadSpec")
 
 
 @dataclass(frozen=True)
@@ -75,7 +78,7 @@ class GelPadSpec(SensorSpec):
                 raise ValueError(f"image_size_px must be even, got {self.image_size_px}")
         require_positive("max_penetration_m", self.max_penetration_m)
 
-    def resolved(self, context: SensorContext) -> GelPadSpec:
+    def resolved(self: _P, context: SensorContext) -> _P:
         """The pad size taken from the robot's file where unset, and checked against it."""
         robot = context.robot
         if robot is None:  # no robot to read (engine-free use): the 2F-85's pad
@@ -84,6 +87,13 @@ class GelPadSpec(SensorSpec):
             return replace(self, pad_size_m=robot.gripper.pad_size_m)
         check_pad_spec(robot, self.pad_size_m)
         return self
+
+    @property
+    def resolved_pad_size_m(self) -> tuple[float, float]:
+        """``pad_size_m`` of a resolved spec (see :meth:`resolved`); ValueError if unset."""
+        if self.pad_size_m is None:
+            raise ValueError(f"{type(self).__name__}.pad_size_m must be resolved first")
+        return self.pad_size_m
 
     @property
     def pads(self) -> tuple[int, ...]:

@@ -114,8 +114,8 @@ class GelMarkersSensor(SensorBase):
         self.penetration = CellPenetration(
             s, s.marker_rows, s.marker_cols, s.samples_per_cell, context.renderer
         )
-        self.axes = grid_axes_m(s.pad_size_m, s.marker_rows, s.marker_cols)
-        self.markers_xy = cell_centres_m(s.pad_size_m, s.marker_rows, s.marker_cols)
+        self.axes = grid_axes_m(s.resolved_pad_size_m, s.marker_rows, s.marker_cols)
+        self.markers_xy = cell_centres_m(s.resolved_pad_size_m, s.marker_rows, s.marker_cols)
         """(rows, cols, 2) rest positions (x, y) of the markers in the pad frame (m)."""
         self.tracker: ContactTracker | None = None
         self.last_field: NDArray[np.float32] | None = None
@@ -174,7 +174,7 @@ class GelMarkersSensor(SensorBase):
         """(1, S, S/2 x P) uint8 dots at the displaced marker positions of ``field``."""
         s = self.spec
         rows, cols = self.side_px, self.side_px // 2
-        w, length = s.pad_size_m
+        w, length = s.resolved_pad_size_m
         px, py = w / cols, length / rows
         r_max = 1.5 * s.dot_radius_m
         hx, hy = int(np.ceil(r_max / px)) + 1, int(np.ceil(r_max / py)) + 1

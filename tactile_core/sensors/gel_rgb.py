@@ -74,9 +74,9 @@ from __future__ import annotations
 import math
 import os
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar, cast
 
 import gymnasium as gym
 import numpy as np
@@ -141,7 +141,7 @@ def _light(i: int, value: object) -> GelLight:
     if isinstance(value, GelLight):
         return value
     try:
-        direction, color = value  # type: ignore[misc]
+        direction, color = cast("Iterable[Any]", value)  # the unpacking checks it
     except (TypeError, ValueError):
         raise ValueError(
             f"lights[{i}] must be a GelLight or a (direction, color_rgb) pair, got {value!r}"
@@ -364,13 +364,14 @@ class GelCalibration:
         path = os.fspath(path)
         if not path.lower().endswith(".npz"):
             raise ValueError(f"calibration path must end in .npz, got {path!r}")
-        arrays = {"gx_edges": self.gx_edges, "gy_edges": self.gy_edges}
+        arrays: dict[str, NDArray[Any]] = {"gx_edges": self.gx_edges, "gy_edges": self.gy_edges}
         arrays["offset_rgb"] = self.offset_rgb
         if self.background_rgb is not None:
             arrays["background_rgb"] = self.background_rgb
         if self.sample_count is not None:
             arrays["sample_count"] = self.sample_count
-        np.savez(path, **arrays)
+        # numpy's default, named so that (for mypy) **arrays cannot bind to allow_pickle.
+        np.savez(path, allow_pickle=True, **arrays)
 
 
 def load_calibration(path: str | os.PathLike) -> GelCalibration:
@@ -494,9 +495,13 @@ def fit_calibration(
     flat_index = ((cell * bins + ix) * bins + iy).ravel()
     size = gr * gc * bins * bins
     delta = (img - bg).reshape(-1, 3)
-    sums = np.stack(
-        [np.bincount(flat_index, delta[:, k], minlength=size) for k in range(3)], axis=-1
-    ).reshape(gr * gc, bins, bins, 3)
+    # Weighted bincounts are float64 (numpy's stub types every bincount as integer).
+    sums = cast(
+        "NDArray[np.float64]",
+        np.stack(
+            [np.bincount(flat_index, delta[:, k], minlength=size) for k in range(3)], axis=-1
+        ).reshape(gr * gc, bins, bins, 3),
+    )
     counts = np.bincount(flat_index, minlength=size).reshape(gr * gc, bins, bins)
 
     pooled = _filled_mean(sums.sum(axis=0), counts.sum(axis=0))
@@ -592,7 +597,7 @@ class GelRGBSensor(SensorBase):
             renderer=context.renderer,
             max_penetration_m=self.spec.max_penetration_m,
         )
-        width, length = self.spec.pad_size_m
+        width, length = self.spec.resolved_pad_size_m
         self.pixel_size_m = (width / self.cols_px, length / self.side_px)
         """(dx, dy): pixel pitch along x (columns) and y (rows), m."""
         self.height_scale_m = (

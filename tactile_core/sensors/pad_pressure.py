@@ -93,7 +93,7 @@ class PadPressureSpec(TrackedPadSpec):
     @property
     def taxel_area_m2(self) -> float:
         """Area of one taxel (m^2)."""
-        w, length = self.pad_size_m
+        w, length = self.resolved_pad_size_m
         return w * length / (self.taxel_rows * self.taxel_cols)
 
     @property
@@ -121,8 +121,8 @@ class PadPressureSensor(SensorBase):
         self.penetration = CellPenetration(
             s, s.taxel_rows, s.taxel_cols, s.samples_per_taxel, context.renderer
         )
-        self.axes = grid_axes_m(s.pad_size_m, s.taxel_rows, s.taxel_cols)
-        self.taxels_xy = cell_centres_m(s.pad_size_m, s.taxel_rows, s.taxel_cols)
+        self.axes = grid_axes_m(s.resolved_pad_size_m, s.taxel_rows, s.taxel_cols)
+        self.taxels_xy = cell_centres_m(s.resolved_pad_size_m, s.taxel_rows, s.taxel_cols)
         """(rows, cols, 2) taxel centres (x, y) in the pad frame (m)."""
         self.tracker: ContactTracker | None = None
         g = s.gel_shear_modulus_pa

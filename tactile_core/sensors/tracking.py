@@ -76,7 +76,7 @@ class TrackedPadSpec(GelPadSpec):
     def tracking(self) -> TrackingGeometry:
         """The tracker parameters of this spec (sensors with equal ones share a tracker)."""
         return TrackingGeometry(
-            pad_size_m=self.pad_size_m,
+            pad_size_m=self.resolved_pad_size_m,
             gel_depth_m=self.gel_depth_m,
             max_penetration_m=self.max_penetration_m,
             spacing_m=self.tracking_spacing_m,
@@ -337,7 +337,7 @@ class CellPenetration:
         self.gel_depth_m = spec.gel_depth_m
         self.sensor = TactileSensor(
             TactileSensorSpec(
-                pad_size_m=spec.pad_size_m,
+                pad_size_m=spec.resolved_pad_size_m,
                 resolution_px=(rows * k, cols * k),
                 gel_depth_m=spec.gel_depth_m,
             ),

@@ -35,9 +35,9 @@ from numpy.typing import NDArray
 
 from ..catalogue import OBJECTS, TRAIN_OBJECTS
 from ..placement import grasp_limits
-from ..registry import Registry
+from ..registry import ENTRY_POINT_PREFIX, Registry, require_named
 from ..specs import ObjectSpec, RobotSpec
-from ..validation import require_choice, require_name, require_names
+from ..validation import require_name, require_names
 from .paths import straight_lift, zigzag_lift
 
 LiftPath = Callable[[NDArray[np.float64], float, int, np.random.Generator], NDArray[np.float64]]
@@ -45,16 +45,23 @@ LiftPath = Callable[[NDArray[np.float64], float, int, np.random.Generator], NDAr
 ObjectSelector = Callable[[RobotSpec], Iterable[str]]
 """``(robot) -> object names``: a scenario's objects, chosen from the live registry."""
 
-LIFT_PATHS: Registry[LiftPath] = Registry("lift path")
-"""Lift paths by name; :attr:`Scenario.path` names one."""
+
+def _require_callable(name: str, fn: object) -> None:
+    if not callable(fn):
+        raise ValueError(f"lift path {name!r} must be a callable, got {fn!r}")
+
+
+LIFT_PATHS: Registry[LiftPath] = Registry(
+    "lift path", group=ENTRY_POINT_PREFIX + "lift_paths", check=_require_callable
+)
+"""Lift paths by name; :attr:`Scenario.path` names one. Also filled by the
+``tactile_grasp.lift_paths`` entry points of installed distributions (the function)."""
 
 
 def register_lift_path(name: str, *, overwrite: bool = False) -> Callable[[LiftPath], LiftPath]:
     """Decorator: ``@register_lift_path("spiral")`` makes ``Scenario(..., path="spiral")``."""
 
     def decorator(fn: LiftPath) -> LiftPath:
-        if not callable(fn):
-            raise ValueError(f"lift path {name!r} must be a callable, got {fn!r}")
         LIFT_PATHS.add(name, fn, overwrite=overwrite)
         return fn
 
@@ -150,7 +157,13 @@ class Scenario:
             for obj in objects:
                 OBJECTS.get(obj)  # raises ValueError listing the valid names
             object.__setattr__(self, "objects", objects)
-        require_choice("path", self.path, LIFT_PATHS.names())
+        # Checked against the live registry (entry points by name, imported only when the
+        # path is drawn), so a path registered or installed later is accepted.
+        if self.path not in LIFT_PATHS:
+            raise ValueError(
+                f"unknown path {self.path!r}; valid names: {', '.join(LIFT_PATHS.names())} "
+                f"(the lift paths of LIFT_PATHS)"
+            )
 
     def object_names(self, robot: RobotSpec | None = None) -> tuple[str, ...]:
         """The scenario's objects now: the names, or what the selector picks for ``robot``
@@ -190,7 +203,14 @@ class Scenario:
         return path
 
 
-SCENARIOS: Registry[Scenario] = Registry("scenario", Scenario)
+SCENARIOS: Registry[Scenario] = Registry(
+    "scenario",
+    Scenario,
+    group=ENTRY_POINT_PREFIX + "scenarios",
+    check=require_named("scenario"),
+)
+"""Scenarios by name: :func:`register_scenario` and the ``tactile_grasp.scenarios`` entry
+points of installed distributions (a :class:`Scenario`, or a module that registers it)."""
 
 
 def register_scenario(
