@@ -114,9 +114,14 @@ class _Mix(torch.autograd.Function):
     def forward(
         ctx: Any, fa: Tensor, fb: Tensor, w_a: Tensor, w_b: Tensor, extra: Tensor, feedback: bool
     ) -> Any:
-        pa, pb = _pixels(fa), _pixels(fb)  # (B, h, w, C)
+        # One dtype for everything (the maps' under bfloat16 autocast, which does not reach a
+        # custom backward); the gradients go back in each input's own dtype.
+        dtype = torch.promote_types(fa.dtype, fb.dtype)
+        ctx.input_dtypes = (fa.dtype, fb.dtype, w_a.dtype, w_b.dtype, extra.dtype)
+        pa, pb = _pixels(fa.to(dtype)), _pixels(fb.to(dtype))  # (B, h, w, C)
+        w_a, w_b = w_a.to(dtype), w_b.to(dtype)
         logit = torch.matmul(pa, w_a.reshape(-1, 1))
-        logit = logit.add_(torch.matmul(pb, w_b.reshape(-1, 1))).add_(_pixels(extra))
+        logit = logit.add_(torch.matmul(pb, w_b.reshape(-1, 1))).add_(_pixels(extra.to(dtype)))
         weight = logit.sigmoid_()  # (B, h, w, 1)
         diff = pa - pb
         ctx.feedback = feedback
@@ -131,7 +136,8 @@ class _Mix(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, *grads: Tensor | None) -> Any:
         pa, pb, diff, weight, w_a, w_b = ctx.saved_tensors
-        channels = pa.shape[-1]
+        channels, dtype = pa.shape[-1], pa.dtype
+        grads = tuple(None if g is None else g.to(dtype) for g in grads)
         slope = weight * (1.0 - weight)  # d W / d logit
         if ctx.feedback:
             g_a = torch.zeros_like(pa) if grads[0] is None else _pixels(grads[0])
@@ -152,14 +158,14 @@ class _Mix(torch.autograd.Function):
         grad_b.reshape(-1, channels).addmm_(flat_logit, w_b.reshape(1, -1))
         grad_w_a = (pa.reshape(-1, channels).T @ flat_logit).reshape(w_a.shape)
         grad_w_b = (pb.reshape(-1, channels).T @ flat_logit).reshape(w_b.shape)
-        return (
+        out = (
             grad_a.permute(0, 3, 1, 2),
             grad_b.permute(0, 3, 1, 2),
             grad_w_a,
             grad_w_b,
             grad_logit.permute(0, 3, 1, 2),
-            None,
         )
+        return (*(g.to(d) for g, d in zip(out, ctx.input_dtypes, strict=True)), None)
 
 
 class SpatialCrossAttention(nn.Module):

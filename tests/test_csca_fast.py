@@ -132,3 +132,26 @@ def test_block_equals_cfa_over_sca_values_and_gradients(
     want = torch.autograd.grad(loss(ref_agg, *ref_next), params)
     for g, w in zip(got, want, strict=True):
         torch.testing.assert_close(g, w)
+
+
+def test_csca_trains_under_bfloat16_autocast() -> None:
+    """precision="bf16" runs the encoder under autocast, which does not reach a custom
+    backward: the mixing step must cast itself and hand back gradients in each input's dtype."""
+    from encoders import make_encoder
+
+    torch.manual_seed(0)
+    encoder = make_encoder("csca", image_size=64)
+    seg = torch.randint(0, 3, (2, 1, 64, 64), dtype=torch.uint8)
+    tac = torch.randint(0, 256, (2, 1, 64, 64), dtype=torch.uint8)
+    encoder(seg, tac).square().sum().backward()
+    reference = [p.grad.clone() for p in encoder.parameters()]
+    encoder.zero_grad()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = encoder(seg, tac)
+    assert out.dtype == torch.bfloat16
+    out.float().square().sum().backward()
+    for p, ref in zip(encoder.parameters(), reference, strict=True):
+        assert p.grad is not None and p.grad.dtype == torch.float32
+        # bfloat16 keeps ~3 significant digits: the gradients point the same way.
+        cosine = F.cosine_similarity(p.grad.flatten(), ref.flatten(), dim=0)
+        assert cosine > 0.9 or ref.abs().max() < 1e-6, cosine
