@@ -85,6 +85,15 @@ class TrainConfig:
         "Module imported before gymnasium.make so that env_id is registered ('' imports nothing).",
     )
     backend: str = _f("pybullet", "Physics backend passed to the environment as backend=.")
+    backends: tuple[str, ...] = _f(
+        (),
+        "Train on several physics backends (comma-separated, e.g. sapien,pybullet; names of "
+        "tactile_core's backend registry). With num_envs=1 in-process, episode k runs on "
+        "backends[k mod len] (one env per backend, switched at each reset); with env workers, "
+        "env i's j-th episode runs on backends[(i + j*num_envs) mod len] (env i on backends[i mod "
+        "len] when len divides num_envs). Empty: every episode on backend. Evaluation during "
+        "training uses backend.",
+    )
     scenario: str = _f("basic", "Task scenario passed to the environment as scenario=.")
     image_size: int = _f(128, "Square size of the image observations (pixels).", low=64, high=128)
     sensors: tuple[str, ...] = _f(
@@ -190,6 +199,21 @@ class TrainConfig:
     actor_update_every: int = _f(1, "Update the actor and alpha every k critic updates.", low=1)
     target_update_every: int = _f(1, "Move the target networks every k critic updates.", low=1)
     # --- training loop -----------------------------------------------------------------------
+    num_envs: int = _f(
+        1,
+        "Training envs. 1 steps one env in the training process (unless async_envs); N > 1 "
+        "runs N envs in worker processes, pipelined: the actions of all envs are sent, this "
+        "step's updates run on the replay as it is, then the N transitions are added in env "
+        "order. Episodes end independently; each reset takes the next episode seed.",
+        low=1,
+        high=64,
+    )
+    async_envs: bool = _f(
+        False,
+        "Run the envs in worker processes, pipelined as for num_envs > 1, even with one env "
+        "(physics overlaps the updates; the updates of a step do not see its transition yet, "
+        "so the run differs from the in-process one).",
+    )
     total_steps: int = _f(500_000, "Environment steps to train for.", low=1)
     random_steps: int = _f(
         20_000, "Initial steps with uniform random actions and no updates.", low=0
@@ -217,7 +241,14 @@ class TrainConfig:
     seed: int = _f(0, "Seed of networks, replay sampling, augmentation and env resets.", low=0)
     device: str = _f("auto", "Torch device: auto (cuda if available, else cpu), cpu or cuda[:i].")
     deterministic: bool = _f(True, "Use torch deterministic algorithms (bitwise resumable runs).")
-    num_threads: int = _f(0, "torch.set_num_threads value; 0 keeps the torch default.", low=0)
+    num_threads: int = _f(
+        0,
+        "torch.set_num_threads value. 0 = leave room for the envs: max(1, cpus - num_envs) "
+        "with env workers, max(1, cpus - 1) with the env in-process (cpus = the CPUs this "
+        "process may run on); torch's own default (one thread per core) oversubscribes "
+        "beside a running env (measured 2.7-5.5x slower on a 2-core machine).",
+        low=0,
+    )
     out: str = _f("runs/default", "Output directory for logs and checkpoints.")
     tensorboard: bool = _f(True, "Also log to TensorBoard (out/tb).")
     progress: bool = _f(True, "Show a tqdm progress bar.")
@@ -225,6 +256,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if isinstance(self.sensors, list):
             self.sensors = tuple(self.sensors)
+        if isinstance(self.backends, list):
+            self.backends = tuple(self.backends)
         self.validate()
 
     def validate(self) -> None:
@@ -256,10 +289,45 @@ class TrainConfig:
             if not all(isinstance(k, str) for k in getattr(self, name)):
                 raise ValueError(f"TrainConfig.{name} keys must be strings")
         self._validate_sensors_and_keys()
+        self._validate_backends()
         if not self.device or not (
             self.device in ("auto", "cpu", "cuda") or re.fullmatch(r"cuda:\d+", self.device)
         ):
             raise ValueError(f"TrainConfig.device={self.device!r}: use auto, cpu, cuda or cuda:i")
+
+    def _validate_backends(self) -> None:
+        if not self.backends:
+            return
+        # Deferred: only configs that name backends import tactile_core (not torch-free
+        # config handling elsewhere); the registry is read live, so plugins count.
+        from tactile_core import backend_names
+
+        valid = backend_names()
+        for name in self.backends:
+            if name not in valid:
+                raise ValueError(
+                    f"TrainConfig.backends: {name!r} is not a registered backend; choose from "
+                    f"{valid}"
+                )
+        duplicates = sorted({n for n in self.backends if self.backends.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"TrainConfig.backends names {duplicates} more than once")
+
+    @property
+    def env_workers(self) -> bool:
+        """Whether the envs run in worker processes (num_envs > 1 or async_envs)."""
+        return self.num_envs > 1 or self.async_envs
+
+    def resolved_num_threads(self, cpus: int | None = None) -> int:
+        """The torch thread count that ``num_threads`` means (see its help)."""
+        if self.num_threads:
+            return self.num_threads
+        if cpus is None:
+            import os
+
+            cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+            cpus = cpus or os.cpu_count() or 1
+        return max(1, cpus - (self.num_envs if self.env_workers else 1))
 
     def _validate_sensors_and_keys(self) -> None:
         if not self.sensors:

@@ -6,6 +6,12 @@ it: action, reward, terminated/truncated flags and whether the transition exists
 ``i + 1`` (mod capacity), so every frame is stored once. The last slot of an episode (the
 terminal or truncation observation) starts no transition.
 
+Several episodes may be written at once, one per *stream* (``streams=N``: the trainer's N envs,
+interleaved step by step); each slot then records the slot of its next observation, and the
+walk below follows those links (with one stream the link is always ``i + 1``). The ring still
+overwrites the oldest slot first, and a slot's next observation is always newer than the slot,
+so a link never points at an overwritten frame of another episode.
+
 n-step targets walk forward from the sampled slot until ``n`` steps, the end of the episode or
 the newest (still pending) frame, whichever comes first:
 
@@ -119,6 +125,10 @@ class ReplayBuffer:
         image_keys: keys stored as uint8 images (float ones quantised by
             :func:`uint8_bounds`); default :func:`image_keys_of`. Other keys are stored as
             float32. Frame stacks are stored as the env gives them.
+        streams: episodes written concurrently (``stream=`` of :meth:`start_episode` and
+            :meth:`add`); each stream's open frame must survive until its next step, so with
+            several streams ``capacity`` must exceed ``2 * streams`` (a stream writes at most
+            two frames, a terminal and a reset observation, per step of the others).
     """
 
     def __init__(
@@ -130,6 +140,7 @@ class ReplayBuffer:
         gamma: float = 0.99,
         seed: int = 0,
         image_keys: Sequence[str] | None = None,
+        streams: int = 1,
     ) -> None:
         if not isinstance(obs_space, spaces.Dict):
             raise ValueError(f"obs_space must be a gymnasium Dict space, got {type(obs_space)}")
@@ -137,6 +148,11 @@ class ReplayBuffer:
             raise ValueError(f"capacity must be >= 2, got {capacity}")
         if n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {n_step}")
+        if streams < 1 or (streams > 1 and capacity <= 2 * streams):
+            raise ValueError(
+                f"streams must be >= 1, and capacity > 2 * streams when > 1; got streams="
+                f"{streams}, capacity={capacity}"
+            )
         self.capacity = int(capacity)
         self.n_step = int(n_step)
         self.gamma = float(gamma)
@@ -163,17 +179,26 @@ class ReplayBuffer:
         self.terminated = np.zeros(self.capacity, dtype=bool)
         self.truncated = np.zeros(self.capacity, dtype=bool)
         self.valid = np.zeros(self.capacity, dtype=bool)  # slot starts a stored transition
+        # Slot of each slot's next observation; i + 1 everywhere while there is one stream.
+        self.next_slot = (np.arange(self.capacity, dtype=np.int64) + 1) % self.capacity
         self._head = -1  # slot of the newest frame
         self._size = 0  # slots written so far (<= capacity)
         self._num_valid = 0
-        self._episode_open = False
+        self._cursor = [-1] * streams  # slot of each stream's newest frame
+        self._open = [False] * streams  # each stream's episode awaits its next step
+
+    @property
+    def streams(self) -> int:
+        """Episodes that can be written concurrently."""
+        return len(self._open)
 
     # --- writing -------------------------------------------------------------------------------
 
-    def start_episode(self, obs: dict[str, np.ndarray]) -> None:
+    def start_episode(self, obs: dict[str, np.ndarray], stream: int = 0) -> None:
         """Store the first observation of an episode (the one returned by ``env.reset``)."""
-        self._write_frame(obs)
-        self._episode_open = True
+        self._check_stream(stream)
+        self._cursor[stream] = self._write_frame(obs)
+        self._open[stream] = True
 
     def add(
         self,
@@ -182,21 +207,30 @@ class ReplayBuffer:
         next_obs: dict[str, np.ndarray],
         terminated: bool,
         truncated: bool,
+        stream: int = 0,
     ) -> None:
-        """Store one step: the action taken at the newest frame and what it led to."""
-        if not self._episode_open:
+        """Store one step of ``stream``: the action taken at its newest frame and what it led
+        to."""
+        self._check_stream(stream)
+        if not self._open[stream]:
             raise RuntimeError("call start_episode(obs) before add() and after an episode ends")
-        h = self._head
+        h = self._cursor[stream]
         self.action[h] = np.asarray(action, dtype=np.float32).reshape(-1)
         self.reward[h] = reward
         self.terminated[h] = terminated
         self.truncated[h] = truncated
         self.valid[h] = True
         self._num_valid += 1
-        self._write_frame(next_obs)
-        self._episode_open = not (terminated or truncated)
+        nxt = self._write_frame(next_obs)
+        self.next_slot[h] = nxt
+        self._cursor[stream] = nxt
+        self._open[stream] = not (terminated or truncated)
 
-    def _write_frame(self, obs: dict[str, np.ndarray]) -> None:
+    def _check_stream(self, stream: int) -> None:
+        if not 0 <= stream < len(self._open):
+            raise ValueError(f"stream={stream} is not in [0, {len(self._open) - 1}]")
+
+    def _write_frame(self, obs: dict[str, np.ndarray]) -> int:
         h = (self._head + 1) % self.capacity
         if self.valid[h]:  # overwriting the oldest transition
             self._num_valid -= 1
@@ -211,6 +245,7 @@ class ReplayBuffer:
             store[h] = value
         self._head = h
         self._size = min(self._size + 1, self.capacity)
+        return h
 
     # --- reading -------------------------------------------------------------------------------
 
@@ -250,15 +285,16 @@ class ReplayBuffer:
         nxt = idx.copy()
         ended_by_termination = np.zeros(len(idx), dtype=bool)
         alive = np.ones(len(idx), dtype=bool)
-        for k in range(self.n_step):
-            j = (idx + k) % self.capacity
+        j = idx
+        for _ in range(self.n_step):
             # The walk stops at the episode end or at the newest (pending, invalid) frame.
             step = alive & self.valid[j]
             ret += np.where(step, disc * self.reward[j], 0.0).astype(np.float32)
             disc = np.where(step, disc * self.gamma, disc).astype(np.float32)
-            nxt = np.where(step, (j + 1) % self.capacity, nxt)
+            nxt = np.where(step, self.next_slot[j], nxt)
             ended_by_termination |= step & self.terminated[j]
             alive = step & ~self.terminated[j] & ~self.truncated[j]
+            j = self.next_slot[j]
         discount = np.where(ended_by_termination, 0.0, disc).astype(np.float32)
         obs = {k: v[idx] for k, v in self.obs.items()}
         next_obs = {k: v[nxt] for k, v in self.obs.items()}
@@ -283,7 +319,9 @@ class ReplayBuffer:
             "head": self._head,
             "size": self._size,
             "num_valid": self._num_valid,
-            "episode_open": self._episode_open,
+            "episode_open": self._open[0],
+            "cursors": self._cursor,
+            "open": self._open,
             "keys": list(self.obs),
             "rng": self.rng.bit_generator.state,
         }
@@ -300,6 +338,7 @@ class ReplayBuffer:
             terminated=self.terminated[:n],
             truncated=self.truncated[:n],
             valid=self.valid[:n],
+            next_slot=self.next_slot[:n],
             meta=np.array(json.dumps(self._meta())),
         )
         from tactile_core.atomic import atomic_write  # lazy: keeps `import agents` light
@@ -330,9 +369,18 @@ class ReplayBuffer:
                     f"{path}: {key} has shape {src.shape[1:]}, expected {store.shape[1:]}"
                 )
             store[:n] = src
-        for name in ("action", "reward", "terminated", "truncated", "valid"):
-            getattr(self, name)[:n] = arrays[name]
+        # Files written before streams existed have one stream: links i -> i + 1.
+        cursors = meta.get("cursors", [meta["head"]])
+        if len(cursors) != self.streams:
+            raise ValueError(
+                f"{path}: written with {len(cursors)} streams, this buffer has {self.streams}"
+            )
+        for name in ("action", "reward", "terminated", "truncated", "valid", "next_slot"):
+            if name in arrays:
+                getattr(self, name)[:n] = arrays[name]
         self.n_step, self.gamma = meta["n_step"], meta["gamma"]
         self._head, self._size = meta["head"], n
-        self._num_valid, self._episode_open = meta["num_valid"], meta["episode_open"]
+        self._num_valid = meta["num_valid"]
+        self._cursor = list(cursors)
+        self._open = list(meta.get("open", [meta["episode_open"]]))
         self.rng.bit_generator.state = meta["rng"]

@@ -5,12 +5,17 @@ CLI::
     python -m agents.train --preset cpu-small --encoder csca --seed 0 --out runs/x
     python -m agents.train --resume runs/x/checkpoint.pt --total-steps 10000
     python -m agents.train --preset cpu-small --sensors gel_rgb,wrist_rgb,proprio --frame-stack 3
+    python -m agents.train --preset cpu-small --num-envs 2 --backends sapien,pybullet
 
 Resuming is exact: periodic checkpoints are taken at episode ends, every episode ``i`` is reset
 with a seed derived from ``(seed, i)``, and every random stream (agent generator, replay and
 exploration generators, global RNGs) is saved, so a resumed run makes the same updates as an
 uninterrupted one. Fields given on the command line override the preset, or with ``--resume``
 the checkpoint's config (e.g. a longer ``--total-steps``).
+
+``--num-envs N`` steps N envs in worker processes while the learner updates (see
+:mod:`agents.training`); a resume replays each env's episode so far, so it stays exact, and
+must keep the checkpoint's ``--num-envs``. ``--backends`` spreads episodes over engines.
 
 ``--sensors`` builds the env from other registered sensors; the observation keys the agent reads
 are ``--vision-key``, ``--tactile-key`` and ``--proprio-key``, and each one not given next to

@@ -8,6 +8,15 @@ with a seed derived from ``(seed, i)``, and every random stream (agent generator
 exploration generators, global RNGs) is saved, so a resumed run makes the same updates as an
 uninterrupted one.
 
+With env workers (``num_envs > 1`` or ``async_envs``, :mod:`agents.vector`) the loop is
+pipelined: the actions of all envs are sent, the step's updates run on the replay as it is,
+then the transitions are added in env order, one replay stream per env. Episodes end
+independently; a finished env is reset with the next global episode index's seed. Checkpoints
+are taken at the end of a loop iteration, when the envs are mid-episode: the checkpoint holds
+each env's reset seed, engine and the actions since, and a resume resets each env with that
+seed and replays those actions (the physics is deterministic; the conformance kit checks it)
+without adding them to the replay, which already holds them.
+
 The observation keys the agent reads are TrainConfig's ``vision_key``, ``tactile_key`` and
 ``proprio_key``; :func:`keys_from_sensors` picks them from an env's sensors.
 """
@@ -15,7 +24,6 @@ The observation keys the agent reads are TrainConfig's ``vision_key``, ``tactile
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import os
 import sys
 import time
@@ -36,9 +44,11 @@ from agents.checkpoint import (
 )
 from agents.config import KEY_FIELDS, TrainConfig, resolve_device
 from agents.drq_sac import DrQSACAgent
+from agents.envs import make_env
 from agents.logger import MeanTracker, RunLogger
 from agents.policies import OUTCOME_FLAGS, evaluate_policy
 from agents.replay import ReplayBuffer, image_keys_of
+from agents.vector import EnvWorkers
 
 __all__ = [
     "CHECKPOINT_NAME",
@@ -52,25 +62,6 @@ __all__ = [
 CHECKPOINT_NAME = "checkpoint.pt"
 #: Episodes in the moving window of the logged success / dropped / broken rates.
 RATE_WINDOW = 20
-
-
-def make_env(config: TrainConfig) -> gym.Env:
-    """``gymnasium.make(config.env_id, **config.env_make_kwargs())`` after importing its module,
-    wrapped in ``FrameStackObservation`` when ``config.frame_stack > 1``."""
-    if config.env_module:
-        try:
-            importlib.import_module(config.env_module)
-        except ImportError as exc:
-            raise ValueError(
-                f"TrainConfig.env_module={config.env_module!r} cannot be imported: {exc}"
-            ) from exc
-    try:
-        env = gym.make(config.env_id, **config.env_make_kwargs())
-    except gym.error.Error as exc:
-        raise ValueError(f"TrainConfig.env_id={config.env_id!r}: {exc}") from exc
-    if config.frame_stack > 1:
-        env = gym.wrappers.FrameStackObservation(env, config.frame_stack)
-    return env
 
 
 def keys_from_sensors(
@@ -124,6 +115,26 @@ def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
     return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
 
 
+def engine_configs(config: TrainConfig) -> list[TrainConfig]:
+    """One config per training engine: ``config.backends`` in order, or ``[config]``."""
+    return [dataclasses.replace(config, backend=b) for b in config.backends] or [config]
+
+
+@dataclasses.dataclass
+class _Slot:
+    """One env worker's current episode: what a resume needs to rebuild it exactly."""
+
+    engine: int  # index into engine_configs
+    seed: int  # its reset seed
+    episode: int  # episodes this worker has started before it (picks the engine)
+    actions: list[np.ndarray] = dataclasses.field(default_factory=list)
+    ep_return: float = 0.0
+
+    def held_action(self, shape: tuple[int, ...]) -> np.ndarray:
+        # The random exploration action being held is the last one taken (see the loop).
+        return self.actions[-1] if self.actions else np.zeros(shape, np.float32)
+
+
 class Trainer:
     """Owns the env, agent, replay buffer and logger of one run.
 
@@ -162,23 +173,52 @@ class Trainer:
             torch.are_deterministic_algorithms_enabled(),
             torch.is_deterministic_algorithms_warn_only_enabled(),
         )
-        if config.num_threads:
-            torch.set_num_threads(config.num_threads)
+        torch.set_num_threads(config.resolved_num_threads())
         if config.deterministic:
             if resolve_device(config.device).startswith("cuda"):
                 # cuBLAS reads this before its first call; deterministic GEMMs need it.
                 os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
             torch.use_deterministic_algorithms(True, warn_only=True)
-        self.env = make_env(config)
-        # DrQSACAgent below validates both spaces (ValueError unless a Dict and a bounded Box).
-        obs_space = cast(gym.spaces.Dict, self.env.observation_space)
+        self.workers: EnvWorkers | None = None
+        self.envs: list[gym.Env] = []
+        self.episodes_started = 0  # env worker resets so far (the next one's episode index)
+        self._slots: list[_Slot] = []
+        engines = engine_configs(config)
+        action_space: gym.Space[Any]
+        if config.env_workers:
+            self.workers = EnvWorkers(engines, config.num_envs)
+            self._slots = [self._new_slot(i) for i in range(config.num_envs)]
+            try:  # the first env is built here: if it fails, do not leave the workers behind
+                self.workers.reset([(0, self._slots[0].engine, self._slots[0].seed)])
+                obs_space, action_space = self.workers.spaces()
+            except BaseException:
+                self.workers.close()
+                raise
+        else:
+            # One env per engine, built now: a misnamed or mismatched engine fails at start.
+            self.envs = [make_env(c) for c in engines]
+            for c, env in zip(engines, self.envs, strict=True):
+                if (env.observation_space, env.action_space) != (
+                    self.envs[0].observation_space,
+                    self.envs[0].action_space,
+                ):
+                    raise ValueError(
+                        f"TrainConfig.backends: the env on {c.backend!r} has other spaces than "
+                        f"on {engines[0].backend!r}; every engine must give the same spaces"
+                    )
+            self.env = self.envs[0]
+            # DrQSACAgent below validates both spaces (ValueError unless a Dict and a bounded Box).
+            obs_space = cast(gym.spaces.Dict, self.env.observation_space)
+            action_space = self.env.action_space
         if derive_keys:
             found = keys_from_sensors(config.sensors, obs_space, config.frame_stack, prefer=config)
             overrides: dict[str, Any] = {k: v for k, v in found.items() if k in derive_keys}
             config = dataclasses.replace(config, **overrides)
             self.config = config
         self.eval_env: gym.Env | None = None
-        self.agent = DrQSACAgent(obs_space, cast(gym.spaces.Box, self.env.action_space), config)
+        self._eval_envs: dict[str, gym.Env] = {}
+        self.action_space = cast(gym.spaces.Box, action_space)
+        self.agent = DrQSACAgent(obs_space, self.action_space, config)
         self.replay = ReplayBuffer(
             obs_space,
             self.agent.action_dim,
@@ -187,6 +227,7 @@ class Trainer:
             gamma=config.gamma,
             seed=config.seed,
             image_keys=list(dict.fromkeys((*image_keys_of(obs_space), *self.agent.image_keys))),
+            streams=config.num_envs if config.env_workers else 1,
         )
         # Exploration actions come from our own generator (not action_space.sample()), so that
         # its state is part of the checkpoint.
@@ -197,6 +238,7 @@ class Trainer:
         self.recent: deque[dict[str, Any]] = deque(maxlen=RATE_WINDOW)
         # Update metrics since the last train row (part of the checkpoint).
         self.tracker = MeanTracker()
+        self._restored_replay = False
         if ckpt is not None:
             self._restore(ckpt, Path(resume))  # type: ignore[arg-type]
         self.logger = RunLogger(self.out, tensorboard=config.tensorboard, resume_step=self.step)
@@ -205,6 +247,8 @@ class Trainer:
 
     def train(self) -> dict[str, Any]:
         """Run until ``config.total_steps`` env steps; returns the last metrics."""
+        if self.workers is not None:
+            return self._train_workers()
         from tqdm import tqdm  # on use: `import agents` does not need it
 
         cfg = self.config
@@ -245,7 +289,13 @@ class Trainer:
             if episode_over:
                 self.episode += 1
                 self.recent.append({f: bool(info.get(f, False)) for f in OUTCOME_FLAGS})
-                record = {"episode": self.episode, "return": ep_return, "length": ep_len}
+                record: dict[str, Any] = {
+                    "episode": self.episode,
+                    "return": ep_return,
+                    "length": ep_len,
+                }
+                if cfg.backends:  # which engine (absent otherwise: the logs stay as they were)
+                    record["backend"] = cfg.backends[(self.episode - 1) % len(cfg.backends)]
                 record.update(self._rates())
                 self.logger.log("episode", self.step, record)
                 bar.set_postfix(ret=f"{ep_return:.3g}", succ=f"{record['success_rate']:.2f}")
@@ -253,21 +303,10 @@ class Trainer:
 
             if self.step % cfg.log_every == 0:
                 now = time.perf_counter()
-                means = tracker.pop()
-                # Fixed columns (NaN before the first update): the CSV header is the first row's.
-                row = {k: means.get(k, float("nan")) for k in DrQSACAgent.METRICS}
-                row.update(sps=(self.step - s_log) / max(now - t_log, 1e-9))
-                row.update(episode=self.episode, updates=self.agent.num_updates)
-                row.update(self._rates())
-                self.logger.log("train", self.step, row)
-                last = row
+                last = self._log_train_row((self.step - s_log) / max(now - t_log, 1e-9))
                 t_log, s_log = now, self.step
             if cfg.eval_every and self.step % cfg.eval_every == 0:
-                last_eval = self.evaluate()
-                bar.write(
-                    f"step {self.step}: eval "
-                    + ", ".join(f"{k}={v:.3g}" for k, v in last_eval.items() if k != "episodes")
-                )
+                self._evaluate_and_report(bar)
             # Checkpoints at episode ends, after this step's rows: a resume starts from the
             # next step with the same logs (see the class docstring), and resets the env itself.
             if episode_over:
@@ -279,31 +318,193 @@ class Trainer:
         self.save()
         return last
 
-    def evaluate(self, episodes: int | None = None) -> dict[str, float]:
+    def _log_train_row(self, sps: float) -> dict[str, Any]:
+        means = self.tracker.pop()
+        # Fixed columns (NaN before the first update): the CSV header is the first row's.
+        row = {k: means.get(k, float("nan")) for k in DrQSACAgent.METRICS}
+        row.update(sps=sps)
+        row.update(episode=self.episode, updates=self.agent.num_updates)
+        row.update(self._rates())
+        self.logger.log("train", self.step, row)
+        return row
+
+    def _evaluate_and_report(self, bar: Any) -> None:
+        last_eval = self.evaluate()
+        bar.write(
+            f"step {self.step}: eval "
+            + ", ".join(f"{k}={v:.3g}" for k, v in last_eval.items() if k != "episodes")
+        )
+
+    # --- env workers ---------------------------------------------------------------------------
+
+    def _new_slot(self, i: int, episode: int = 0) -> _Slot:
+        """Env ``i``'s ``episode``-th episode, reset with the next global episode seed."""
+        k = self.episodes_started
+        self.episodes_started += 1
+        n_engines = max(1, len(self.config.backends))
+        engine = (i + episode * self.config.num_envs) % n_engines
+        return _Slot(engine=engine, seed=episode_seed(self.config.seed, k), episode=episode)
+
+    def _start_workers(self, restored_replay: bool) -> list[dict[str, np.ndarray]]:
+        """Reset every env to its slot's episode start and replay the slot's actions."""
+        assert self.workers is not None
+        slots = self._slots
+        results = self.workers.reset([(i, s.engine, s.seed) for i, s in enumerate(slots)])
+        obs = [o for o, _ in results]
+        fresh = not any(s.actions for s in slots) and not restored_replay
+        if fresh:  # a new run: the resets start the replay's streams
+            for i, o in enumerate(obs):
+                self.replay.start_episode(o, stream=i)
+        for t in range(max((len(s.actions) for s in slots), default=0)):
+            todo = [i for i, s in enumerate(slots) if t < len(s.actions)]
+            self.workers.step_async([slots[i].actions[t] for i in todo], envs=todo)
+            for i, (o, reward, terminated, truncated, _) in zip(
+                todo, self.workers.step_wait(), strict=True
+            ):
+                if terminated or truncated:
+                    raise RuntimeError(
+                        f"env {i} ended its episode while replaying its actions on resume: "
+                        "the physics is not deterministic"
+                    )
+                slots[i].ep_return += reward
+                obs[i] = o
+        if not fresh and not restored_replay:  # no replay file: refill from here
+            for i, o in enumerate(obs):
+                self.replay.start_episode(o, stream=i)
+        return obs
+
+    def _train_workers(self) -> dict[str, Any]:
+        """The pipelined loop over env workers (see the module docstring)."""
+        from tqdm import tqdm
+
+        cfg, workers, slots = self.config, self.workers, self._slots
+        assert workers is not None
+        bar = tqdm(
+            total=cfg.total_steps,
+            initial=self.step,
+            disable=not cfg.progress,
+            desc="train",
+            dynamic_ncols=True,
+        )
+        last: dict[str, Any] = {}
+        t_log, s_log = time.perf_counter(), self.step
+        action_space = self.action_space
+        obs = self._start_workers(self._restored_replay) if self.step < cfg.total_steps else []
+        while self.step < cfg.total_steps:
+            base = self.step
+            n = min(cfg.num_envs, cfg.total_steps - base)  # the last round may step fewer
+            actions: list[np.ndarray] = [np.empty(0)] * n
+            policy = [i for i in range(n) if base + i >= cfg.random_steps]
+            for i in range(n):
+                if i not in policy:
+                    if len(slots[i].actions) % cfg.random_action_repeat == 0:
+                        low, high = action_space.low, action_space.high
+                        actions[i] = self.rng.uniform(low, high).astype(np.float32)
+                    else:
+                        actions[i] = slots[i].held_action(action_space.shape)
+            if policy:  # one batched forward pass for every env past the random phase
+                batch = {k: np.stack([obs[i][k] for i in policy]) for k in obs[0]}
+                for i, a in zip(policy, self.agent.act(batch, eval=False), strict=True):
+                    actions[i] = np.asarray(a, dtype=np.float32)
+            workers.step_async(actions, envs=list(range(n)))
+            # The learner works while the envs step: this round's updates, on the replay as
+            # it is (the same count per env step as the in-process loop).
+            rounds = sum(
+                s > cfg.random_steps and s % cfg.update_every == 0
+                for s in range(base + 1, base + n + 1)
+            )
+            for _ in range(rounds * cfg.update_every * cfg.updates_per_step):
+                self.tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
+            finished = []
+            for i, (o, reward, terminated, truncated, info) in enumerate(workers.step_wait()):
+                slot = slots[i]
+                self.replay.add(actions[i], reward, o, terminated, truncated, stream=i)
+                slot.actions.append(actions[i])
+                slot.ep_return += reward
+                obs[i] = o
+                self.step += 1
+                bar.update(1)
+                if terminated or truncated:
+                    finished.append(i)
+                    self._log_episode(slot, info, bar)
+                if self.step % cfg.log_every == 0:
+                    now = time.perf_counter()
+                    last = self._log_train_row((self.step - s_log) / max(now - t_log, 1e-9))
+                    t_log, s_log = now, self.step
+                if cfg.eval_every and self.step % cfg.eval_every == 0:
+                    self._evaluate_and_report(bar)
+            # Reset the finished envs in env order (even after the last step: a checkpoint
+            # never holds a finished episode, so a longer resumed run steps a fresh one).
+            for i in finished:
+                slots[i] = self._new_slot(i, slots[i].episode + 1)
+            for i, (o, _) in zip(
+                finished,
+                workers.reset([(i, slots[i].engine, slots[i].seed) for i in finished]),
+                strict=True,
+            ):
+                obs[i] = o
+                self.replay.start_episode(o, stream=i)
+            if self.step - self.last_checkpoint_step >= cfg.checkpoint_every:
+                self.save()
+        bar.close()
+        self.save()
+        return last
+
+    def _log_episode(self, slot: _Slot, info: dict[str, Any], bar: Any) -> None:
+        self.episode += 1
+        self.recent.append({f: bool(info.get(f, False)) for f in OUTCOME_FLAGS})
+        record: dict[str, Any] = {
+            "episode": self.episode,
+            "return": slot.ep_return,
+            "length": len(slot.actions),
+        }
+        if self.config.backends:
+            record["backend"] = self.config.backends[slot.engine]
+        record.update(self._rates())
+        self.logger.log("episode", self.step, record)
+        bar.set_postfix(ret=f"{slot.ep_return:.3g}", succ=f"{record['success_rate']:.2f}")
+
+    # --- evaluation ----------------------------------------------------------------------------
+
+    def evaluate(self, episodes: int | None = None, backend: str | None = None) -> dict[str, float]:
         """Deterministic-policy evaluation on a separate env instance (logged as ``eval``).
 
-        It uses its own reset seeds and no training random stream, so evaluating does not
-        change the training run.
+        It runs on ``backend`` (default ``config.backend``, also when training on several
+        ``config.backends``), uses its own reset seeds and no training random stream, so
+        evaluating does not change the training run.
         """
-        if self.eval_env is None:
-            self.eval_env = make_env(self.config)
+        name = backend or self.config.backend
+        if name == self.config.backend:
+            if self.eval_env is None:
+                self.eval_env = make_env(self.config)
+            env = self.eval_env
+        else:
+            if name not in self._eval_envs:
+                self._eval_envs[name] = make_env(dataclasses.replace(self.config, backend=name))
+            env = self._eval_envs[name]
         n = episodes or self.config.eval_episodes
         seed = episode_seed(self.config.seed, self.step, stream=1)
-        result = evaluate_policy(self.agent, self.eval_env, n, seed=seed)
+        result = evaluate_policy(self.agent, env, n, seed=seed)
         self.logger.log("eval", self.step, result)
         return result
 
     def close(self) -> None:
-        """Close envs and log files."""
-        self.env.close()
-        if self.eval_env is not None:
-            self.eval_env.close()
+        """Close envs, env workers and log files."""
+        for env in self.envs:
+            env.close()
+        if self.workers is not None:
+            self.workers.close()
+        for eval_env in (self.eval_env, *self._eval_envs.values()):
+            if eval_env is not None:
+                eval_env.close()
         self.logger.close()
         threads, deterministic, warn_only = self._saved_torch
         torch.set_num_threads(threads)
         torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
 
     def _reset(self) -> dict[str, np.ndarray]:
+        # Episode k on engine k mod len (one env per engine; a single env without backends).
+        self.env = self.envs[self.episode % len(self.envs)]
         obs, _ = self.env.reset(seed=episode_seed(self.config.seed, self.episode))
         self.replay.start_episode(obs)
         return obs
@@ -339,9 +540,11 @@ class Trainer:
                 "episode": self.episode,
                 "updates": self.agent.num_updates,
                 "last_checkpoint_step": self.step,
+                "episodes_started": self.episodes_started,
             },
             "rng": {**capture_rng_state(), "explore": self.rng.bit_generator.state},
             "recent_episodes": list(self.recent),
+            **({"envs": self._slots_state()} if self.workers is not None else {}),
             "tracker": self.tracker.state_dict(),
             "replay_file": replay_file,
             "replay_len": len(self.replay),
@@ -353,7 +556,43 @@ class Trainer:
                 old.unlink(missing_ok=True)
         return path
 
+    def _slots_state(self) -> list[dict[str, Any]]:
+        dim = self.agent.action_dim
+        return [
+            {
+                "engine": s.engine,
+                "seed": s.seed,
+                "episode": s.episode,
+                "actions": torch.from_numpy(np.asarray(s.actions, np.float32).reshape(-1, dim)),
+            }
+            for s in self._slots
+        ]
+
+    def _restore_slots(self, ckpt: dict[str, Any], path: Path) -> None:
+        envs: list[dict[str, Any]] | None = ckpt.get("envs")
+        workers = self.workers is not None
+        if envs is None and not workers:
+            return
+        if envs is None or not workers or len(envs) != self.config.num_envs:
+            made = f"{len(envs)} env workers" if envs is not None else "the env in-process"
+            raise ValueError(
+                f"{path} was made with {made}; resume it with the same TrainConfig.num_envs "
+                f"and async_envs (got num_envs={self.config.num_envs}, "
+                f"async_envs={self.config.async_envs})"
+            )
+        self._slots = [
+            _Slot(
+                engine=int(e["engine"]),
+                seed=int(e["seed"]),
+                episode=int(e["episode"]),
+                actions=list(e["actions"].numpy()),
+            )
+            for e in envs
+        ]
+        self.episodes_started = int(ckpt["counters"]["episodes_started"])
+
     def _restore(self, ckpt: dict[str, Any], path: Path) -> None:
+        self._restore_slots(ckpt, path)
         self.agent.load_state_dict(ckpt["agent"])
         counters = ckpt["counters"]
         self.step, self.episode = int(counters["step"]), int(counters["episode"])
@@ -363,6 +602,7 @@ class Trainer:
         self.recent.extend(ckpt.get("recent_episodes", []))
         self.tracker.load_state_dict(ckpt.get("tracker", {"sum": {}, "count": {}}))
         if ckpt.get("replay_file"):
+            self._restored_replay = True
             self.replay.load(path.parent / ckpt["replay_file"])
             if len(self.replay) != ckpt["replay_len"]:
                 raise ValueError(f"{ckpt['replay_file']} does not belong to {path}")

@@ -43,10 +43,11 @@ from .task.grasp import Outcome
 from .task.state_check import state_fault
 from .urdf import robot_link_names, robot_visuals
 from .validation import require_choice, require_instance, require_int_range
+from .variation import Variation, VariationSpec, resolve_variation
 
 SIM_ERROR_REWARD = 0.0
 """Reward of the step on which a simulation fault ends the episode."""
-RESET_OPTIONS: tuple[str, ...] = ("object",)
+RESET_OPTIONS: tuple[str, ...] = ("object", "variation")
 """Keys that ``reset(options=...)`` accepts."""
 
 SCENE_VIEW_COLOURS = np.array([[235, 235, 240], [90, 90, 100], [200, 60, 60]], dtype=np.uint8)
@@ -154,8 +155,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     open gripper starts ``task.descent_m`` (5 cm) above the grasp pose and descends to it in
     ``task.descent_steps`` (6) scripted steps while the object settles; the grasp height is the
     object's mid-height, raised so the fingertips clear the floor (:meth:`grasp_height_m`).
-    Randomness (the object, ``random_move``'s three way points and goal, the engine's seed)
-    comes from the env's ``np_random``. An object that collapsed under its own weight while
+    Randomness (the object, ``random_move``'s three way points and goal, the engine's seed and,
+    with ``variation``, the object's offset, turn, stiffness, friction and mass) comes from the
+    env's ``np_random``. An object that collapsed under its own weight while
     settling is refused (``ValueError``); a fault while settling raises
     :class:`~tactile_core.backend.SimulationError`. At construction, an object the gripper cannot
     grasp (:class:`tactile_core.placement.GraspLimits`) or the backend cannot run is refused.
@@ -209,6 +211,13 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     - ``sensors=None``: registered sensor names or specs that compose the observation; None:
       the default three. ``camera`` and ``tactile_dtype`` configure the default sensors only and
       are refused with ``sensors=...`` (put them in the specs).
+    - ``variation=None``: per-episode variation of the object's start pose and material
+      (:mod:`tactile_core.variation`): a :class:`~tactile_core.variation.VariationSpec`, a level
+      name (``"trial"``: +-0.5 / +-3 mm across / along the pads, +-3 deg, +-5% stiffness,
+      friction and mass, for evaluation;
+      ``"domain_randomization"``: +-20%, for training) or a dict of the spec's fields (JSON
+      env kwargs). Drawn at ``reset`` from ``np_random``; None or all-zero ranges draw nothing
+      and give the episodes of an env without it.
 
     ## Reset options
 
@@ -216,6 +225,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     a dict of these keys (:data:`RESET_OPTIONS`; any other key is refused, naming the valid ones):
 
     - ``"object"``: a registered object name for this episode, checked as ``object`` is.
+    - ``"variation"``: this episode's variation, in place of the constructor's, given as
+      ``variation`` is (None: none this episode).
 
     ## Info keys
 
@@ -230,6 +241,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     - ``object``: str, the episode's object;
     - ``phase``: str, ``"grasp"``, ``"lift"`` or ``"hold"`` for the step just taken (``"grasp"``
       after ``reset()``).
+    - ``variation``: only when a variation is set: dict of the values applied this episode
+      (``name``, ``object_position_m``, ``object_yaw_rad`` and the relative changes
+      ``youngs_modulus_rel``, ``friction_rel``, ``mass_rel``).
 
     ## Rendering
 
@@ -263,8 +277,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         camera: CameraSpec | None = None,
         render_mode: str | None = None,
         sensors: Sequence[str | SensorSpec] | None = None,
+        variation: VariationSpec | str | Mapping[str, Any] | None = None,
     ) -> None:
         require_choice("backend", backend, backend_names())
+        self.variation = resolve_variation("variation", variation)
         check_seed("seed", seed)
         self.scenario = SCENARIOS.get(scenario)
         self.robot = ROBOTS.get(robot)
@@ -343,6 +359,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self._last_obs: dict[str, NDArray] = {}
         self._episode_over = False
         self._last_info: dict[str, Any] = {}
+        self._variation: Variation | None = None
 
     # -- episode -------------------------------------------------------------------------
     @property
@@ -378,6 +395,11 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             obj = self._checked_object(options["object"])
         if obj is None:
             obj = self._scenario_specs[int(self.np_random.integers(len(self._scenario_specs)))]
+        spec = (
+            resolve_variation("options['variation']", options["variation"])
+            if "variation" in options
+            else self.variation
+        )
         mesh = object_mesh(obj)  # the backend loads this same mesh, in this node order
         cfg = self.task
 
@@ -391,12 +413,23 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
                 np.repeat(path[-1:], cfg.hold_steps, 0),
             ]
         )
+        scene_seed = int(self.np_random.integers(2**31 - 1))
+        # Drawn last, and only when some range is non-zero: the draws before it (object,
+        # path, engine seed) and so an episode without variation stay exactly as they were.
+        self._variation = None if spec is None else spec.draw(self.np_random)
+        if self._variation is not None:
+            # Only material and mass change: the mesh and the grasp height stay the object's.
+            obj = self._variation.apply(obj)
         scene = SceneSpec(
             robot=self.robot,
             object=obj,
             simulation=self.simulation,
+            object_position_m=(0.0, 0.0, 0.0)
+            if self._variation is None
+            else self._variation.object_position_m,
+            object_yaw_rad=0.0 if self._variation is None else self._variation.object_yaw_rad,
             gripper_start_pose=(*start, 0.0, 0.0, 0.0),
-            seed=int(self.np_random.integers(2**31 - 1)),
+            seed=scene_seed,
         )
         if self._backend is None:
             self._backend = make_backend(self.backend_name)
@@ -537,6 +570,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             "object": self._object.name,
             "phase": self._phase(),
         }
+        if self._variation is not None:
+            info["variation"] = self._variation.to_dict()
         self._last_info = info
         return info
 

@@ -25,13 +25,22 @@ def test_every_preset_builds_valid_training_configs(name: str, tmp_path) -> None
     preset = PRESETS[name]
     plan = Sweep(preset, tmp_path, "pybullet", ["pybullet", "sapien"])
     train = plan.train_jobs()
-    assert len(train) == len(preset.methods) * len(preset.seeds)
+    main = [j for j in train if j["train_set"] == "pybullet"]
+    assert len(main) == len(preset.methods) * len(preset.seeds)
     for job in train:
-        config = get_preset(job["train_preset"], **job["train_overrides"], encoder=job["encoder"])
+        mix = {"backends": tuple(job["backends"])} if "backends" in job else {}
+        config = get_preset(
+            job["train_preset"], **job["train_overrides"], encoder=job["encoder"], **mix
+        )
         assert config.encoder == METHODS[job["method"]]
     evals = plan.eval_jobs({})
-    policies = 1 + len(train)
-    assert len(evals) == policies * 2 * len(preset.scenarios)  # both engines, every scenario
+    extra = len(train) - len(main)
+    # Both engines: every scenario for the main set, the transfer scenarios for the others.
+    expected = 2 * (
+        (1 + len(main)) * len(preset.scenarios) + extra * len(preset.train_set_scenarios)
+    )
+    assert len(evals) == expected
+    assert {e["variation"] for e in evals} == {preset.eval_variation}
 
 
 def test_paper_preset_runs_a_few_updates(tmp_path) -> None:
@@ -65,7 +74,9 @@ def test_paper_preset_runs_a_few_updates(tmp_path) -> None:
 
 
 def test_unknown_names_are_refused() -> None:
-    with pytest.raises(ValueError, match="unknown preset 'huge'; valid names: cpu, paper, smoke"):
+    with pytest.raises(
+        ValueError, match="unknown preset 'huge'; valid names: cpu, paper, smoke, transfer"
+    ):
         get_sweep_preset("huge")
     with pytest.raises(ValueError, match="unknown methods"):
         SweepPreset(name="x", train_preset="cpu-tiny", methods=("DRQ-XX",))
@@ -119,7 +130,7 @@ def test_sweep_records_a_failure_goes_on_and_resumes(tmp_path, monkeypatch) -> N
     results = json.loads(run.run().read_text())
     assert {e["status"] for e in results["evaluations"]} == {"ok"}
     paths = write_report(tmp_path)
-    assert len(paths) == 3 and all(p.stat().st_size > 0 for p in paths)
+    assert len(paths) == 6 and all(p.stat().st_size > 0 for p in paths)
 
 
 def _fake_results() -> dict:
@@ -163,7 +174,7 @@ def _fake_results() -> dict:
 def test_tables_and_plots_regenerate_from_results_json_alone(tmp_path) -> None:
     results = _fake_results()
     (tmp_path / "results.json").write_text(json.dumps(results))
-    md, reward_png, success_png = write_report(tmp_path)
+    md, reward_png, success_png, *_ = write_report(tmp_path)
     text = md.read_text()
     assert "| DRQ-CMA | 70 ± 10% |" in text
     assert "order (CMA above EF and LF, all above SO) holds here" in text
@@ -216,3 +227,88 @@ def test_sweep_runs_on_a_ray_cluster(tmp_path) -> None:
         ray.shutdown()
     assert [r["status"] for r in results["runs"]] == ["ok"]
     assert {e["status"] for e in results["evaluations"]} == {"ok"}
+
+
+def test_report_gives_intervals_and_a_pairwise_verdict(tmp_path) -> None:
+    results = _fake_results()
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    paths = write_report(tmp_path)
+    text = paths[0].read_text()
+    assert "### Success with 95% confidence intervals, evaluated on pybullet" in text
+    assert "| DRQ-CMA | 70% [" in text  # rebuilt from the summaries: 28 of 40 trials
+    assert "- DRQ-EF > DRQ-LF: undecided: the intervals overlap (difference +0 points" in text
+    assert "- DRQ-LF > DRQ-SO: supported (difference +40 points" in text
+    stats = json.loads((tmp_path / "stats.json").read_text())["pybullet"]
+    assert stats["success"]["DRQ-SO"]["all"]["rate"] == pytest.approx(0.05)
+    assert [p["verdict"] for p in stats["pairs"]][1:] == [
+        "undecided: the intervals overlap",
+        "supported",
+    ]
+    assert write_report(tmp_path)[0].read_text() == text  # fixed RNG: reproducible
+
+
+def test_transfer_path_trains_every_set_and_evaluates_it_everywhere(tmp_path, monkeypatch) -> None:
+    """A fake sweep (jobs replaced, planning and report real): every training set, the mix
+    included, is evaluated on every engine with the trial variation, beside the baseline."""
+    seen: list[dict] = []
+
+    def fake_train(spec):
+        seen.append(spec)
+        return {"checkpoint": spec["run_dir"] + "/ckpt.pt", "curve": {"step": [], "value": []}}
+
+    def fake_eval(spec):
+        # The known answer: a policy succeeds exactly on the engines it was trained on.
+        ok = spec["policy"] == "scripted" or spec["backend"] in spec["train_backend"].split("+")
+        outcome = "success" if ok else "dropped"
+        records = [{"outcome": outcome}] * spec["episodes"]
+        summary = {"success_rate": float(ok), "dropped_rate": 1.0 - ok, "broken_rate": 0.0}
+        return {"records": records, "summary": {**summary, "episodes": spec["episodes"]}}
+
+    monkeypatch.setattr(sweep, "train_job", fake_train)
+    monkeypatch.setattr(sweep, "eval_job", fake_eval)
+    preset = replace(
+        tiny_preset(),
+        seeds=(0, 1, 2),
+        video=False,
+        eval_episodes=4,
+        eval_variation="trial",
+        train_sets=("pybullet", "sapien,pybullet"),
+    )
+    results = json.loads(
+        Sweep(preset, tmp_path, "sapien", ["sapien", "pybullet"]).run().read_text()
+    )
+    assert results["train_sets"] == ["sapien", "pybullet", "sapien+pybullet"]
+    assert [s["backends"] for s in seen if "backends" in s] == [["sapien", "pybullet"]] * 3
+    assert {e["variation"] for e in results["evaluations"]} == {"trial"}
+    write_report(tmp_path)
+    text = (tmp_path / "transfer.md").read_text()
+    assert "| DRQ-EF | sapien | 100% [100, 100] | 0% [0, 0] |" in text
+    assert "| DRQ-EF | pybullet | 0% [0, 0] | 100% [100, 100] |" in text
+    assert "| DRQ-EF | sapien+pybullet | 100% [100, 100] | 100% [100, 100] |" in text
+    assert "| scripted | - | 100% [100, 100] | 100% [100, 100] |" in text
+    rows = json.loads((tmp_path / "transfer.json").read_text())
+    mix = next(r for r in rows if r["trained_on"] == "sapien+pybullet")
+    assert mix["pybullet"]["seeds"] == 3 and mix["pybullet"]["trials"] == 12
+    # The main tables keep to policies trained on the training backend: on pybullet the
+    # sapien-trained EF fails (the pybullet- and mix-trained ones are not averaged in).
+    main = (tmp_path / "results.md").read_text()
+    assert main.count("| DRQ-EF | 100 ± 0% |") == 1 and "| DRQ-EF | 0 ± 0% |" in main
+
+
+def test_a_mix_needs_train_config_backends() -> None:
+    spec = {"backends": ["sapien", "pybullet"]}
+    assert jobs.mix_overrides(spec, {"backend", "backends"}) == {"backends": ("sapien", "pybullet")}
+    assert jobs.mix_overrides({"backend": "sapien"}, {"backend"}) == {}
+    with pytest.raises(ValueError, match=r"sapien\+pybullet needs TrainConfig\.backends"):
+        jobs.mix_overrides(spec, {"backend"})
+
+
+def test_preset_refuses_an_unknown_variation_and_bad_train_sets() -> None:
+    with pytest.raises(ValueError, match="unknown eval_variation 'x'; valid names: "):
+        SweepPreset(name="x", train_preset="cpu-tiny", eval_variation="x")
+    with pytest.raises(ValueError, match=r"train_sets\[0\] must be a backend name"):
+        SweepPreset(name="x", train_preset="cpu-tiny", train_sets=("sapien,",))
+    with pytest.raises(ValueError, match=r"train_set_methods \[.DRQ-LF.\] are not in methods"):
+        SweepPreset(
+            name="x", train_preset="cpu-tiny", methods=("DRQ-EF",), train_set_methods=("DRQ-LF",)
+        )

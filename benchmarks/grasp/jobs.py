@@ -18,11 +18,15 @@ LABEL_COLOURS = np.array([[20, 20, 30], [120, 160, 230], [240, 120, 60]], dtype=
 
 def train_job(spec: dict[str, Any]) -> dict[str, Any]:
     """Train ``spec["encoder"]`` with ``spec["seed"]``; resumes a checkpoint left in its folder."""
+    import dataclasses
+
     import torch
 
-    from agents.config import get_preset
+    from agents.config import TrainConfig, get_preset
     from agents.malloc import tune_malloc
     from agents.training import CHECKPOINT_NAME, Trainer
+
+    mix = mix_overrides(spec, {f.name for f in dataclasses.fields(TrainConfig)})
 
     tune_malloc()  # jobs run in their own worker processes (see agents.malloc)
     start = time.perf_counter()
@@ -36,6 +40,7 @@ def train_job(spec: dict[str, Any]) -> dict[str, Any]:
             "encoder": spec["encoder"],
             "seed": int(spec["seed"]),
             "backend": spec["backend"],
+            **mix,
             "scenario": "basic",
             "out": str(run_dir),
             "progress": False,
@@ -55,6 +60,20 @@ def train_job(spec: dict[str, Any]) -> dict[str, Any]:
         "train_success": read_curve(run_dir / "episode.csv", "success_rate"),
         "seconds": time.perf_counter() - start,
     }
+
+
+def mix_overrides(spec: dict[str, Any], config_fields: set[str]) -> dict[str, Any]:
+    """``{"backends": (...)}`` for a mixed-engine job, else ``{}``. Mixed-engine training is
+    ``TrainConfig.backends`` (issue #13 item 5): on a checkout without that field the job is
+    refused clearly instead of silently training on one engine."""
+    if not spec.get("backends"):
+        return {}
+    if "backends" not in config_fields:
+        raise ValueError(
+            f"train set {'+'.join(spec['backends'])} needs TrainConfig.backends "
+            "(mixed-engine training), which this checkout's agents.config lacks"
+        )
+    return {"backends": tuple(spec["backends"])}
 
 
 def read_curve(path: Path, column: str) -> dict[str, list[float]]:
@@ -95,6 +114,8 @@ def eval_job(spec: dict[str, Any]) -> dict[str, Any]:
         scenario=spec["scenario"],
         image_size=int(spec["image_size"]),
         render_mode="rgb_array" if video else None,
+        # Per-trial variation: with it, the seeded trials are different episodes.
+        variation=spec.get("variation"),
     )
     try:
         policy = _policy(spec, env)

@@ -2,8 +2,34 @@
 
 - ``smoke``: every stage of the pipeline in minutes on a 2-core CPU (used by ``.ci/run``); the
   policies are barely trained and the numbers mean nothing beyond "it runs".
-- ``cpu``: sized to finish within about two hours on a 2-core CPU, all methods, two seeds.
+- ``cpu``: all methods, three seeds, 4,000 updates each, evaluated with per-trial variation;
+  sized (from measured costs, below) to finish in at most 150 minutes on a 2-core CPU.
+- ``transfer``: EF and CMA trained on SAPIEN, on PyBullet and on both (episodes alternating),
+  each evaluated on both engines beside the scripted baseline: the transfer table.
 - ``paper``: the paper's settings (128x128, batch 216, 20k random steps): meant for a GPU.
+
+Costs behind the ``cpu`` and ``transfer`` sizes, measured on this 2-core machine (CPU seconds
+of one thread, so a busy machine does not inflate them; with the sweep's two single-thread
+workers alone on the two cores, wall time is about CPU time):
+
+- one update, batch 32, 64x64, fp32, 1 thread (``python benchmarks/bench_agent.py
+  --image-size 64 --batch-size 32 --updates 10 --rounds 2 --warmup 3 --encoders
+  csca,ef,lf,so --sb3-extractors "" --threads 1 --precisions fp32``, updates/CPU-s): CSCA
+  0.305 s, EF 0.113 s, LF 0.196 s, SO 0.120 s (at hidden_dim 1024; ``cpu-small``'s 256 is
+  cheaper, so these over-estimate);
+- one env step at 64x64 with ``variation="trial"``, resets included (scripted episodes):
+  SAPIEN 17 ms, PyBullet 117 ms; a learned policy's action adds ~5 ms.
+
+``cpu`` (core-seconds; 2 cores give 150 min = 18,000):
+
+- training, per seed, U = 4,000 updates and 4,500 env steps (500 random) on SAPIEN:
+  U x (0.305 + 0.113 + 0.196 + 0.120) + 4 x 4,500 x 0.022 = 2,936 + 396 = 3,332; three
+  seeds 9,996;
+- evaluation, 13 policies (4 methods x 3 seeds + scripted), 3 scenarios, at most 64 steps an
+  episode: 20 trials on SAPIEN 13 x 3 x 20 x 64 x 0.022 = 1,098; 5 cross-engine trials on
+  PyBullet 13 x 3 x 5 x 64 x 0.122 = 1,523;
+- total 12,617 core-s = 105 min on 2 cores; the 45 min left absorb the last job's tail (12
+  runs on 2 workers, longest first), process start-up, checkpoints and a busier machine.
 """
 
 from __future__ import annotations
@@ -12,6 +38,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tactile_core.validation import require_int_range
+from tactile_core.variation import VARIATIONS
 
 METHODS: dict[str, str] = {"DRQ-CMA": "csca", "DRQ-EF": "ef", "DRQ-LF": "lf", "DRQ-SO": "so"}
 """Paper name -> encoder registry name."""
@@ -38,6 +65,17 @@ class SweepPreset:
     """Local worker processes (or concurrent Ray tasks)."""
     video: bool = True
     """Record one evaluation episode per method as a GIF."""
+    eval_variation: str | None = None
+    """Per-trial variation of every evaluation episode: a level of
+    :data:`tactile_core.variation.VARIATIONS` (``"trial"``), or None (the paper's episodes)."""
+    train_sets: tuple[str, ...] = ()
+    """More training sets beside the training backend, for the transfer table (trained on X,
+    evaluated on Y): each a backend name or a comma-separated mix (``"sapien,pybullet"``:
+    episodes alternate between the engines, ``TrainConfig.backends``)."""
+    train_set_methods: tuple[str, ...] | None = None
+    """Methods trained on ``train_sets`` (None: every method)."""
+    train_set_scenarios: tuple[str, ...] = ("basic",)
+    """Scenarios the policies of ``train_sets`` are evaluated on (the transfer table's)."""
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -47,6 +85,23 @@ class SweepPreset:
             raise ValueError("seeds must name at least one seed")
         require_int_range("eval_episodes", self.eval_episodes, 1)
         require_int_range("workers", self.workers, 1)
+        if self.eval_variation is not None and self.eval_variation not in VARIATIONS:
+            raise ValueError(
+                f"unknown eval_variation {self.eval_variation!r}; valid names: "
+                f"{', '.join(VARIATIONS.names())} (or None)"
+            )
+        for i, train_set in enumerate(self.train_sets):
+            if not isinstance(train_set, str) or not all(train_set.split(",")):
+                raise ValueError(
+                    f"train_sets[{i}] must be a backend name or a comma-separated list of "
+                    f"them, got {train_set!r}"
+                )
+        unknown = [m for m in self.train_set_methods or () if m not in self.methods]
+        if unknown:
+            raise ValueError(
+                f"train_set_methods {unknown} are not in methods; valid names: "
+                f"{', '.join(self.methods)}"
+            )
 
 
 PRESETS: dict[str, SweepPreset] = {
@@ -66,24 +121,49 @@ PRESETS: dict[str, SweepPreset] = {
         eval_episodes=2,
         cross_engine_episodes=1,
     ),
-    # SAPIEN steps the task ~6x faster than PyBullet on this CPU (55 vs 9 env steps/s); CSCA
-    # updates dominate the budget (~0.7 s each at 64x64, batch 32), so 1,000 updates per run
-    # keep 8 runs plus 675 evaluation episodes within about an hour on 2 cores.
+    # Sized in the module docstring: 3 seeds x 4 methods x 4,000 updates on SAPIEN (7x
+    # cheaper per step than PyBullet), 20 varied trials per scenario, ~105 of 150 min.
     "cpu": SweepPreset(
         name="cpu",
         train_preset="cpu-small",
         backend="sapien",
         train_overrides={
-            "total_steps": 1_500,
+            "total_steps": 4_500,
             "random_steps": 500,
             "batch_size": 32,
             "eval_every": 0,
-            "log_every": 50,
+            "log_every": 100,
             "checkpoint_every": 500,
         },
-        seeds=(0, 1),
+        seeds=(0, 1, 2),
         eval_episodes=20,
         cross_engine_episodes=5,
+        eval_variation="trial",
+    ),
+    # Trained on X, evaluated on Y. Core-seconds, U = 2,000 updates and 2,500 env steps a run:
+    # SAPIEN runs 3 x (2,000 x (0.305 + 0.113) + 2 x 2,500 x 0.022) = 2,838; PyBullet runs
+    # 3 x (836 + 2 x 2,500 x 0.122) = 4,338; mixed runs (half the steps each) 3 x (836 + 2 x
+    # 2,500 x 0.072) = 3,588; evaluation of 19 policies on basic, 20 trials on each engine,
+    # 19 x 20 x 64 x (0.022 + 0.122) = 3,502; total 14,266 = 119 min on 2 cores. Training
+    # with domain randomisation: add "env_kwargs": {"variation": "domain_randomization"}.
+    "transfer": SweepPreset(
+        name="transfer",
+        train_preset="cpu-small",
+        backend="sapien",
+        train_overrides={
+            "total_steps": 2_500,
+            "random_steps": 500,
+            "batch_size": 32,
+            "eval_every": 0,
+            "log_every": 100,
+            "checkpoint_every": 500,
+        },
+        methods=("DRQ-CMA", "DRQ-EF"),
+        seeds=(0, 1, 2),
+        scenarios=("basic",),
+        eval_episodes=20,
+        eval_variation="trial",
+        train_sets=("pybullet", "sapien,pybullet"),
     ),
     "paper": SweepPreset(
         name="paper",

@@ -4,8 +4,11 @@
 
 writes ``results.md`` (success rate per method and scenario, mean and spread over seeds, drop
 and break rates, the cross-engine table and a plain statement of whether the paper's order
-holds), ``batch_reward.png`` (the paper's training figure) and ``success_rate.png`` (the paper's
-evaluation figure).
+holds; then each success rate with its 95% bootstrap interval and the pairwise verdict on the
+paper's order, :mod:`benchmarks.grasp.stats`), ``batch_reward.png`` (the paper's training
+figure), ``success_rate.png`` (the paper's evaluation figure), ``transfer.md`` and
+``transfer.json`` (trained on X, evaluated on Y, with intervals) and ``stats.json`` (the
+intervals and verdicts as numbers).
 """
 
 from __future__ import annotations
@@ -18,8 +21,42 @@ from typing import Any
 import numpy as np
 
 from .presets import BASELINE, METHODS
+from .stats import Estimate, estimate, order_summary, order_verdict
 
 ORDER = [*METHODS, BASELINE]
+
+
+def _main_set(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """The evaluations of policies trained on the training backend (and the baseline): the
+    main tables; the other training sets appear in the transfer table only."""
+    main = results["train_backend"]
+    return [e for e in results["evaluations"] if e.get("train_backend", main) == main]
+
+
+def trial_outcomes(ev: dict[str, Any]) -> list[int]:
+    """One evaluation job's trials as 1 (success) / 0, from its records, else (results.json
+    written before records were kept) rebuilt exactly from the summary's rate and count."""
+    if ev.get("records"):
+        return [int(r["outcome"] == "success") for r in ev["records"]]
+    n = int(ev["summary"]["episodes"])
+    k = round(ev["summary"]["success_rate"] * n)
+    return [1] * k + [0] * (n - k)
+
+
+def _groups(
+    evaluations: list[dict[str, Any]], default_set: str, scenarios: list[str] | None = None
+) -> dict[tuple[str, str, str], list[list[int]]]:
+    """(policy, train set, backend) -> trial outcomes per training seed, pooled over
+    ``scenarios`` (None: all)."""
+    pooled: dict[tuple[str, str, str], dict[Any, list[int]]] = defaultdict(
+        lambda: defaultdict(list)
+    )
+    for ev in evaluations:
+        if ev.get("status") != "ok" or (scenarios is not None and ev["scenario"] not in scenarios):
+            continue
+        key = (ev["policy"], ev.get("train_backend", default_set), ev["backend"])
+        pooled[key][ev.get("seed")] += trial_outcomes(ev)
+    return {key: list(by_seed.values()) for key, by_seed in pooled.items()}
 
 
 def _rates(evaluations: list[dict[str, Any]]) -> dict[tuple[str, str, str], dict[str, list]]:
@@ -75,10 +112,104 @@ def paper_order_verdict(table: dict, backend: str, scenarios: list[str]) -> str:
     )
 
 
+def interval_section(results: dict[str, Any], backend: str) -> tuple[list[str], dict[str, Any]]:
+    """Markdown lines and numbers: each method's success with its 95% interval per scenario,
+    and the verdict on the paper's order (trials pooled over scenarios within each seed)."""
+    main = results["train_backend"]
+    evaluations = _main_set(results)
+    scenarios = list(results["preset"]["scenarios"])
+    lines = [
+        f"### Success with 95% confidence intervals, evaluated on {backend}",
+        "",
+        "Hierarchical bootstrap: seeds resampled, then trials within each seed "
+        "(`benchmarks/grasp/stats.py`, fixed RNG).",
+        "",
+        "| method | " + " | ".join([*scenarios, "all scenarios"]) + " |",
+        "|" + "---|" * (len(scenarios) + 2),
+    ]
+    numbers: dict[str, Any] = {"success": {}, "pairs": [], "summary": ""}
+    pooled = _groups(evaluations, main)
+    per_scenario = {s: _groups(evaluations, main, [s]) for s in scenarios}
+    for policy in ORDER:
+        key = (policy, main, backend)
+        if key not in pooled:
+            continue
+        cells: list[Estimate | None] = [
+            estimate(per_scenario[s][key]) if key in per_scenario[s] else None for s in scenarios
+        ]
+        total = estimate(pooled[key])
+        lines.append(
+            "| "
+            + " | ".join([policy, *[c.cell() if c else "n/a" for c in cells], total.cell()])
+            + " |"
+        )
+        numbers["success"][policy] = {
+            **{s: c.to_dict() for s, c in zip(scenarios, cells, strict=True) if c},
+            "all": total.to_dict(),
+        }
+    pairs = order_verdict(
+        {m: pooled[(m, main, backend)] for m in METHODS if (m, main, backend) in pooled}
+    )
+    summary = order_summary(pairs)
+    lines += ["", f"**Verdict on the paper's order (on {backend})**: {summary}", ""]
+    lines += [f"- {c.sentence()}" for c in pairs]
+    lines.append("")
+    numbers["pairs"] = [c.to_dict() for c in pairs]
+    numbers["summary"] = summary
+    return lines, numbers
+
+
+def transfer_table(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """Rows of the transfer table: every (policy, training set) evaluated on every backend,
+    success with its interval on the transfer scenario, the scripted baseline beside them."""
+    preset = results["preset"]
+    scenario = (preset.get("train_set_scenarios") or preset["scenarios"])[0]
+    groups = _groups(results["evaluations"], results["train_backend"], [scenario])
+    sets = results.get("train_sets") or [results["train_backend"]]
+    rows = []
+    for policy in ORDER:
+        for train_set in sets:
+            cells = {
+                backend: estimate(groups[(policy, train_set, backend)]).to_dict()
+                for backend in results["eval_backends"]
+                if (policy, train_set, backend) in groups
+            }
+            if cells:
+                trained_on = "-" if policy == BASELINE else train_set
+                rows.append(
+                    {"policy": policy, "trained_on": trained_on, "scenario": scenario, **cells}
+                )
+    return rows
+
+
+def transfer_markdown(results: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    backends = results["eval_backends"]
+    scenario = rows[0]["scenario"] if rows else "basic"
+    lines = [
+        f"# Cross-engine transfer: preset `{results['preset']['name']}`",
+        "",
+        f"Success on `{scenario}` with 95% bootstrap intervals (seeds, then trials). Rows: the "
+        "policy and the engine(s) it was trained on (`a+b`: episodes alternating between "
+        "engines); columns: the engine it was evaluated on.",
+        "",
+        "| method | trained on | " + " | ".join(f"on {b}" for b in backends) + " |",
+        "|" + "---|" * (len(backends) + 2),
+    ]
+    for row in rows:
+        cells = [Estimate(**row[b]).cell() if b in row else "n/a" for b in backends]
+        lines.append(f"| {row['policy']} | {row['trained_on']} | " + " | ".join(cells) + " |")
+    return "\n".join([*lines, ""])
+
+
 def results_markdown(results: dict[str, Any]) -> str:
+    return _results_markdown(results)[0]
+
+
+def _results_markdown(results: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     preset = results["preset"]
     scenarios = list(preset["scenarios"])
-    table = _rates(results["evaluations"])
+    table = _rates(_main_set(results))
+    stats: dict[str, Any] = {}
     train_backend = results["train_backend"]
     lines = [
         f"# Grasp benchmark: preset `{preset['name']}`",
@@ -112,6 +243,8 @@ def results_markdown(results: dict[str, Any]) -> str:
             ]
             lines.append("| " + " | ".join(row) + " |")
         lines += ["", paper_order_verdict(table, backend, scenarios), ""]
+        section, stats[backend] = interval_section(results, backend)
+        lines += section
     failed = [j for j in results["runs"] + results["evaluations"] if j.get("status") == "failed"]
     pending = [j for j in results["runs"] + results["evaluations"] if j.get("status") == "pending"]
     if failed or pending:
@@ -126,7 +259,7 @@ def results_markdown(results: dict[str, Any]) -> str:
         "evaluation (summed over jobs; jobs ran in parallel).",
         "",
     ]
-    return "\n".join(lines)
+    return "\n".join(lines), stats
 
 
 def plot_batch_reward(results: dict[str, Any], path: Path) -> None:
@@ -137,7 +270,10 @@ def plot_batch_reward(results: dict[str, Any], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 4))
     by_method: dict[str, list[dict[str, list[float]]]] = defaultdict(list)
+    main = results["train_backend"]
     for run in results["runs"]:
+        if run.get("train_set", main) != main:
+            continue  # the curves of the main training set (the paper's figure)
         if run.get("status") == "ok" and run["curve"]["step"]:
             by_method[run["method"]].append(run["curve"])
     for method in METHODS:
@@ -153,7 +289,8 @@ def plot_batch_reward(results: dict[str, Any], path: Path) -> None:
     ax.set_xlabel("environment step")
     ax.set_ylabel("batch reward")
     ax.set_title(f"Batch reward during training ({results['train_backend']})")
-    ax.legend()
+    if ax.get_legend_handles_labels()[0]:  # no finished curve yet: no empty legend
+        ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -165,7 +302,7 @@ def plot_success(results: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    table = _rates(results["evaluations"])
+    table = _rates(_main_set(results))
     scenarios = list(results["preset"]["scenarios"])
     backends = results["eval_backends"]
     fig, axes = plt.subplots(1, len(backends), figsize=(6 * len(backends), 4), squeeze=False)
@@ -196,7 +333,13 @@ def write_report(out_dir: str | Path) -> list[Path]:
     except json.JSONDecodeError as exc:  # a ValueError: a user error, named by its file
         raise ValueError(f"{source} is not valid JSON ({exc}); rerun the sweep") from exc
     md = out / "results.md"
-    md.write_text(results_markdown(results))
+    text, stats = _results_markdown(results)
+    md.write_text(text)
     plot_batch_reward(results, out / "batch_reward.png")
     plot_success(results, out / "success_rate.png")
-    return [md, out / "batch_reward.png", out / "success_rate.png"]
+    rows = transfer_table(results)
+    (out / "transfer.md").write_text(transfer_markdown(results, rows))
+    (out / "transfer.json").write_text(json.dumps(rows, indent=1))
+    (out / "stats.json").write_text(json.dumps(stats, indent=1))
+    names = ("batch_reward.png", "success_rate.png", "transfer.md", "transfer.json", "stats.json")
+    return [md, *(out / n for n in names)]

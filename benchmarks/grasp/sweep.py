@@ -49,6 +49,12 @@ def run_job(kind: str, spec: dict[str, Any]) -> dict[str, Any]:
         }
 
 
+def train_set_label(names: tuple[str, ...]) -> str:
+    """``("sapien", "pybullet")`` -> ``"sapien+pybullet"``: a training set's name in job ids,
+    run folders and the transfer table."""
+    return "+".join(names)
+
+
 class Sweep:
     def __init__(
         self,
@@ -67,6 +73,12 @@ class Sweep:
         self.retry_failed = retry_failed
         self.jobs_dir = self.out / "jobs"
         self.image_size = int(self._train_config_value("image_size"))
+        # The training backend first, then the preset's extra sets (the transfer rows).
+        self.train_sets = [(train_backend,)] + [
+            names
+            for names in (tuple(t.split(",")) for t in preset.train_sets)
+            if names != (train_backend,)
+        ]
 
     # -- planning ------------------------------------------------------------------------
     def _train_config_value(self, field: str) -> Any:
@@ -77,54 +89,72 @@ class Sweep:
 
     def train_jobs(self) -> list[dict[str, Any]]:
         threads = 1 if self.preset.workers > 1 else 0
-        return [
-            {
-                "id": f"train-{self.train_backend}-{method}-s{seed}",
-                "kind": "train",
-                "method": method,
-                "encoder": METHODS[method],
-                "seed": seed,
-                "backend": self.train_backend,
-                "train_preset": self.preset.train_preset,
-                "train_overrides": dict(self.preset.train_overrides),
-                "run_dir": str(self.out / "runs" / f"{self.train_backend}-{method}-s{seed}"),
-                "threads": threads,
-            }
-            for method in self.preset.methods
-            for seed in self.preset.seeds
-        ]
+        jobs = []
+        for k, names in enumerate(self.train_sets):
+            label = train_set_label(names)
+            methods = self.preset.methods
+            if k and self.preset.train_set_methods is not None:
+                methods = self.preset.train_set_methods
+            for method in methods:
+                for seed in self.preset.seeds:
+                    job = {
+                        "id": f"train-{label}-{method}-s{seed}",
+                        "kind": "train",
+                        "method": method,
+                        "encoder": METHODS[method],
+                        "seed": seed,
+                        "backend": names[0],
+                        "train_set": label,
+                        "train_preset": self.preset.train_preset,
+                        "train_overrides": dict(self.preset.train_overrides),
+                        "run_dir": str(self.out / "runs" / f"{label}-{method}-s{seed}"),
+                        "threads": threads,
+                    }
+                    if len(names) > 1:
+                        job["backends"] = list(names)  # TrainConfig.backends: a mix
+                    jobs.append(job)
+        return jobs
 
     def eval_jobs(self, trained: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
         """Evaluation jobs for the baseline and each trained policy (``trained``: id -> spec)."""
-        policies = [(BASELINE, None, None)] + [
-            (job["method"], job["seed"], job["id"]) for job in self.train_jobs()
+        main = train_set_label(self.train_sets[0])
+        # The baseline is trained on nothing: it sits in the main set's rows on every engine.
+        policies: list[tuple[str, Any, Any, str]] = [(BASELINE, None, None, main)] + [
+            (job["method"], job["seed"], job["id"], job["train_set"]) for job in self.train_jobs()
         ]
         jobs = []
-        for method, seed, train_id in policies:
+        for method, seed, train_id, train_set in policies:
+            trained_on = train_set.split("+")
+            scenarios = self.preset.scenarios
+            if train_set != main:
+                scenarios = self.preset.train_set_scenarios
             for backend in self.eval_backends:
-                cross = backend != self.train_backend
+                cross = backend not in trained_on and method != BASELINE
+                cross = cross or (method == BASELINE and backend != self.train_backend)
                 episodes = (
                     self.preset.cross_engine_episodes or self.preset.eval_episodes
                     if cross
                     else self.preset.eval_episodes
                 )
-                for scenario in self.preset.scenarios:
+                for scenario in scenarios:
                     tag = method if seed is None else f"{method}-s{seed}"
                     video = (
                         self.preset.video
+                        and train_set == main
                         and not cross
                         and scenario == "basic"
                         and seed in (None, self.preset.seeds[0])
                     )
                     jobs.append(
                         {
-                            "id": f"eval-{tag}-train_{self.train_backend}-on_{backend}-{scenario}",
+                            "id": f"eval-{tag}-train_{train_set}-on_{backend}-{scenario}",
                             "kind": "eval",
                             "policy": method,
                             "seed": seed,
                             "train_id": train_id,
                             "checkpoint": trained.get(train_id, {}).get("checkpoint"),
-                            "train_backend": self.train_backend,
+                            "train_backend": train_set,
+                            "variation": self.preset.eval_variation,
                             "backend": backend,
                             "scenario": scenario,
                             "episodes": episodes,
@@ -168,6 +198,7 @@ class Sweep:
         return {
             "preset": asdict(self.preset),
             "train_backend": self.train_backend,
+            "train_sets": [train_set_label(names) for names in self.train_sets],
             "eval_backends": self.eval_backends,
             "image_size": self.image_size,
             "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
