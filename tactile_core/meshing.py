@@ -279,7 +279,11 @@ of the target edge length: the chord error of an edge that follows a curved surf
 ENVELOPE_MIN_PER_EDGE = 0.04
 """The envelope the search starts from (fraction of the edge length): enough for flat faces
 and sharp edges, which then stay where they are."""
-MAX_MESHER_RUNS = 8
+MAX_MESHER_RUNS = 12
+"""fTetWild runs the node-count search may take; it stops at the first good mesh (usually the
+first or second run). fTetWild is random: one CI run of the L-shaped test prism (budget 100)
+found no mesh within 25% in 8 runs, against 0 failures in 50 repeats here, so the search keeps
+going a little longer before it gives up."""
 NODE_SEARCH_TOLERANCE = 0.12
 """The search stops at a node count this close to the budget (fraction): well inside
 ``QualityLimits.node_tolerance``, which fTetWild's run-to-run scatter could cross otherwise."""
