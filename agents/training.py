@@ -249,18 +249,10 @@ class Trainer:
         """Run until ``config.total_steps`` env steps; returns the last metrics."""
         if self.workers is not None:
             return self._train_workers()
-        from tqdm import tqdm  # on use: `import agents` does not need it
-
         cfg = self.config
         tracker = self.tracker
         last: dict[str, Any] = {}
-        bar = tqdm(
-            total=cfg.total_steps,
-            initial=self.step,
-            disable=not cfg.progress,
-            desc="train",
-            dynamic_ncols=True,
-        )
+        bar = self._progress_bar()
         t_log, s_log = time.perf_counter(), self.step
         obs = self._reset() if self.step < cfg.total_steps else {}
         ep_return, ep_len = 0.0, 0
@@ -373,19 +365,23 @@ class Trainer:
                 self.replay.start_episode(o, stream=i)
         return obs
 
-    def _train_workers(self) -> dict[str, Any]:
-        """The pipelined loop over env workers (see the module docstring)."""
-        from tqdm import tqdm
+    def _progress_bar(self) -> Any:
+        """The training progress bar, from the current step (both loops)."""
+        from tqdm import tqdm  # on use: `import agents` does not need it
 
-        cfg, workers, slots = self.config, self.workers, self._slots
-        assert workers is not None
-        bar = tqdm(
-            total=cfg.total_steps,
+        return tqdm(
+            total=self.config.total_steps,
             initial=self.step,
-            disable=not cfg.progress,
+            disable=not self.config.progress,
             desc="train",
             dynamic_ncols=True,
         )
+
+    def _train_workers(self) -> dict[str, Any]:
+        """The pipelined loop over env workers (see the module docstring)."""
+        cfg, workers, slots = self.config, self.workers, self._slots
+        assert workers is not None
+        bar = self._progress_bar()
         last: dict[str, Any] = {}
         t_log, s_log = time.perf_counter(), self.step
         action_space = self.action_space
