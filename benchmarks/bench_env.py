@@ -6,8 +6,14 @@ share of the same env steps. Two sensor sets run alternately, episode by episode
 seeds: the paper's default set and ``--sensors`` (default: every registered sensor), so their
 cost ratio is measured under the same machine load.
 
+``--compare-surfaces`` instead runs ``--sensors`` twice, alternately on the same seeds: once
+rendering the objects' sensing surfaces (``ObjectSpec.sensing_resolution_m`` as registered)
+and once rendering the tetrahedral meshes' own boundaries (``sensing_resolution_m=None``), and
+reports the fine / coarse ratio of the env step and of the observation (all sensors).
+
     python -m benchmarks.bench_env --backends sapien --episodes 2 --image-size 128
     python -m benchmarks.bench_env --backends pybullet sapien --sensors default
+    python -m benchmarks.bench_env --backends sapien --sensors default --compare-surfaces
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import tactile_core as tc
@@ -68,10 +75,26 @@ class TimedSensor:
 class Run:
     """One env with one sensor set, its timers, and the totals over its episodes."""
 
-    def __init__(self, backend: str, sensors: Sequence[str], image_size: int, renderer: str):
+    def __init__(
+        self,
+        backend: str,
+        sensors: Sequence[str],
+        image_size: int,
+        renderer: str,
+        tet_surface: bool = False,
+    ) -> None:
         self.env = TactileGraspEnv(
             backend=backend, image_size=image_size, renderer=renderer, seed=0, sensors=sensors
         )
+        if tet_surface:
+            # The scenario's objects, drawn as before, rendered from their tetrahedral meshes
+            # (the physics is the same: the mesh does not depend on the setting).
+            env = self.env
+            env._scenario_specs = tuple(
+                replace(s, sensing_resolution_m=None) for s in env._scenario_specs
+            )
+            if env.fixed_object is not None:
+                env.fixed_object = replace(env.fixed_object, sensing_resolution_m=None)
         self.env.reset(seed=0)
         self.timed = TimedBackend(self.env._backend)
         self.env._backend = self.timed  # type: ignore[assignment]
@@ -117,6 +140,7 @@ class Run:
             "core_ms_per_env_step": 1e3 * max(0.0, per_step - per_backend),
             "core_fraction_of_env_step": max(0.0, per_step - per_backend) / per_step,
             "sensor_ms_per_env_step": sensors,
+            "observation_ms_per_env_step": sum(sensors.values()),
         }
 
 
@@ -145,6 +169,63 @@ def measure(
         out["selected"]["env_ms_per_step"] / out["default"]["env_ms_per_step"]
     )
     return out
+
+
+def measure_surfaces(
+    backend: str,
+    episodes: int,
+    image_size: int,
+    renderer: str,
+    sensors: Sequence[str],
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """``sensors`` on the sensing surfaces and on the tetrahedral surfaces, alternately over
+    the same seeds; both summaries and the fine / coarse ratios."""
+    runs = {
+        "sensing_surface": Run(backend, sensors, image_size, renderer),
+        "tet_surface": Run(backend, sensors, image_size, renderer, tet_surface=True),
+    }
+    for ep in range(episodes):
+        for run in runs.values():
+            run.episode(ep, max_steps)
+    out: dict[str, Any] = {"backend": backend, "renderer": renderer, "image_size": image_size}
+    for name, run in runs.items():
+        out[name] = run.summary()
+        run.env.close()
+    out["sensors"] = list(sensors)
+    fine, coarse = out["sensing_surface"], out["tet_surface"]
+    out["env_step_ratio_fine_to_coarse"] = fine["env_ms_per_step"] / coarse["env_ms_per_step"]
+    out["observation_ratio_fine_to_coarse"] = fine["observation_ms_per_env_step"] / max(
+        1e-12, coarse["observation_ms_per_env_step"]
+    )
+    return out
+
+
+def surface_table(rows: list[dict[str, Any]]) -> str:
+    return markdown_table(
+        [
+            "backend",
+            "rendered surface",
+            "env ms/step",
+            "observation ms/step",
+            "env step fine/coarse",
+            "observation fine/coarse",
+        ],
+        [
+            [
+                r["backend"],
+                name,
+                r[name]["env_ms_per_step"],
+                r[name]["observation_ms_per_env_step"],
+                f"{r['env_step_ratio_fine_to_coarse']:.2f}x" if name == "sensing_surface" else "",
+                f"{r['observation_ratio_fine_to_coarse']:.2f}x"
+                if name == "sensing_surface"
+                else "",
+            ]
+            for r in rows
+            for name in ("sensing_surface", "tet_surface")
+        ],
+    )
 
 
 def tables(rows: list[dict[str, Any]]) -> str:
@@ -192,6 +273,11 @@ def main(argv: list[str] | None = None) -> int:
         help="comma-separated sensor names, 'all' (every registered sensor) or 'default'",
     )
     parser.add_argument("--max-steps", type=int, default=None, help="cap steps per episode")
+    parser.add_argument(
+        "--compare-surfaces",
+        action="store_true",
+        help="time --sensors on the sensing surfaces against the tetrahedral surfaces",
+    )
     parser.add_argument("--out", default="benchmarks/out")
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -202,16 +288,19 @@ def main(argv: list[str] | None = None) -> int:
         sensors = list(DEFAULT_SENSORS)
     else:
         sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
+    run = measure_surfaces if args.compare_surfaces else measure
     try:
         rows = [
-            measure(b, args.episodes, args.image_size, args.renderer, sensors, args.max_steps)
+            run(b, args.episodes, args.image_size, args.renderer, sensors, args.max_steps)
             for b in args.backends
         ]
     except ValueError as err:
         parser.error(str(err))
-    table = tables(rows)
+    table = surface_table(rows) if args.compare_surfaces else tables(rows)
     print(table)
-    write_outputs(args.out, "bench_env", rows, table)
+    write_outputs(
+        args.out, "bench_env_surfaces" if args.compare_surfaces else "bench_env", rows, table
+    )
     return 0
 
 

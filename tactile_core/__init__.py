@@ -27,6 +27,7 @@ from .catalogue import (
 )
 from .meshing import TetMesh, object_mesh, tetrahedralize
 from .registry import Registry
+from .sensing_surface import SensingSurface, sensing_surface
 from .specs import (
     ArmSpec,
     CameraSpec,
@@ -56,6 +57,7 @@ __all__ = [
     "Registry",
     "RobotSpec",
     "SceneSpec",
+    "SensingSurface",
     "SimulationError",
     "SimulationSpec",
     "TactileSensorSpec",
@@ -69,6 +71,7 @@ __all__ = [
     "register_backend",
     "register_object",
     "register_robot",
+    "sensing_surface",
     "tetrahedralize",
 ]
 

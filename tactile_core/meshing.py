@@ -121,8 +121,7 @@ def object_mesh(spec: ObjectSpec) -> TetMesh:
     arrays. Its node order is the contract: backends report
     :attr:`tactile_core.backend.BackendState.object_vertices` row i as node i of its
     ``vertices``. Use :func:`tetrahedralize` for a private, writable copy."""
-    stamp = _file_stamp(spec.mesh_file) if spec.mesh_file is not None else None
-    key = (_geometry_key(spec), stamp)
+    key = geometry_key(spec)
     mesh = _SHARED_MESHES.get(key)
     if mesh is not None:
         _SHARED_MESHES.move_to_end(key)
@@ -134,6 +133,14 @@ def object_mesh(spec: ObjectSpec) -> TetMesh:
     while len(_SHARED_MESHES) > OBJECT_MESH_CACHE_SIZE:
         _SHARED_MESHES.popitem(last=False)
     return mesh
+
+
+def geometry_key(spec: ObjectSpec) -> tuple[Any, ...]:
+    """What :func:`object_mesh` keys its shared meshes by: the fields the tetrahedral mesh
+    depends on, and the modification time and size of a mesh file (an edited file is meshed
+    anew). Caches of things derived from the mesh key by it too."""
+    stamp = _file_stamp(spec.mesh_file) if spec.mesh_file is not None else None
+    return (_geometry_key(spec), stamp)
 
 
 def _geometry_key(spec: ObjectSpec) -> tuple[Any, ...]:

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from .backend import BackendState, VisualMesh
 from .meshing import TetMesh
 from .render import Layer
+from .sensing_surface import sensing_surface
 from .sensors.base import SceneGeometry, Sensor, SensorContext, SensorSpec, build_sensors
 from .sensors.camera import BACKGROUND_LABEL, OBJECT_LABEL, ROBOT_LABEL
 from .sensors.gel_depth import GelDepthSensor, GelDepthSpec, image_side_px
@@ -59,7 +60,9 @@ def scene_geometry(
     """Pack the robot visuals once, each matched by its link name to the row of
     ``BackendState.link_poses`` that ``link_names`` (the backend's) gives it, so posing them
     each frame is one batched transform. ``ValueError`` naming the link and the backend's
-    links when a visual's link is not among them."""
+    links when a visual's link is not among them. The object is rendered as its sensing
+    surface (:func:`tactile_core.sensing_surface.sensing_surface` of ``obj``, embedded in
+    ``mesh``, the tetrahedral mesh whose nodes the backend reports)."""
     if not visuals:
         raise ValueError("the robot must have at least one visual mesh")
     rows = {name: i for i, name in enumerate(link_names)}
@@ -77,14 +80,16 @@ def scene_geometry(
         faces.append(np.asarray(visual.mesh.faces, dtype=np.int64) + offset)
         links.append(np.full(len(v), rows[visual.link], dtype=np.int64))
         offset += len(v)
+    surface = sensing_surface(obj, mesh)
     return SceneGeometry(
         object=obj,
-        object_faces=mesh.surface_faces,
+        object_faces=surface.faces,
         robot_vertices_local=np.vstack(vertices),
         robot_faces=np.vstack(faces),
         robot_vertex_links=np.concatenate(links),
         link_names=tuple(link_names),
         robot=robot,
+        sensing_surface=surface,
     )
 
 
@@ -152,7 +157,7 @@ class SensorSuite:
             raise RuntimeError("bind() a scene first")
         return [
             (LABEL_ROBOT, self.scene.robot_world_vertices(state), self.scene.robot_faces),
-            (LABEL_OBJECT, state.object_vertices, self.scene.object_faces),
+            (LABEL_OBJECT, self.scene.object_surface_vertices(state), self.scene.object_faces),
         ]
 
     def close(self) -> None:

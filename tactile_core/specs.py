@@ -37,6 +37,14 @@ MESH_EXTENT_RANGE_M: tuple[float, float] = (0.005, 2.0)
 to grasp; above, most likely a file in millimetres read as metres."""
 NODE_BUDGET_RANGE: tuple[int, int] = (20, 1000)
 """Allowed ``ObjectSpec.node_budget`` (FEM nodes): PyBullet's step cost grows with it."""
+SENSING_RESOLUTION_M = 0.0015
+"""Default ``ObjectSpec.sensing_resolution_m`` (m): about five pixels of a 20 x 40 mm pad at
+128 px (0.31 mm pixels). A round side at this spacing deviates from its circle by
+h^2 / (8 r), under 10 um for a 3 cm radius (below one uint8 step of a 3 mm gel, 12 um), so a
+pad sees no facets; the catalogue objects then have 12,000-30,000 triangles."""
+SENSING_RESOLUTION_RANGE_M: tuple[float, float] = (0.0005, 0.05)
+"""Allowed ``ObjectSpec.sensing_resolution_m`` (m): below, the surface has hundreds of
+thousands of triangles per object (render cost grows as 1 / h^2); above, use ``None``."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +132,15 @@ class ObjectSpec:
     """Target number of FEM nodes (tetrahedral mesh vertices) of a ``shape="mesh"`` object, an
     integer in :data:`NODE_BUDGET_RANGE`; the mesh has it within 25%. Cost grows with it
     (PyBullet's step about linearly). Boxes and cylinders use ``mesh_resolution_m`` instead."""
+    sensing_resolution_m: float | None = SENSING_RESOLUTION_M
+    """Target edge length (m) of the object's sensing surface, the fine triangle surface that
+    every sensor (tactile pads, cameras, segmentation) renders, in
+    :data:`SENSING_RESOLUTION_RANGE_M` (:data:`SENSING_RESOLUTION_M` by default). It is built
+    from the true shape (a round cylinder, flat box faces, the file's or generator's surface,
+    subdivided) and moves with the simulation's tetrahedral nodes
+    (:mod:`tactile_core.sensing_surface`), so touch images do not show the coarse mesh's
+    facets. ``None``: render the boundary of the tetrahedral mesh itself (the behaviour before
+    sensing surfaces). Physics never uses it."""
 
     def __post_init__(self) -> None:
         require_name("name", self.name)
@@ -154,6 +171,12 @@ class ObjectSpec:
             check_mesh_source(self)
         require_int_range("node_budget", self.node_budget, *NODE_BUDGET_RANGE)
         require_range("mesh_resolution_m", self.mesh_resolution_m, 1e-3, min(size))
+        if self.sensing_resolution_m is not None:
+            require_range(
+                "sensing_resolution_m (None: the tetrahedral mesh's own surface)",
+                self.sensing_resolution_m,
+                *SENSING_RESOLUTION_RANGE_M,
+            )
         require_choice("rest_pose", self.rest_pose, REST_POSES)
         if self.group is not None:
             require_name("group", self.group)

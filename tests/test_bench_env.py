@@ -30,3 +30,29 @@ def test_bench_env_runs_one_step_and_reports_each_sensor(tmp_path, capsys) -> No
     assert set(rows[0]["selected"]["sensor_ms_per_env_step"]) == {"pad_force", "tactile", "proprio"}
     assert rows[0]["cost_ratio_selected_to_default"] > 0
     assert "share of env step" in capsys.readouterr().out
+
+
+def test_bench_env_compares_the_sensing_and_the_tetrahedral_surfaces(tmp_path, capsys) -> None:
+    code = bench_env.main(
+        [
+            "--backends",
+            "sapien",
+            "--episodes",
+            "1",
+            "--image-size",
+            "32",
+            "--max-steps",
+            "1",
+            "--sensors",
+            "default",
+            "--compare-surfaces",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    rows = json.loads((tmp_path / "bench_env_surfaces.json").read_text())
+    assert rows[0]["sensing_surface"]["env_steps"] == rows[0]["tet_surface"]["env_steps"] == 1
+    assert rows[0]["env_step_ratio_fine_to_coarse"] > 0
+    assert rows[0]["observation_ratio_fine_to_coarse"] > 0
+    assert "observation fine/coarse" in capsys.readouterr().out

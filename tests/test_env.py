@@ -15,6 +15,7 @@ from tactile_core import make_backend
 from tactile_core.backend import pad_gap
 from tactile_core.env import TactileGraspEnv
 from tactile_core.meshing import object_mesh
+from tactile_core.sensing_surface import sensing_surface
 
 BACKENDS = ["pybullet", "sapien"]  # shipped engines; plugins: tests/test_backend_conformance.py
 
@@ -129,7 +130,11 @@ def test_env_and_backend_share_one_mesh_and_its_node_order(backend: str) -> None
         # One mesh object for the env's judge, its sensors and the engine.
         assert env._monitor.mesh is mesh
         assert env.sensors.scene is not None
-        assert env.sensors.scene.object_faces is mesh.surface_faces
+        # The sensors render the object's sensing surface, carried by that mesh's nodes.
+        surface = sensing_surface(env._object)
+        assert env.sensors.scene.sensing_surface is surface
+        assert env.sensors.scene.object_faces is surface.faces
+        assert surface.nodes.max() < len(mesh.vertices)
         assert env._backend.object_mesh is mesh  # type: ignore[union-attr]
     finally:
         env.close()

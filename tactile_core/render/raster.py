@@ -32,6 +32,22 @@ _MIN_AREA2_PX = 1e-12
 _DEPTH_LEVELS = float(2**44)
 
 
+# Per-triangle reductions over the three corners, written out: numpy's reduce along a short
+# last axis is ~30x slower than two elementwise operations (it dominated renders of surfaces
+# with tens of thousands of small triangles), and these give the same numbers bit for bit
+# (min and max are exact; the sum adds in numpy's order, corner 0 + 1, then 2).
+def _min3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def _max3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def _sum3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    return a[:, 0] + a[:, 1] + a[:, 2]
+
+
 @dataclass(frozen=True)
 class OrthoView:
     """An orthographic view of a rectangle of the x-y plane, looking along +z.
@@ -127,10 +143,10 @@ def scan_triangles(
         return empty
     # Bounding boxes of the covered pixel centres, clipped to the image; drop empty and edge-on
     # triangles before computing anything per triangle.
-    ymin = np.maximum(np.ceil(py.min(axis=1) - _EDGE_EPS_PX), 0.0)
-    ymax = np.minimum(np.floor(py.max(axis=1) + _EDGE_EPS_PX), rows - 1.0)
-    xmin = np.maximum(np.ceil(px.min(axis=1) - _EDGE_EPS_PX), 0.0)
-    xmax = np.minimum(np.floor(px.max(axis=1) + _EDGE_EPS_PX), cols - 1.0)
+    ymin = np.maximum(np.ceil(_min3(py) - _EDGE_EPS_PX), 0.0)
+    ymax = np.minimum(np.floor(_max3(py) + _EDGE_EPS_PX), rows - 1.0)
+    xmin = np.maximum(np.ceil(_min3(px) - _EDGE_EPS_PX), 0.0)
+    xmax = np.minimum(np.floor(_max3(px) + _EDGE_EPS_PX), cols - 1.0)
     x0, x1, x2 = px[:, 0], px[:, 1], px[:, 2]
     y0, y1, y2 = py[:, 0], py[:, 1], py[:, 2]
     area2 = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
@@ -150,9 +166,9 @@ def scan_triangles(
     b = (xk - xj) * inv
     c = ((yk - yj) * xj - (xk - xj) * yj) * inv
     # Attribute plane attr(x, y) = A x + B y + C.
-    pa = (a * attr).sum(axis=1)
-    pb = (b * attr).sum(axis=1)
-    pc = (c * attr).sum(axis=1)
+    pa = _sum3(a * attr)
+    pb = _sum3(b * attr)
+    pc = _sum3(c * attr)
 
     # One span per (triangle, covered row): solve the three half-plane inequalities for x.
     nrows = (ymax - ymin).astype(np.int64) + 1
@@ -166,8 +182,8 @@ def scan_triangles(
     sa = np.where(sa == 0.0, 1e-300, sa)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         t = rhs / sa
-    lo = np.where(sa > 0.0, t, -np.inf).max(axis=1)
-    hi = np.where(sa < 0.0, t, np.inf).min(axis=1)
+    lo = _max3(np.where(sa > 0.0, t, -np.inf))
+    hi = _min3(np.where(sa < 0.0, t, np.inf))
     # Clip in float before converting: the bounds may be +-inf.
     xl = np.maximum(np.ceil(np.clip(lo, -1.0, cols) - _EDGE_EPS_PX), xmin[span_tri])
     xr = np.minimum(np.floor(np.clip(hi, -1.0, cols) + _EDGE_EPS_PX), xmax[span_tri])
@@ -189,7 +205,7 @@ def scan_triangles(
 
 def cull_depth_range(z_faces: NDArray[np.float64], near: float, far: float) -> NDArray[np.bool_]:
     """Mask of triangles (rows of per-vertex depths) that reach into [near, far]."""
-    return (z_faces.max(axis=1) >= near) & (z_faces.min(axis=1) <= far)
+    return (_max3(z_faces) >= near) & (_min3(z_faces) <= far)
 
 
 def ortho_depth(
@@ -224,7 +240,9 @@ def clip_near(
     and GL images agree for geometry that crosses the near plane.
     """
     behind = tris[:, :, 2] < near
-    n_behind = behind.sum(axis=1)
+    if not behind.any():  # the usual case: everything in front, nothing to cut
+        return tris, labels
+    n_behind = _sum3(behind.astype(np.int64))
     out_t = [tris[n_behind == 0]]
     out_l = [labels[n_behind == 0]]
 
@@ -288,15 +306,26 @@ def perspective_fragments(
     if len(faces) == 0:
         return empty
     cam = view.to_camera(vertices)
-    tris = cam[faces]
-    keep = cull_depth_range(tris[:, :, 2], view.near_m, view.far_m)
-    tris, ids = clip_near(tris[keep], face_ids[keep], view.near_m)
-    if len(tris) == 0:
+    face_z = cam[:, 2][faces]
+    keep = cull_depth_range(face_z, view.near_m, view.far_m)
+    if not keep.any():
         return empty
-    inv_z = 1.0 / tris[:, :, 2]
-    # Screen coordinates with pixel centres at integers (u = c + 0.5 is the centre of column c).
-    px = view.fx * tris[:, :, 0] * inv_z + (view.cx - 0.5)
-    py = view.fy * tris[:, :, 1] * inv_z + (view.cy - 0.5)
+    faces, ids = faces[keep], face_ids[keep]
+    if (face_z[keep] < view.near_m).any():
+        # Some triangle crosses the near plane: clip, then project the pieces.
+        tris, ids = clip_near(cam[faces], ids, view.near_m)
+        inv_z = 1.0 / tris[:, :, 2]
+        # Screen coordinates, pixel centres at integers (u = c + 0.5 is column c's centre).
+        px = view.fx * tris[:, :, 0] * inv_z + (view.cx - 0.5)
+        py = view.fy * tris[:, :, 1] * inv_z + (view.cy - 0.5)
+    else:
+        # Nothing to clip: project each vertex once (surfaces share each vertex between about
+        # six triangles), the same numbers as projecting the triangles' corners.
+        with np.errstate(divide="ignore", invalid="ignore"):  # culled vertices may be at z=0
+            inv_zv = 1.0 / cam[:, 2]
+            pxv = view.fx * cam[:, 0] * inv_zv + (view.cx - 0.5)
+            pyv = view.fy * cam[:, 1] * inv_zv + (view.cy - 0.5)
+        inv_z, px, py = inv_zv[faces], pxv[faces], pyv[faces]
     if cull_back_faces:
         # A front face (counter-clockwise seen from outside) gives area2 < 0 on this screen.
         area2 = (px[:, 1] - px[:, 0]) * (py[:, 2] - py[:, 0]) - (px[:, 2] - px[:, 0]) * (

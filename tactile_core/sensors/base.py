@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from ..backend import BackendState
 from ..registry import ENTRY_POINT_PREFIX, Registry
+from ..sensing_surface import SensingSurface
 from ..specs import ObjectSpec, RobotSpec
 from ..validation import require_int_range
 
@@ -141,7 +142,9 @@ class SceneGeometry:
 
     object: ObjectSpec
     object_faces: NDArray[np.int64]
-    """(F, 3) surface triangles indexing ``BackendState.object_vertices`` (outward normals)."""
+    """(F, 3) triangles of the object surface that sensors render (outward normals), indexing
+    the rows of :meth:`object_surface_vertices`: those of ``sensing_surface`` when it is set,
+    else ``BackendState.object_vertices`` directly."""
     robot_vertices_local: NDArray[np.float64]
     """(V, 3) robot visual vertices, each in the frame of its link."""
     robot_faces: NDArray[np.int64]
@@ -151,8 +154,30 @@ class SceneGeometry:
     link_names: tuple[str, ...]
     """Name of every row of ``BackendState.link_poses``."""
     robot: RobotSpec | None = None
+    sensing_surface: SensingSurface | None = None
+    """The object's sensing surface (:mod:`tactile_core.sensing_surface`), whose ``faces``
+    are ``object_faces``: how its vertices follow the reported nodes. None (hand-made scenes):
+    ``object_faces`` index the nodes themselves."""
     cache: StateCache = field(default_factory=StateCache, compare=False, repr=False)
     """Per-state results shared by the sensors bound to this scene."""
+
+    def __post_init__(self) -> None:
+        surface = self.sensing_surface
+        if surface is not None and not (
+            self.object_faces is surface.faces or np.array_equal(self.object_faces, surface.faces)
+        ):
+            raise ValueError("SceneGeometry.object_faces must be sensing_surface.faces")
+
+    def object_surface_vertices(self, state: BackendState) -> NDArray[np.float64]:
+        """(V, 3) world positions of the vertices that ``object_faces`` index, for ``state``:
+        the sensing surface moved with ``state.object_vertices`` (computed once per state,
+        shared by every sensor of the scene), or those nodes themselves."""
+        surface = self.sensing_surface
+        if surface is None:
+            return state.object_vertices
+        return self.cache.get(
+            state, "object_surface_vertices", lambda: surface.vertices(state.object_vertices)
+        )
 
     def link_index(self, name: str) -> int:
         """Row of ``link_poses`` of the link ``name``; ValueError naming the robot if absent."""

@@ -85,7 +85,7 @@ class CameraSensorBase(SensorBase):
         """(label, vertices, faces) of the robot and the object, in the mount frame."""
         scene = self._bound()
         robot = scene.robot_world_vertices(state)
-        obj = state.object_vertices
+        obj = scene.object_surface_vertices(state)
         if self._link_row is not None:
             inv = invert(self.mount_pose(state))
             robot = robot @ inv[:3, :3].T + inv[:3, 3]

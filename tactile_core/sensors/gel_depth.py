@@ -112,12 +112,16 @@ class GelPadSpec(SensorSpec):
         )
 
 
-def object_in_pad_frames(state: BackendState, pads: tuple[int, ...]) -> list[NDArray[np.float64]]:
-    """The object's deformed nodes in the frame of each listed pad."""
+def object_in_pad_frames(
+    scene: SceneGeometry, state: BackendState, pads: tuple[int, ...]
+) -> list[NDArray[np.float64]]:
+    """The vertices of the object's rendered surface (``scene.object_faces`` index them),
+    deformed as in ``state``, in the frame of each listed pad (m)."""
+    vertices = scene.object_surface_vertices(state)
     out = []
     for i in pads:
         inv = invert(state.pad_poses[i])
-        out.append(state.object_vertices @ inv[:3, :3].T + inv[:3, 3])
+        out.append(vertices @ inv[:3, :3].T + inv[:3, 3])
     return out
 
 
@@ -132,7 +136,7 @@ def pad_depths_m(
         return scene.cache.get(state, key, lambda: sensor.depth_m(vertices, scene.object_faces))
 
     vertices = scene.cache.get(
-        state, ("pad_vertices", pads), lambda: object_in_pad_frames(state, pads)
+        state, ("pad_vertices", pads), lambda: object_in_pad_frames(scene, state, pads)
     )
     return [render(i, v) for i, v in zip(pads, vertices, strict=True)]
 

@@ -1,13 +1,15 @@
 """Contact tracking shared by the gel-pad sensors with memory (``gel_markers``, ``pad_pressure``).
 
-What is tracked. The object's FEM meshes are coarse (about 2 cm between nodes) next to a pad of
-2 x 4 cm, so a handful of nodes would touch a pad at once. The tracker therefore follows
-*material points* of the object's surface: its surface nodes plus points at fixed barycentric
-coordinates on every surface triangle (a triangular lattice of ``n`` steps per edge, with
+What is tracked. The tracker follows *material points* of the surface the sensors render
+(``SceneGeometry.object_faces`` over :meth:`SceneGeometry.object_surface_vertices`: the
+object's sensing surface, or the FEM mesh's boundary, whose nodes are about 2 cm apart next
+to a pad of 2 x 4 cm): its vertices plus points at fixed barycentric coordinates on every
+triangle (a triangular lattice of ``n`` steps per edge, with
 ``n = ceil(longest surface edge / tracking_spacing_m)`` fixed from the surface as first
-observed after ``bind``, each lattice point stored once: nodes, points inside edges, points
-inside triangles). A point moves with the nodes of its triangle, so it is the same bit of the
-object's surface at every step: slip shows as the point moving in the pad frame.
+observed after ``bind``, each lattice point stored once: vertices, points inside edges, points
+inside triangles). A point moves with the vertices of its triangle, which move with the FEM
+nodes, so it is the same bit of the object's surface at every step: slip shows as the point
+moving in the pad frame.
 
 Contact. A point touches a pad when, in that pad's frame (see
 :class:`tactile_core.specs.TactileSensorSpec`), it lies over the sensing area
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -123,15 +126,23 @@ class ContactFrame:
     pads: tuple[PadContact, PadContact]
     """Left and right pad contacts."""
     nodes_in_pads: tuple[NDArray[np.float64], NDArray[np.float64]]
-    """Every object node in the left and right pad frames (for depth rendering)."""
+    """Every vertex of the tracked surface in the left and right pad frames (m)."""
 
 
 class ContactTracker:
     """Tracks the object's surface material points over both pads (see the module doc)."""
 
-    def __init__(self, faces: NDArray[np.int64], geometry: TrackingGeometry) -> None:
+    def __init__(
+        self,
+        faces: NDArray[np.int64],
+        geometry: TrackingGeometry,
+        surface_vertices: Callable[[BackendState], NDArray[np.float64]] | None = None,
+    ) -> None:
+        """``faces`` index the vertices that ``surface_vertices(state)`` gives (world, m);
+        without it, ``state.object_vertices`` (the FEM nodes)."""
         self.faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
         self.geometry = geometry
+        self._surface_vertices = surface_vertices
         self.lattice_steps: int | None = None
         """``n`` of the lattice, fixed at the first update (None until then)."""
         self._corners: NDArray[np.int64] = np.empty((0, 3), np.int64)
@@ -158,38 +169,52 @@ class ContactTracker:
         """Advance the memory to ``state`` (once per state object) and report the contacts."""
         if state is self._last_state and self._last is not None:
             return self._last
-        vertices = np.asarray(state.object_vertices, dtype=np.float64)
+        nodes = np.asarray(state.object_vertices, dtype=np.float64)
+        vertices = nodes
+        if self._surface_vertices is not None:
+            vertices = np.asarray(self._surface_vertices(state), dtype=np.float64)
         poses = np.asarray(state.pad_poses, dtype=np.float64)
-        if not (np.isfinite(vertices).all() and np.isfinite(poses).all()):
+        finite = np.isfinite(nodes).all() and np.isfinite(vertices).all()
+        if not (finite and np.isfinite(poses).all()):
             self.reset()
             zeros = np.zeros_like(vertices)
             frame = ContactFrame(False, (PadContact.empty(), PadContact.empty()), (zeros, zeros))
         else:
             self._build(vertices)
-            pads, nodes = [], []
+            pads, in_pads = [], []
             for i in range(2):
                 inv = invert(poses[i])
                 local = vertices @ inv[:3, :3].T + inv[:3, 3]
-                nodes.append(local)
+                in_pads.append(local)
                 pads.append(self._update_pad(i, local))
-            frame = ContactFrame(True, (pads[0], pads[1]), (nodes[0], nodes[1]))
+            frame = ContactFrame(True, (pads[0], pads[1]), (in_pads[0], in_pads[1]))
         self._last_state, self._last = state, frame
         return frame
 
     # -- internals -----------------------------------------------------------------------------
 
-    def _update_pad(self, pad: int, nodes: NDArray[np.float64]) -> PadContact:
+    def _update_pad(self, pad: int, vertices: NDArray[np.float64]) -> PadContact:
         g = self.geometry
         hx, hy = 0.5 * g.pad_size_m[0], 0.5 * g.pad_size_m[1]
         lo = np.array([-hx, -hy, -g.max_penetration_m])
         hi = np.array([hx, hy, g.gel_depth_m])
         # A point is a convex combination of its owner triangle's corners: if that triangle's
         # box misses the contact box, so does the point. So only candidates are computed.
-        tri = nodes[self.faces]
-        near = ((tri.max(axis=1) >= lo) & (tri.min(axis=1) <= hi)).all(axis=1)
+        # Per axis, "some corner >= lo" and "some corner <= hi": the corners' max and min
+        # compared, from six per-vertex tests packed into the bits of one integer (numpy's
+        # reductions over three corners, and gathers of rows of three, are slow for the tens
+        # of thousands of triangles of a sensing surface).
+        bits = np.zeros(len(vertices), np.uint8)
+        for k in range(3):
+            bits |= (vertices[:, k] >= lo[k]).view(np.uint8) << k
+            bits |= (vertices[:, k] <= hi[k]).view(np.uint8) << (k + 3)
+        f0, f1, f2 = self.faces.T
+        near = (bits[f0] | bits[f1] | bits[f2]) == 63
         candidates = np.flatnonzero(near[self._owner])
-        pos = np.einsum("mk,mkj->mj", self._weights[candidates], nodes[self._corners[candidates]])
-        inside = ((pos >= lo) & (pos <= hi)).all(axis=1)
+        corners = vertices[self._corners[candidates]]
+        pos = np.einsum("mk,mkj->mj", self._weights[candidates], corners)
+        ok = (pos >= lo) & (pos <= hi)
+        inside = ok[:, 0] & ok[:, 1] & ok[:, 2]
         ids, pos = candidates[inside], pos[inside]
         active, anchors = self._active[pad], self._anchors[pad]
         new = ids[~active[ids]]
@@ -265,7 +290,7 @@ def shared_tracker(scene: SceneGeometry, geometry: TrackingGeometry) -> ContactT
     key = (id(scene), geometry)
     tracker = _TRACKERS.get(key)
     if tracker is None:
-        tracker = ContactTracker(scene.object_faces, geometry)
+        tracker = ContactTracker(scene.object_faces, geometry, scene.object_surface_vertices)
         _TRACKERS[key] = tracker
         weakref.finalize(scene, _TRACKERS.pop, key, None)
     return tracker
