@@ -90,6 +90,7 @@ def scene_geometry(
         link_names=tuple(link_names),
         robot=robot,
         sensing_surface=surface,
+        object_mesh=mesh,
     )
 
 

@@ -28,6 +28,7 @@ from tactile_core.sensing_surface import (
     split_long_edges,
 )
 from tactile_core.sensors import GelDepthSpec, GelMarkersSpec, SensorContext, build_sensors
+from tactile_core.sensors.cameras import CAMERA_OBJECT_RESOLUTION_M, SegmentationSpec
 from tactile_core.sensors.tracking import shared_tracker
 from tactile_core.specs import SENSING_RESOLUTION_M, SENSING_RESOLUTION_RANGE_M
 from tactile_core.urdf import robot_link_names, robot_visuals
@@ -249,6 +250,63 @@ def test_the_scene_moves_the_surface_once_per_state() -> None:
     assert scene.object_faces is scene.sensing_surface.faces
     with pytest.raises(ValueError, match=r"sensing_surface\.faces"):
         replace(scene, object_faces=object_mesh(spec).surface_faces)
+
+
+def test_a_camera_renders_a_coarser_surface_of_the_same_shape() -> None:
+    """The scene camera's default 5 mm surface: the same round cylinder with a tenth of the
+    pads' triangles, moved with the nodes, and built once per scene; None or a resolution
+    finer than the pads' gives the pads' surface itself."""
+    spec = tc.get_object("cylinder")
+    scene = scene_for(spec)
+    coarse = scene.surface_at(CAMERA_OBJECT_RESOLUTION_M)
+    assert coarse is not None and coarse is not scene.sensing_surface
+    assert coarse.resolution_m == CAMERA_OBJECT_RESOLUTION_M
+    assert scene.surface_at(CAMERA_OBJECT_RESOLUTION_M) is coarse
+    assert 5 * len(coarse.faces) < len(scene.object_faces)
+    radius = np.hypot(*coarse.rest_vertices_m[:, :2].T)
+    side = radius > 0.999 * spec.size_m[0] / 2
+    np.testing.assert_allclose(radius[side], spec.size_m[0] / 2, rtol=1e-12)
+    for finer in (None, SENSING_RESOLUTION_M, 0.001):
+        assert scene.surface_at(finer) is scene.sensing_surface
+    nodes = object_mesh(spec).vertices
+    state = state_of(nodes + 0.01)
+    vertices, faces = scene.object_surface(state, CAMERA_OBJECT_RESOLUTION_M)
+    assert faces is coarse.faces
+    np.testing.assert_allclose(vertices, coarse.rest_vertices_m + 0.01, atol=1e-9)
+    assert scene.object_surface(state, CAMERA_OBJECT_RESOLUTION_M)[0] is vertices
+    # The tetrahedral-surface setting stays what it was for every sensor.
+    tet_scene = scene_for(with_resolution("cylinder", None))
+    assert tet_scene.surface_at(CAMERA_OBJECT_RESOLUTION_M) is tet_scene.sensing_surface
+
+
+def test_the_segmentation_camera_sees_the_same_object_at_its_resolution() -> None:
+    """At 128 px (4 mm pixels at the object) the 5 mm and 1.5 mm surfaces label nearly the same
+    pixels, and both differ from the 12-sided prism by more than that."""
+    spec = tc.get_object("cylinder")
+    scene = scene_for(spec)
+    state = state_of(object_mesh(spec).vertices)
+    context = SensorContext(image_size_px=128, robot=ROBOT, link_names=LINKS)
+    images = {}
+    for resolution in (CAMERA_OBJECT_RESOLUTION_M, None):
+        (camera,) = build_sensors([SegmentationSpec(object_resolution_m=resolution)], context)
+        camera.bind(scene)
+        images[resolution] = camera.observe(state)[0] == 2
+        # What it draws: the scene's surface at its resolution.
+        assert camera.layers(state)[1][2] is scene.surface_at(resolution).faces
+    (camera,) = build_sensors([SegmentationSpec()], context)
+    camera.bind(scene_for(with_resolution("cylinder", None)))
+    prism = camera.observe(state)[0] == 2
+    fine = images[None]
+    assert fine.sum() > 100
+    differ = np.count_nonzero(images[CAMERA_OBJECT_RESOLUTION_M] != fine)
+    assert differ <= 0.01 * fine.sum()
+    assert np.count_nonzero(prism != fine) > differ
+
+
+@pytest.mark.parametrize("value", [0.0, 1e-4, 0.2, -0.001, math.nan, "5mm", True])
+def test_a_bad_camera_resolution_is_refused_naming_the_field(value) -> None:
+    with pytest.raises(ValueError, match="object_resolution_m"):
+        SegmentationSpec(object_resolution_m=value)
 
 
 def test_markers_track_material_points_of_the_fine_surface() -> None:

@@ -33,7 +33,7 @@ Adding one (see ``tactile_core/sensors/template.py``)::
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import gymnasium as gym
@@ -41,8 +41,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..backend import BackendState
+from ..meshing import TetMesh
 from ..registry import ENTRY_POINT_PREFIX, Registry
-from ..sensing_surface import SensingSurface
+from ..sensing_surface import SensingSurface, sensing_surface
 from ..specs import ObjectSpec, RobotSpec
 from ..validation import require_int_range
 
@@ -158,8 +159,12 @@ class SceneGeometry:
     """The object's sensing surface (:mod:`tactile_core.sensing_surface`), whose ``faces``
     are ``object_faces``: how its vertices follow the reported nodes. None (hand-made scenes):
     ``object_faces`` index the nodes themselves."""
+    object_mesh: TetMesh | None = None
+    """The rest tetrahedral mesh whose nodes the backend reports, in which coarser surfaces
+    for sensors that resolve less (:meth:`object_surface`) are embedded; None: none are."""
     cache: StateCache = field(default_factory=StateCache, compare=False, repr=False)
     """Per-state results shared by the sensors bound to this scene."""
+    _coarser: dict[float, SensingSurface] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         surface = self.sensing_surface
@@ -178,6 +183,39 @@ class SceneGeometry:
         return self.cache.get(
             state, "object_surface_vertices", lambda: surface.vertices(state.object_vertices)
         )
+
+    def surface_at(self, resolution_m: float | None) -> SensingSurface | None:
+        """The object's surface for a sensor that needs detail only down to ``resolution_m``
+        (m): the same true shape at that edge length, embedded in ``object_mesh`` the same
+        way (built once per scene), when that is coarser than ``sensing_surface``; else
+        ``sensing_surface`` itself (also for ``None``, a hand-made scene, or the tetrahedral
+        boundary, which stays bit for bit what it was)."""
+        own = self.sensing_surface
+        if (
+            resolution_m is None
+            or own is None
+            or own.resolution_m is None
+            or self.object_mesh is None
+            or resolution_m <= own.resolution_m
+        ):
+            return own
+        surface = self._coarser.get(resolution_m)
+        if surface is None:
+            spec = replace(self.object, sensing_resolution_m=resolution_m)
+            surface = self._coarser[resolution_m] = sensing_surface(spec, self.object_mesh)
+        return surface
+
+    def object_surface(
+        self, state: BackendState, resolution_m: float | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """(V, 3) world vertices for ``state`` and (F, 3) faces of the object surface at
+        :meth:`surface_at` ``(resolution_m)``; the vertices are computed once per state."""
+        surface = self.surface_at(resolution_m)
+        if surface is None or surface is self.sensing_surface:
+            return self.object_surface_vertices(state), self.object_faces
+        key = ("object_surface_vertices", surface.resolution_m)
+        vertices = self.cache.get(state, key, lambda: surface.vertices(state.object_vertices))
+        return vertices, surface.faces
 
     def link_index(self, name: str) -> int:
         """Row of ``link_poses`` of the link ``name``; ValueError naming the robot if absent."""

@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 from ..backend import BackendState
 from ..geometry import invert
 from ..render import Layer
-from ..specs import CameraSpec
-from ..validation import require_int_range
+from ..specs import SENSING_RESOLUTION_RANGE_M, CameraSpec
+from ..validation import require_int_range, require_range
 from .base import (
     LINK_PREFIX,
     WORLD,
@@ -33,6 +33,11 @@ from .base import (
 from .camera import OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera
 
 CAMERA_ATTACHMENTS: tuple[str, ...] = (WORLD, LINK_PREFIX)
+CAMERA_OBJECT_RESOLUTION_M = 0.005
+"""Default ``CameraSensorSpec.object_resolution_m`` (m). The default scene camera, 0.43 m
+from the object, has pixels of 4.3 mm at 128 px (2.2 mm at 256), and a round side at 5 mm
+edges is within h^2 / (8 r) = 0.1 mm of its circle (r = 30 mm): a small fraction of a pixel,
+for about a tenth of the triangles of the pads' 1.5 mm surface."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +51,10 @@ class CameraSensorSpec(SensorSpec):
     is replaced by ``image_size_px`` below (or the env's image size)."""
     image_size_px: int | None = None
     """Square image side (px) in [16, 1024]; None: the env's ``image_size``."""
+    object_resolution_m: float | None = CAMERA_OBJECT_RESOLUTION_M
+    """Edge length (m) of the object surface the camera renders where that is coarser than
+    the object's sensing surface (``ObjectSpec.sensing_resolution_m``, made for the pads);
+    None: that surface itself. In the range of ``sensing_resolution_m``."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -55,6 +64,10 @@ class CameraSensorSpec(SensorSpec):
             )
         if self.image_size_px is not None:
             require_int_range("image_size_px", self.image_size_px, 16, 1024)
+        if self.object_resolution_m is not None:
+            low, high = SENSING_RESOLUTION_RANGE_M
+            require_range("object_resolution_m", self.object_resolution_m, low, high)
+            object.__setattr__(self, "object_resolution_m", float(self.object_resolution_m))
 
 
 class CameraSensorBase(SensorBase):
@@ -85,12 +98,12 @@ class CameraSensorBase(SensorBase):
         """(label, vertices, faces) of the robot and the object, in the mount frame."""
         scene = self._bound()
         robot = scene.robot_world_vertices(state)
-        obj = scene.object_surface_vertices(state)
+        obj, faces = scene.object_surface(state, self.spec.object_resolution_m)
         if self._link_row is not None:
             inv = invert(self.mount_pose(state))
             robot = robot @ inv[:3, :3].T + inv[:3, 3]
             obj = obj @ inv[:3, :3].T + inv[:3, 3]
-        return [(ROBOT_LABEL, robot, scene.robot_faces), (OBJECT_LABEL, obj, scene.object_faces)]
+        return [(ROBOT_LABEL, robot, scene.robot_faces), (OBJECT_LABEL, obj, faces)]
 
 
 @dataclass(frozen=True)
