@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot, make_backend  # noqa: E402
-from tactile_core.backend import backend_names  # noqa: E402
+from tactile_core.backend import BackendState, PhysicsBackend, backend_names  # noqa: E402
 from tactile_core.specs import ObjectSpec, RobotSpec  # noqa: E402
 
 try:  # the shared helpers, when the benchmarks package has them
@@ -153,13 +153,19 @@ def squeeze_curve(
     max_time_s: float = 12.0,
     centre: bool = True,
     contact_force_n: float = 0.2,
+    observer: Callable[[PhysicsBackend], Callable[[BackendState], Any]] | None = None,
 ) -> dict[str, Any]:
     """Close at ``speed_mps`` until the mean pad force passes ``max_force_n``; return the
     per-step gap and force samples and the wall time per step. ``obj`` is a spec or a
     catalogue name. With ``centre``, the jaws follow the object's middle (x, y) until both
     pads touch it (``contact_force_n`` each): a ball rolls on after the load on either engine,
     and the jaws would otherwise push it along the floor, or pinch it off-centre and squeeze
-    it out sideways, instead of squeezing it."""
+    it out sideways, instead of squeezing it.
+
+    ``observer``, if given, is called once with the loaded backend and returns a function
+    called with the state after every closing step; its results are returned as
+    ``"observations"`` (one per step) and its time is left out of ``step_ms``
+    (``observe_ms``)."""
     if isinstance(obj, str):
         obj = get_object(obj)
     robot = get_robot("floating_2f85")
@@ -176,6 +182,9 @@ def squeeze_curve(
     nodes = len(backend.state().object_vertices)
     # SAPIEN's particle model (a private attribute, read for the record only).
     calibration = getattr(getattr(backend, "_model", None), "calibration", None)
+    observe = None if observer is None else observer(backend)
+    observations: list[Any] = []
+    observe_s = 0.0
     for _ in range(settle_steps):
         if centre:
             tcp = _centred(tcp, backend.state().object_vertices)
@@ -195,11 +204,15 @@ def squeeze_curve(
         gaps.append(float(s.pad_gap_m))
         pads.append([float(f) for f in s.pad_forces_n])
         forces.append(float(np.mean(s.pad_forces_n)))
+        if observe is not None:
+            t1 = time.perf_counter()
+            observations.append(observe(s))
+            observe_s += time.perf_counter() - t1
         if forces[-1] >= max_force_n or not np.isfinite(forces[-1]):
             break
-    wall = (time.perf_counter() - t0) / max(steps, 1)
+    wall = (time.perf_counter() - t0 - observe_s) / max(steps, 1)
     backend.close()
-    return {
+    out: dict[str, Any] = {
         "gaps": gaps,
         "forces": forces,
         "pad_forces": pads,
@@ -209,6 +222,9 @@ def squeeze_curve(
         "nodes": nodes,
         "calibration": None if calibration is None else float(calibration),
     }
+    if observe is not None:
+        out.update(observations=observations, observe_ms=1e3 * observe_s / max(steps, 1))
+    return out
 
 
 def grasp_height_m(robot: RobotSpec, obj: ObjectSpec) -> float:
