@@ -116,6 +116,7 @@ def test_pad_image_width_with_and_without_the_standoff() -> None:
         (["--objects", "ball"], "no reference for ball"),
         (["--image-size", "33"], "--image-size: image_size_px must be even"),
         (["--forces", "40"], "beyond the solved range"),
+        (["--mesh-resolution", "0.0001"], "mesh_resolution_m"),
     ],
 )
 def test_cli_refuses_bad_arguments(

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ from tactile_core.meshing import object_mesh
 from tactile_core.observation import scene_geometry
 from tactile_core.sensors.base import SensorContext, build_sensors
 from tactile_core.sensors.gel_depth import GelDepthSensor, GelDepthSpec
-from tactile_core.specs import TactileSensorSpec
+from tactile_core.specs import ObjectSpec, TactileSensorSpec
 from tactile_core.urdf import robot_link_names, robot_visuals
 
 from .reference import ROBOT, contact_width_m, default_touch_tolerance_m, interpolate_curve
@@ -52,11 +53,17 @@ def line_widths_m(image: ArrayLike, spec: TactileSensorSpec, tolerance_m: float)
 
 
 def tactile_observer(
-    obj_name: str, image_size_px: int, tolerance_m: float
+    obj: str | ObjectSpec, image_size_px: int, tolerance_m: float, tet_surface: bool = False
 ) -> Callable[[PhysicsBackend], Callable[[BackendState], dict]]:
     """An ``observer`` for :func:`benchmarks.compliance.squeeze_curve`: binds a gel-depth
-    sensor to the loaded scene as the env does, then gives both pads' widths per state."""
-    robot, obj = get_robot(ROBOT), get_object(obj_name)
+    sensor to the loaded scene as the env does, then gives both pads' widths per state. The
+    pads see the object's sensing surface, or with ``tet_surface`` the tetrahedral mesh's
+    boundary (``sensing_resolution_m=None``; the physics is the same either way)."""
+    robot = get_robot(ROBOT)
+    if isinstance(obj, str):
+        obj = get_object(obj)
+    if tet_surface:
+        obj = replace(obj, sensing_resolution_m=None)
     context = SensorContext(image_size_px, robot=robot, link_names=robot_link_names(robot))
     (sensor,) = build_sensors([GelDepthSpec(image_size_px=image_size_px)], context)
     assert isinstance(sensor, GelDepthSensor)
@@ -153,15 +160,17 @@ def engine_at(curve: dict[str, Any], forces_n: Sequence[float]) -> dict[str, Any
 
 def measure(
     backend: str,
-    obj: str,
+    obj: str | ObjectSpec,
     forces_n: Sequence[float],
     speed_mps: float,
     image_size_px: int = IMAGE_SIZE_PX,
     max_time_s: float = 30.0,
+    tet_surface: bool = False,
 ) -> dict[str, Any]:
-    """Squeeze ``obj`` on ``backend`` up to the largest force and read it off at each one."""
+    """Squeeze ``obj`` on ``backend`` up to the largest force and read it off at each one
+    (``tet_surface``: see :func:`tactile_observer`)."""
     tol = default_touch_tolerance_m()
-    observer = tactile_observer(obj, image_size_px, tol)
+    observer = tactile_observer(obj, image_size_px, tol, tet_surface)
     curve = squeeze_curve(
         backend, obj, speed_mps, max(forces_n), max_time_s=max_time_s, observer=observer
     )

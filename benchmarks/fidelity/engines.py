@@ -27,6 +27,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +35,9 @@ import numpy as np
 
 from benchmarks.common import markdown_table, write_outputs
 from benchmarks.compliance import available_backends
-from tactile_core import get_robot
+from tactile_core import get_object, get_robot
 from tactile_core.sensors.gel_depth import GelDepthSpec
+from tactile_core.specs import ObjectSpec
 
 from .engine_curves import (
     CONTACT_FORCE_N,
@@ -117,7 +119,8 @@ def report(data: dict[str, Any]) -> str:
     tol = data["touch_tolerance_mm"]
     parts.append(
         f"Engines squeezed at {1e3 * data['speed_mps']:g} mm/s per jaw; widths from the "
-        f"gel-depth image at {data['image_size_px']} px ({data['image_size_px'] // 2} columns "
+        f"gel-depth image of the object's {data.get('rendered_surface', 'sensing surface')} "
+        f"at {data['image_size_px']} px ({data['image_size_px'] // 2} columns "
         f"over the pad width, {data['pixel_mm']:.2f} mm/px), mean of the two pads, at the "
         f"first crossing of each force. Image width: within {tol:.2f} mm of the line's "
         f"smallest gap (the standoff removed); raw width: within {tol:.2f} mm of the pad plane "
@@ -191,6 +194,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-time", type=float, default=30.0, help="squeeze time limit (s)")
     parser.add_argument("--out", default=str(REPO_ROOT / "benchmarks" / "results" / "fidelity"))
     parser.add_argument("--reference", default=None, help="default: <out>/fidelity.json")
+    parser.add_argument(
+        "--tet-surface",
+        action="store_true",
+        help="pads render the tetrahedral mesh's boundary (sensing_resolution_m=None) instead "
+        "of the object's sensing surface; writes engines_tet.*",
+    )
+    parser.add_argument(
+        "--mesh-resolution",
+        type=float,
+        default=None,
+        help="simulate every object at this ObjectSpec.mesh_resolution_m (m) instead of its "
+        "catalogue one (a finer mesh: the accuracy/cost trade-off); writes engines[_tet]_h<mm>.*",
+    )
     args = parser.parse_args(argv)
     for b in args.backends:
         if b not in valid:
@@ -201,6 +217,15 @@ def main(argv: list[str] | None = None) -> int:
         if not (math.isfinite(value) and value > 0):
             parser.error(f"{name} must be finite and > 0, got {value}")
     forces = sorted(set(args.forces))
+    specs: dict[str, ObjectSpec] = {}
+    for obj in args.objects:
+        try:
+            spec = get_object(obj)
+            if args.mesh_resolution is not None:
+                spec = replace(spec, mesh_resolution_m=args.mesh_resolution)
+        except ValueError as err:
+            parser.error(f"--objects / --mesh-resolution: {err}")
+        specs[obj] = spec
     try:
         GelDepthSpec(image_size_px=args.image_size)
     except ValueError as err:
@@ -216,7 +241,11 @@ def main(argv: list[str] | None = None) -> int:
     for b in args.backends:
         for obj in args.objects:
             print(f"[engines] {b} / {obj} ...", flush=True)
-            run = measure(b, obj, forces, args.speed, args.image_size, args.max_time)
+            spec = specs[obj]
+            run = measure(
+                b, spec, forces, args.speed, args.image_size, args.max_time, args.tet_surface
+            )
+            run["mesh_resolution_m"] = spec.mesh_resolution_m
             engines.setdefault(b, {})[obj] = run | compare(reference[obj], run, forces)
     tol_mm = 1e3 * default_touch_tolerance_m()
     data = {
@@ -225,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         "forces_n": forces,
         "speed_mps": args.speed,
         "image_size_px": args.image_size,
+        "rendered_surface": "tetrahedral boundary" if args.tet_surface else "sensing surface",
+        "mesh_resolution_m": args.mesh_resolution,
         "pixel_mm": 1e3 * get_robot(ROBOT).gripper.pad_size_m[0] / (args.image_size // 2),
         "touch_tolerance_mm": tol_mm,
         "contact_force_n": CONTACT_FORCE_N,
@@ -235,10 +266,13 @@ def main(argv: list[str] | None = None) -> int:
     }
     table = report(data)
     print(table)
-    out = write_outputs(args.out, "engines", data, table)
+    name = "engines_tet" if args.tet_surface else "engines"
+    if args.mesh_resolution is not None:
+        name += f"_h{1e3 * args.mesh_resolution:g}mm"
+    out = write_outputs(args.out, name, data, table)
     curves = {o: json.loads(path.read_text())["results"][o]["curve"] for o in args.objects}
-    plot(data, curves, out / "engines.png")
-    print(f"[engines] wrote {out / 'engines.json'}, engines.md, engines.png")
+    plot(data, curves, out / f"{name}.png")
+    print(f"[engines] wrote {out / name}.json, {name}.md, {name}.png")
     return 0
 
 
