@@ -117,6 +117,7 @@ def test_pad_image_width_with_and_without_the_standoff() -> None:
         (["--image-size", "33"], "--image-size: image_size_px must be even"),
         (["--forces", "40"], "beyond the solved range"),
         (["--mesh-resolution", "0.0001"], "mesh_resolution_m"),
+        (["--touch-tolerance", "0.01"], "--touch-tolerance must be in (0, 0.003) m"),
     ],
 )
 def test_cli_refuses_bad_arguments(

@@ -166,10 +166,12 @@ def measure(
     image_size_px: int = IMAGE_SIZE_PX,
     max_time_s: float = 30.0,
     tet_surface: bool = False,
+    touch_tolerance_m: float | None = None,
 ) -> dict[str, Any]:
     """Squeeze ``obj`` on ``backend`` up to the largest force and read it off at each one
-    (``tet_surface``: see :func:`tactile_observer`)."""
-    tol = default_touch_tolerance_m()
+    (``tet_surface``: see :func:`tactile_observer`; widths within ``touch_tolerance_m``,
+    default :func:`~.reference.default_touch_tolerance_m`)."""
+    tol = default_touch_tolerance_m() if touch_tolerance_m is None else touch_tolerance_m
     observer = tactile_observer(obj, image_size_px, tol, tet_surface)
     curve = squeeze_curve(
         backend, obj, speed_mps, max(forces_n), max_time_s=max_time_s, observer=observer

@@ -125,7 +125,8 @@ def report(data: dict[str, Any]) -> str:
         f"first crossing of each force. Image width: within {tol:.2f} mm of the line's "
         f"smallest gap (the standoff removed); raw width: within {tol:.2f} mm of the pad plane "
         "(the reference's definition: 0 while the engine's standoff exceeds the tolerance). "
-        "Reference contact width: its surface within the same tolerance of the pad plane; "
+        f"Reference contact width: its surface within {1e3 * default_touch_tolerance_m():.2f} "
+        "mm of the pad plane; "
         "active-set width: where it truly touches. Log-log slopes: least squares over the "
         "listed forces in 1-8 N. First contact: the first step with >= 0.2 N on each pad (its "
         "force in brackets); the reference's at 0.2 N. Worst ratio: the engine / reference "
@@ -207,7 +208,22 @@ def main(argv: list[str] | None = None) -> int:
         help="simulate every object at this ObjectSpec.mesh_resolution_m (m) instead of its "
         "catalogue one (a finer mesh: the accuracy/cost trade-off); writes engines[_tet]_h<mm>.*",
     )
+    parser.add_argument(
+        "--touch-tolerance",
+        type=float,
+        default=None,
+        help="widths: within this distance (m) of the line's nearest point / the pad plane; "
+        "default the FEM's 0.3 mm (its contact width is computed at that one); a small one "
+        "(2e-5) reads the engine's true contact, to set beside the FEM's active-set width; "
+        "writes engines[...]_tol<mm>.*",
+    )
     args = parser.parse_args(argv)
+    if args.touch_tolerance is not None and not (
+        math.isfinite(args.touch_tolerance) and 0 < args.touch_tolerance < 0.003
+    ):
+        parser.error(
+            f"--touch-tolerance must be in (0, 0.003) m (the gel depth), got {args.touch_tolerance}"
+        )
     for b in args.backends:
         if b not in valid:
             parser.error(f"--backends: unknown backend {b!r}; valid: {', '.join(valid)}")
@@ -243,11 +259,19 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[engines] {b} / {obj} ...", flush=True)
             spec = specs[obj]
             run = measure(
-                b, spec, forces, args.speed, args.image_size, args.max_time, args.tet_surface
+                b,
+                spec,
+                forces,
+                args.speed,
+                args.image_size,
+                args.max_time,
+                args.tet_surface,
+                args.touch_tolerance,
             )
             run["mesh_resolution_m"] = spec.mesh_resolution_m
             engines.setdefault(b, {})[obj] = run | compare(reference[obj], run, forces)
-    tol_mm = 1e3 * default_touch_tolerance_m()
+    tol_m = default_touch_tolerance_m() if args.touch_tolerance is None else args.touch_tolerance
+    tol_mm = 1e3 * tol_m
     data = {
         "backends": args.backends,
         "objects": args.objects,
@@ -269,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     name = "engines_tet" if args.tet_surface else "engines"
     if args.mesh_resolution is not None:
         name += f"_h{1e3 * args.mesh_resolution:g}mm"
+    if args.touch_tolerance is not None:
+        name += f"_tol{1e3 * args.touch_tolerance:g}mm"
     out = write_outputs(args.out, name, data, table)
     curves = {o: json.loads(path.read_text())["results"][o]["curve"] for o in args.objects}
     plot(data, curves, out / f"{name}.png")
