@@ -144,6 +144,19 @@ class Run:
         }
 
 
+def alternate(runs: dict[str, Run], episodes: int, max_steps: int | None) -> dict[str, Any]:
+    """Run the envs of ``runs`` alternately, episode by episode on the same seeds (so a busy
+    machine slows them alike); each one's summary under its name, envs closed."""
+    for ep in range(episodes):
+        for run in runs.values():
+            run.episode(ep, max_steps)
+    out: dict[str, Any] = {}
+    for name, run in runs.items():
+        out[name] = run.summary()
+        run.env.close()
+    return out
+
+
 def measure(
     backend: str,
     episodes: int,
@@ -157,13 +170,8 @@ def measure(
         "default": Run(backend, DEFAULT_SENSORS, image_size, renderer),
         "selected": Run(backend, sensors, image_size, renderer),
     }
-    for ep in range(episodes):
-        for run in runs.values():
-            run.episode(ep, max_steps)
     out = {"backend": backend, "renderer": renderer, "image_size": image_size}
-    for name, run in runs.items():
-        out[name] = run.summary()
-        run.env.close()
+    out |= alternate(runs, episodes, max_steps)
     out["selected_sensors"] = list(sensors)
     out["cost_ratio_selected_to_default"] = (
         out["selected"]["env_ms_per_step"] / out["default"]["env_ms_per_step"]
@@ -185,13 +193,8 @@ def measure_surfaces(
         "sensing_surface": Run(backend, sensors, image_size, renderer),
         "tet_surface": Run(backend, sensors, image_size, renderer, tet_surface=True),
     }
-    for ep in range(episodes):
-        for run in runs.values():
-            run.episode(ep, max_steps)
-    out: dict[str, Any] = {"backend": backend, "renderer": renderer, "image_size": image_size}
-    for name, run in runs.items():
-        out[name] = run.summary()
-        run.env.close()
+    out = {"backend": backend, "renderer": renderer, "image_size": image_size}
+    out |= alternate(runs, episodes, max_steps)
     out["sensors"] = list(sensors)
     fine, coarse = out["sensing_surface"], out["tet_surface"]
     out["env_step_ratio_fine_to_coarse"] = fine["env_ms_per_step"] / coarse["env_ms_per_step"]

@@ -7,24 +7,13 @@ import json
 from benchmarks import bench_env
 
 
+def run_one_step(tmp_path, *extra: str) -> int:
+    args = ["--backends", "sapien", "--episodes", "1", "--image-size", "32", "--max-steps", "1"]
+    return bench_env.main([*args, *extra, "--out", str(tmp_path)])
+
+
 def test_bench_env_runs_one_step_and_reports_each_sensor(tmp_path, capsys) -> None:
-    code = bench_env.main(
-        [
-            "--backends",
-            "sapien",
-            "--episodes",
-            "1",
-            "--image-size",
-            "32",
-            "--max-steps",
-            "1",
-            "--sensors",
-            "pad_force,gel_depth,proprio",
-            "--out",
-            str(tmp_path),
-        ]
-    )
-    assert code == 0
+    assert run_one_step(tmp_path, "--sensors", "pad_force,gel_depth,proprio") == 0
     rows = json.loads((tmp_path / "bench_env.json").read_text())
     assert rows[0]["selected"]["env_steps"] == 1 and rows[0]["default"]["env_steps"] == 1
     assert set(rows[0]["selected"]["sensor_ms_per_env_step"]) == {"pad_force", "tactile", "proprio"}
@@ -33,24 +22,7 @@ def test_bench_env_runs_one_step_and_reports_each_sensor(tmp_path, capsys) -> No
 
 
 def test_bench_env_compares_the_sensing_and_the_tetrahedral_surfaces(tmp_path, capsys) -> None:
-    code = bench_env.main(
-        [
-            "--backends",
-            "sapien",
-            "--episodes",
-            "1",
-            "--image-size",
-            "32",
-            "--max-steps",
-            "1",
-            "--sensors",
-            "default",
-            "--compare-surfaces",
-            "--out",
-            str(tmp_path),
-        ]
-    )
-    assert code == 0
+    assert run_one_step(tmp_path, "--sensors", "default", "--compare-surfaces") == 0
     rows = json.loads((tmp_path / "bench_env_surfaces.json").read_text())
     assert rows[0]["sensing_surface"]["env_steps"] == rows[0]["tet_surface"]["env_steps"] == 1
     assert rows[0]["env_step_ratio_fine_to_coarse"] > 0
