@@ -172,7 +172,8 @@ class SensorSuite:
 
 def _same_pads(a: GelDepthSpec, b: GelDepthSpec) -> bool:
     fields = ("attach_to", "pad_size_m", "gel_depth_m", "max_penetration_m", "noise_std")
-    return all(getattr(a, f) == getattr(b, f) for f in fields)
+    model = ("gel_model", "gel_modulus_pa", "full_scale_force_n")
+    return all(getattr(a, f) == getattr(b, f) for f in (*fields, *model))
 
 
 # Kept for callers of the pre-sensor API.

@@ -155,3 +155,14 @@ def test_pybullet_box_squeeze_reads_sensible_widths_and_compressions() -> None:
     assert run["step_ms"] > 0 and run["nodes"] > 0
     steps = len(run["gaps"])
     assert all(len(v) == steps for v in run["per_step_mm"].values())
+
+
+def test_indentation_image_width_is_the_indented_patch_on_the_centre_line() -> None:
+    spec = TactileSensorSpec(resolution_px=(64, 32))
+    img = np.zeros((64, 32))
+    img[31:33, 10:17] = 0.2  # 7 columns on the centre rows
+    img[0, 0:32] = 1.0  # off the centre line: not counted
+    w = ec.indentation_widths_m(img, spec)
+    assert w["image"] == w["raw"] == pytest.approx(7 * 0.02 / 32)
+    assert math.isnan(w["standoff"])
+    assert ec.indentation_widths_m(np.zeros((64, 32)), spec)["image"] == 0.0

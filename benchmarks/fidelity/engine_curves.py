@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from benchmarks.compliance import contact_gap, gap_at_force, squeeze_curve
 from tactile_core import get_object, get_robot
@@ -52,8 +52,24 @@ def line_widths_m(image: ArrayLike, spec: TactileSensorSpec, tolerance_m: float)
     return {"image": image_w, "raw": raw, "standoff": standoff}
 
 
+def indentation_widths_m(image: ArrayLike, spec: TactileSensorSpec) -> dict:
+    """One pad's ``"indentation"`` image (rows, cols): the width of the indented patch on the
+    centre line (m; pixels reading > 0, first to last, to the pixel), for ``image`` and
+    ``raw`` alike (no standoff enters it: ``standoff`` is NaN)."""
+    img = np.asarray(image, dtype=np.float64)
+    rows, cols = img.shape
+    centre = img[rows // 2] if rows % 2 else np.maximum(img[rows // 2 - 1], img[rows // 2])
+    on = np.flatnonzero(centre > 0)
+    width = 0.0 if len(on) == 0 else float(on[-1] - on[0] + 1) * spec.pad_size_m[0] / cols
+    return {"image": width, "raw": width, "standoff": math.nan}
+
+
 def tactile_observer(
-    obj: str | ObjectSpec, image_size_px: int, tolerance_m: float, tet_surface: bool = False
+    obj: str | ObjectSpec,
+    image_size_px: int,
+    tolerance_m: float,
+    tet_surface: bool = False,
+    gel_model: str = "proximity",
 ) -> Callable[[PhysicsBackend], Callable[[BackendState], dict]]:
     """An ``observer`` for :func:`benchmarks.compliance.squeeze_curve`: binds a gel-depth
     sensor to the loaded scene as the env does, then gives both pads' widths per state. The
@@ -65,10 +81,21 @@ def tactile_observer(
     if tet_surface:
         obj = replace(obj, sensing_resolution_m=None)
     context = SensorContext(image_size_px, robot=robot, link_names=robot_link_names(robot))
-    (sensor,) = build_sensors([GelDepthSpec(image_size_px=image_size_px)], context)
+    gel = GelDepthSpec(image_size_px=image_size_px, gel_model=gel_model)  # type: ignore[arg-type]
+    (sensor,) = build_sensors([gel], context)
     assert isinstance(sensor, GelDepthSensor)
     spec = sensor.pad_sensor.spec
     half = image_size_px // 2
+
+    def read(image: NDArray) -> dict:
+        if gel_model == "indentation":
+            out = indentation_widths_m(image, spec)
+        else:
+            out = line_widths_m(image, spec, tolerance_m)
+        mean = float(np.mean(image))
+        # Spread of the pad image (std / mean): 0 for a uniform one (a flat face).
+        out |= {"mean_value": mean, "spread": float(np.std(image)) / mean if mean > 0 else 0.0}
+        return out
 
     def bind(backend: PhysicsBackend) -> Callable[[BackendState], dict]:
         visuals = robot_visuals(robot)
@@ -76,7 +103,7 @@ def tactile_observer(
 
         def observe(state: BackendState) -> dict:
             image = sensor.float_image(state)  # left pad | right pad
-            pads = [line_widths_m(image[:, k : k + half], spec, tolerance_m) for k in (0, half)]
+            pads = [read(image[:, k : k + half]) for k in (0, half)]
             return {key: [p[key] for p in pads] for key in pads[0]}
 
         return observe
@@ -133,7 +160,9 @@ def engine_at(curve: dict[str, Any], forces_n: Sequence[float]) -> dict[str, Any
     first step on which both pads carry F_c."""
     obs = curve["observations"]
     gaps, forces = curve["gaps"], curve["forces"]
-    per_step = {k: [1e3 * float(np.mean(o[k])) for o in obs] for k in obs[0]}
+    widths = ("image", "raw", "standoff")
+    per_step = {k: [1e3 * float(np.mean(o[k])) for o in obs] for k in widths}
+    values = {k: [float(np.mean(o[k])) for o in obs] for k in ("mean_value", "spread")}
     rest_mm = 1e3 * curve["rest_width_m"]
     g_c, squeeze = from_contact_m(curve, forces_n)
     out: dict[str, Any] = {
@@ -145,6 +174,8 @@ def engine_at(curve: dict[str, Any], forces_n: Sequence[float]) -> dict[str, Any
     for key, name in (("image", "image_width_mm"), ("raw", "raw_width_mm")):
         out[name] = [gap_at_force(per_step[key], forces, f) for f in forces_n]
     out["standoff_mm"] = [gap_at_force(per_step["standoff"], forces, f) for f in forces_n]
+    for key, series in values.items():  # pad image mean and spread, mean of the two pads
+        out[key] = [gap_at_force(series, forces, f) for f in forces_n]
     both = [i for i, p in enumerate(curve["pad_forces"]) if min(p) >= CONTACT_FORCE_N]
     first = both[0] if both else None
     out["first_contact"] = {
@@ -155,6 +186,7 @@ def engine_at(curve: dict[str, Any], forces_n: Sequence[float]) -> dict[str, Any
     }
     out["max_force_n"] = max(forces) if forces else math.nan
     out["per_step_mm"] = per_step
+    out["per_step_image"] = values
     return out
 
 
@@ -167,12 +199,13 @@ def measure(
     max_time_s: float = 30.0,
     tet_surface: bool = False,
     touch_tolerance_m: float | None = None,
+    gel_model: str = "proximity",
 ) -> dict[str, Any]:
     """Squeeze ``obj`` on ``backend`` up to the largest force and read it off at each one
     (``tet_surface``: see :func:`tactile_observer`; widths within ``touch_tolerance_m``,
     default :func:`~.reference.default_touch_tolerance_m`)."""
     tol = default_touch_tolerance_m() if touch_tolerance_m is None else touch_tolerance_m
-    observer = tactile_observer(obj, image_size_px, tol, tet_surface)
+    observer = tactile_observer(obj, image_size_px, tol, tet_surface, gel_model)
     curve = squeeze_curve(
         backend, obj, speed_mps, max(forces_n), max_time_s=max_time_s, observer=observer
     )

@@ -36,7 +36,7 @@ import numpy as np
 from benchmarks.common import markdown_table, write_outputs
 from benchmarks.compliance import available_backends
 from tactile_core import get_object, get_robot
-from tactile_core.sensors.gel_depth import GelDepthSpec
+from tactile_core.sensors.gel_depth import GEL_MODELS, GelDepthSpec
 from tactile_core.specs import ObjectSpec
 
 from .engine_curves import (
@@ -83,6 +83,16 @@ def _force_tables(obj: str, ref: dict, runs: dict[str, dict], forces: list[float
             row += [_mm(r["image_width_mm"][i], 2), _mm(r["raw_width_mm"][i], 2)]
         rows.append(row)
     text += f"\n\n### {obj}: contact width across the pad on its centre line\n\n"
+    text += markdown_table(head, rows)
+    head = ["force (N)"]
+    for b in runs:
+        head += [f"{b} mean value", f"{b} spread (std / mean)"]
+    rows = [
+        [f"{f:g}"]
+        + [v for r in runs.values() for v in (_mm(r["mean_value"][i]), _mm(r["spread"][i]))]
+        for i, f in enumerate(forces)
+    ]
+    text += f"\n\n### {obj}: the pad image, mean over the pad and its spread\n\n"
     return text + markdown_table(head, rows)
 
 
@@ -117,14 +127,23 @@ def report(data: dict[str, Any]) -> str:
     head += ["standoff at first contact (mm)", "max force (N)", "ms / step", "nodes"]
     parts.append("### Summary: engines\n\n" + markdown_table(head, rows))
     tol = data["touch_tolerance_mm"]
+    widths = (
+        f"Image width: within {tol:.2f} mm of the line's smallest gap (the standoff removed); "
+        f"raw width: within {tol:.2f} mm of the pad plane (the reference's definition: 0 while "
+        "the engine's standoff exceeds the tolerance)."
+    )
+    if data.get("gel_model") == "indentation":
+        widths = (
+            "Gel model 'indentation' (a Winkler layer carrying the pad force): image and raw "
+            "width are the indented patch on the centre line (pixels reading > 0); no standoff "
+            "or tolerance enters it."
+        )
     parts.append(
         f"Engines squeezed at {1e3 * data['speed_mps']:g} mm/s per jaw; widths from the "
         f"gel-depth image of the object's {data.get('rendered_surface', 'sensing surface')} "
         f"at {data['image_size_px']} px ({data['image_size_px'] // 2} columns "
         f"over the pad width, {data['pixel_mm']:.2f} mm/px), mean of the two pads, at the "
-        f"first crossing of each force. Image width: within {tol:.2f} mm of the line's "
-        f"smallest gap (the standoff removed); raw width: within {tol:.2f} mm of the pad plane "
-        "(the reference's definition: 0 while the engine's standoff exceeds the tolerance). "
+        f"first crossing of each force. {widths} "
         f"Reference contact width: its surface within {1e3 * default_touch_tolerance_m():.2f} "
         "mm of the pad plane; "
         "active-set width: where it truly touches. Log-log slopes: least squares over the "
@@ -217,6 +236,13 @@ def main(argv: list[str] | None = None) -> int:
         "(2e-5) reads the engine's true contact, to set beside the FEM's active-set width; "
         "writes engines[...]_tol<mm>.*",
     )
+    parser.add_argument(
+        "--gel-model",
+        choices=GEL_MODELS,
+        default="proximity",
+        help="the gel_depth sensor's model; 'indentation' widths are the indented patch "
+        "(no tolerance) and write engines[...]_indentation.*",
+    )
     args = parser.parse_args(argv)
     if args.touch_tolerance is not None and not (
         math.isfinite(args.touch_tolerance) and 0 < args.touch_tolerance < 0.003
@@ -267,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.max_time,
                 args.tet_surface,
                 args.touch_tolerance,
+                args.gel_model,
             )
             run["mesh_resolution_m"] = spec.mesh_resolution_m
             engines.setdefault(b, {})[obj] = run | compare(reference[obj], run, forces)
@@ -280,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         "image_size_px": args.image_size,
         "rendered_surface": "tetrahedral boundary" if args.tet_surface else "sensing surface",
         "mesh_resolution_m": args.mesh_resolution,
+        "gel_model": args.gel_model,
         "pixel_mm": 1e3 * get_robot(ROBOT).gripper.pad_size_m[0] / (args.image_size // 2),
         "touch_tolerance_mm": tol_mm,
         "contact_force_n": CONTACT_FORCE_N,
@@ -295,6 +323,8 @@ def main(argv: list[str] | None = None) -> int:
         name += f"_h{1e3 * args.mesh_resolution:g}mm"
     if args.touch_tolerance is not None:
         name += f"_tol{1e3 * args.touch_tolerance:g}mm"
+    if args.gel_model != "proximity":
+        name += f"_{args.gel_model}"
     out = write_outputs(args.out, name, data, table)
     curves = {o: json.loads(path.read_text())["results"][o]["curve"] for o in args.objects}
     plot(data, curves, out / f"{name}.png")

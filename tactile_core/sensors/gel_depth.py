@@ -28,6 +28,7 @@ from .base import (
     SensorSpec,
     register_sensor,
 )
+from .indentation import indentation_m
 from .tactile import TactileSensor
 
 PAD_SIZE_M: tuple[float, float] = (0.02, 0.04)
@@ -141,6 +142,10 @@ def pad_depths_m(
     return [render(i, v) for i, v in zip(pads, vertices, strict=True)]
 
 
+GEL_MODELS: tuple[str, ...] = ("proximity", "indentation")
+"""``GelDepthSpec.gel_model`` values."""
+
+
 @dataclass(frozen=True)
 class GelDepthSpec(GelPadSpec):
     """The paper's penetration-depth pads."""
@@ -149,11 +154,33 @@ class GelDepthSpec(GelPadSpec):
     """Std of additive Gaussian noise on the normalised image, >= 0 (0 = deterministic)."""
     dtype: Literal["float32", "uint8"] = "float32"
     """Storage: float32 in [0, 1], or uint8 = round(255 x value)."""
+    gel_model: Literal["proximity", "indentation"] = "proximity"
+    """What a pixel reads. ``"proximity"`` (the paper's image): how far into the virtual gel
+    the nearest surface reaches, ``(gel_depth_m - d) / gel_depth_m``, from geometry alone.
+    ``"indentation"``: the indentation of an elastic gel layer that carries the engine's pad
+    force (:mod:`tactile_core.sensors.indentation`), ``u / u_full``: a flat face reads a
+    uniform value proportional to the force, a round one a patch growing from zero width,
+    and nothing without force."""
+    gel_modulus_pa: float = 125_000.0
+    """``"indentation"``: the gel's Young's modulus (Pa), > 0; with ``gel_depth_m`` it sets
+    the layer's stiffness per area, E / h (a soft silicone; 125 kPa over 3 mm: 100 N over a
+    20 x 40 mm pad would indent it fully). Softer spreads a press over a wider patch."""
+    full_scale_force_n: float = 10.0
+    """``"indentation"``: a flat face pressed over the whole sensing area with this force
+    (N), > 0, reads 1 (``u_full = F / (k x pad area)``); larger presses are clipped to 1."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         TactileSensorSpec(noise_std=self.noise_std)
         require_choice("dtype", self.dtype, ("float32", "uint8"))
+        require_choice("gel_model", self.gel_model, GEL_MODELS)
+        require_positive("gel_modulus_pa", self.gel_modulus_pa)
+        require_positive("full_scale_force_n", self.full_scale_force_n)
+
+    @property
+    def gel_stiffness_pa_per_m(self) -> float:
+        """The layer's pressure per indentation, E / h (Pa/m)."""
+        return self.gel_modulus_pa / self.gel_depth_m
 
     @classmethod
     def from_tactile_spec(
@@ -204,7 +231,24 @@ class GelDepthSensor(SensorBase):
         """(rows, cols) float32 in [0, 1]: the pads side by side."""
         depths = pad_depths_m(self._bound(), state, self.spec.pads, self.pad_sensor)
         # Noise (if any) is drawn left pad first, as TactileSensor.render_pair does.
-        return np.hstack([self.pad_sensor.normalise(d) for d in depths])
+        if self.spec.gel_model == "proximity":
+            return np.hstack([self.pad_sensor.normalise(d) for d in depths])
+        return np.hstack(
+            [
+                self.indentation_image(d, float(state.pad_forces_n[i]))
+                for i, d in zip(self.spec.pads, depths, strict=True)
+            ]
+        )
+
+    def indentation_image(self, depth_m: NDArray[np.float64], force_n: float) -> NDArray:
+        """One pad's ``"indentation"`` image (float32 in [0, 1], noise added) from its raw
+        depth and the force it carries."""
+        width, length = self.spec.resolved_pad_size_m
+        rows, cols = self.pad_sensor.shape
+        k = self.spec.gel_stiffness_pa_per_m
+        u = indentation_m(depth_m, force_n, k, width * length / (rows * cols))
+        full_m = self.spec.full_scale_force_n / (k * width * length)
+        return self.pad_sensor.add_noise(np.clip(u / full_m, 0.0, 1.0))
 
     def observe(self, state: BackendState) -> NDArray[np.float32] | NDArray[np.uint8]:
         image = self.float_image(state)

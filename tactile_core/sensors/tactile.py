@@ -214,7 +214,13 @@ class TactileSensor:
     ) -> NDArray[np.float32]:
         gel = self.spec.gel_depth_m
         # +inf (no surface) maps to -inf here and then to 0 by the clip.
-        image = np.clip((gel - depth) / gel, 0.0, 1.0)
+        return self.add_noise(np.clip((gel - depth) / gel, 0.0, 1.0), rng)
+
+    def add_noise(
+        self, image: NDArray[np.float64], rng: np.random.Generator | None = None
+    ) -> NDArray[np.float32]:
+        """``image`` (values in [0, 1]) with the spec's noise added and clipped again, float32
+        (``rng``: default the sensor's own generator)."""
         if self.spec.noise_std > 0.0:
             gen = self.rng if rng is None else rng
             image = np.clip(image + gen.normal(0.0, self.spec.noise_std, image.shape), 0.0, 1.0)
