@@ -10,8 +10,9 @@ surface of the same object, made from its true shape at ``ObjectSpec.sensing_res
   width along x and y is exact) and round caps, at that spacing;
 - ``shape="mesh"``: the file's or generator's closed surface as :func:`~tactile_core.meshing.
   object_surface` scales it, each edge longer than the resolution split at its middle
-  (conforming splits, so it stays closed), centred on the tetrahedral mesh's bounding box
-  (the mesher offsets the boundary along its normals by up to a millimetre).
+  (conforming splits, so it stays closed), stretched onto the tetrahedral mesh's bounding
+  box (the mesher offsets the boundary along its normals by up to a millimetre, and the
+  engines collide with that boundary).
 
 Each fine vertex is embedded in the object's rest tetrahedral mesh: it stores the four node
 indices of one tetrahedron and its four barycentric weights (summing to 1), so
@@ -178,7 +179,7 @@ def true_surface(
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """(V, 3) vertices (m, object frame) and (F, 3) outward faces of the object's true shape
     at edge length ``resolution_m``: see the module docstring. ``mesh`` places a
-    ``shape="mesh"`` surface (centred on its bounding box)."""
+    ``shape="mesh"`` surface (stretched onto its bounding box)."""
     sx, sy, sz = spec.resolved_size_m
     if spec.shape == "box":
         estimate = 2.0 * 2.0 * (sx * sy + sx * sz + sy * sz) / resolution_m**2
@@ -196,7 +197,12 @@ def true_surface(
     vertices = np.asarray(surface.vertices, dtype=np.float64)
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     mlo, mhi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
-    vertices = vertices + ((mlo + mhi) - (lo + hi)) / 2.0
+    # Onto the tetrahedral mesh's bounding box, axis by axis: the mesher's envelope lies up to
+    # a millimetre outside the file's surface, and the engines collide with the envelope. A
+    # surface only centred in it would sit that far inside where the pads first touch, so
+    # touch would start late and the baseline squeeze harder (it broke the capsule on
+    # PyBullet); stretched, the extremes where pads touch coincide.
+    vertices = mlo + (vertices - lo) * ((mhi - mlo) / (hi - lo))
     return split_long_edges(vertices, np.asarray(surface.faces, dtype=np.int64), resolution_m)
 
 

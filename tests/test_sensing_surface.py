@@ -407,12 +407,17 @@ def test_a_mesh_file_gives_its_own_surface_subdivided(tmp_path, fresh_cache) -> 
     assert len(fine.faces) > 2 * len(source.faces)
     assert edge_lengths(surface.rest_vertices_m, surface.faces).max() <= 0.003
     assert np.abs(surface.vertices(mesh.vertices) - surface.rest_vertices_m).max() <= 1e-9
-    # The file's own shape (split edges add points on its triangles), centred on the mesh's
-    # bounding box: the mesher's boundary is offset by up to a millimetre and bottom-centred.
-    shift = mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0) - source.bounds.sum(axis=0)
-    distance = trimesh.proximity.closest_point(source, surface.rest_vertices_m - shift / 2)[1]
+    # The file's own shape (split edges add points on its triangles), stretched onto the
+    # mesh's bounding box, where the engines collide: the mesher's boundary is offset by up
+    # to a millimetre, so the stretch is small, and the extremes (where pads touch) coincide.
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    np.testing.assert_allclose(surface.rest_vertices_m.min(axis=0), lo, atol=1e-12)
+    np.testing.assert_allclose(surface.rest_vertices_m.max(axis=0), hi, atol=1e-12)
+    scale = (hi - lo) / source.extents
+    assert np.abs(scale - 1.0).max() < 0.05
+    back = source.bounds[0] + (surface.rest_vertices_m - lo) / scale
+    distance = trimesh.proximity.closest_point(source, back)[1]
     assert distance.max() < 1e-9
-    assert np.abs(shift).max() < 0.002
     assert surface.max_extrapolation < 0.5
 
 
