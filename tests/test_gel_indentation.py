@@ -9,45 +9,21 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from pad_scenes import pad_scene, pad_state
 
-import tactile_core as tc
 from tactile_core.backend import BackendState
 from tactile_core.observation import SensorSuite
-from tactile_core.sensors import GelDepthSpec, SceneGeometry, SensorContext, build_sensors
+from tactile_core.sensors import GelDepthSpec, SensorContext, build_sensors
 from tactile_core.sensors.indentation import indentation_m
 
 ROWS, COLS = 128, 64
 PAD_W, PAD_L = 0.02, 0.04
 PIXEL_AREA = PAD_W * PAD_L / (ROWS * COLS)
 STANDOFF = 0.001  # where an engine holds a touching surface
-FAR = np.eye(4)
-FAR[:3, 3] = (1.0, 0.0, 0.0)  # the right pad, far from everything
-
-
-def scene(mesh: trimesh.Trimesh) -> SceneGeometry:
-    return SceneGeometry(
-        object=tc.get_object("box"),
-        object_faces=np.asarray(mesh.faces, dtype=np.int64),
-        robot_vertices_local=np.zeros((0, 3)),
-        robot_faces=np.zeros((0, 3), dtype=np.int64),
-        robot_vertex_links=np.zeros(0, dtype=np.int64),
-        link_names=(),
-    )
 
 
 def state(mesh: trimesh.Trimesh, force_n: float) -> BackendState:
-    return BackendState(
-        time_s=0.0,
-        tcp_pose=np.eye(4),
-        finger_positions_m=np.zeros(2),
-        finger_velocities_mps=np.zeros(2),
-        pad_gap_m=0.0,
-        pad_forces_n=np.array([force_n, 0.0]),
-        pad_poses=np.stack([np.eye(4), FAR]),
-        link_poses=np.eye(4)[None],
-        object_vertices=np.asarray(mesh.vertices, dtype=np.float64),
-        object_com=np.zeros(3),
-    )
+    return pad_state(mesh, pad_forces_n=(force_n, 0.0))
 
 
 def flat_face() -> trimesh.Trimesh:
@@ -68,7 +44,7 @@ def cylinder(radius: float = 0.03) -> trimesh.Trimesh:
 def image(mesh: trimesh.Trimesh, force_n: float, **spec: object) -> np.ndarray:
     full = GelDepthSpec(attach_to="left_pad", gel_model="indentation", **spec)  # type: ignore[arg-type]
     (sensor,) = build_sensors([full], SensorContext(image_size_px=ROWS))
-    sensor.bind(scene(mesh))
+    sensor.bind(pad_scene(mesh))
     out = sensor.observe(state(mesh, force_n))
     assert sensor.observation_space.contains(out)
     return out[0].astype(np.float64)

@@ -16,13 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from pad_scenes import FAR, pad_scene, pad_state
 
-import tactile_core as tc
-from tactile_core.backend import BackendState
 from tactile_core.sensors import (
     GelRGBSensor,
     GelRGBSpec,
-    SceneGeometry,
     SensorContext,
     build_sensors,
     resolve_spec,
@@ -40,40 +38,12 @@ GEL = 0.003
 ROWS, COLS = 128, 64
 DX = DY = 0.02 / COLS  # 0.3125 mm square pixels on the default 20 x 40 mm pad
 CONTEXT = SensorContext(image_size_px=ROWS)
-FAR = np.eye(4)
-FAR[:3, 3] = (1.0, 0.0, 0.0)  # a pad pose far from every object: no contact
-
-
-def state(mesh: trimesh.Trimesh, left: np.ndarray | None = None, right=FAR) -> BackendState:
-    return BackendState(
-        time_s=0.0,
-        tcp_pose=np.eye(4),
-        finger_positions_m=np.zeros(2),
-        finger_velocities_mps=np.zeros(2),
-        pad_gap_m=0.0,
-        pad_forces_n=np.zeros(2),
-        pad_poses=np.stack([np.eye(4) if left is None else left, right]),
-        link_poses=np.eye(4)[None],
-        object_vertices=np.asarray(mesh.vertices, dtype=np.float64),
-        object_com=np.zeros(3),
-    )
-
-
-def scene(mesh: trimesh.Trimesh) -> SceneGeometry:
-    return SceneGeometry(
-        object=tc.get_object("box"),
-        object_faces=np.asarray(mesh.faces, dtype=np.int64),
-        robot_vertices_local=np.zeros((0, 3)),
-        robot_faces=np.zeros((0, 3), dtype=np.int64),
-        robot_vertex_links=np.zeros(0, dtype=np.int64),
-        link_names=(),
-    )
 
 
 def observe(mesh: trimesh.Trimesh, spec: GelRGBSpec | None = None, **poses) -> np.ndarray:
     sensor = GelRGBSensor(spec or GelRGBSpec(attach_to="left_pad"), CONTEXT)
-    sensor.bind(scene(mesh))
-    image = sensor.observe(state(mesh, **poses))
+    sensor.bind(pad_scene(mesh))
+    image = sensor.observe(pad_state(mesh, **poses))
     assert sensor.observation_space.contains(image)
     return image
 
@@ -341,8 +311,8 @@ def test_noise_is_seeded_and_bounded() -> None:
 
     def noisy(seed: int) -> np.ndarray:
         sensor = GelRGBSensor(spec, SensorContext(image_size_px=ROWS, seed=seed))
-        sensor.bind(scene(press))
-        return sensor.observe(state(press))
+        sensor.bind(pad_scene(press))
+        return sensor.observe(pad_state(press))
 
     a, b, c = noisy(1), noisy(1), noisy(2)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
@@ -355,14 +325,14 @@ def test_shade_checks_its_input() -> None:
     with pytest.raises(ValueError, match=r"heightmaps_m must have shape \(1, 128, 64\)"):
         sensor.shade(np.zeros((2, 128, 64)))
     with pytest.raises(RuntimeError, match="bind"):
-        sensor.observe(state(sphere(0, 0, 0.001)))
+        sensor.observe(pad_state(sphere(0, 0, 0.001)))
 
 
 def test_observe_is_fast_at_128_px() -> None:
     press = sphere(0.002, 0.003, 0.0015, subdivisions=3)
     sensor = GelRGBSensor(GelRGBSpec(), CONTEXT)
-    sensor.bind(scene(press))
-    s = state(press, right=np.eye(4))
+    sensor.bind(pad_scene(press))
+    s = pad_state(press, right=np.eye(4))
     h = sensor.heightmap_m(s)
     times = []
     for _ in range(15):
@@ -393,8 +363,8 @@ def pairs(sensor: GelRGBSensor, meshes: list[trimesh.Trimesh]):
     """(raw heightmaps (N, S, S/2), images (N, S, S/2, 3)) of one-pad presses."""
     heights, images = [], []
     for mesh in meshes:
-        sensor.bind(scene(mesh))
-        s = state(mesh)
+        sensor.bind(pad_scene(mesh))
+        s = pad_state(mesh)
         heights.append(sensor.heightmap_m(s, smoothed=False)[0])
         images.append(sensor.observe(s).transpose(1, 2, 0))
     return np.stack(heights), np.stack(images)
@@ -447,8 +417,8 @@ def test_calibration_cells_capture_a_response_that_varies_over_the_pad(tmp_path:
     bg = np.array(LEFT.background_rgb)
     dimmed = bg + (images - bg) * gain
     held_out = sphere(0.0, 0.002, 0.0015, radius=0.012, subdivisions=4)  # straddles the halves
-    truth.bind(scene(held_out))
-    expected = bg + (truth.observe(state(held_out)).transpose(1, 2, 0) - bg) * gain[0]
+    truth.bind(pad_scene(held_out))
+    expected = bg + (truth.observe(pad_state(held_out)).transpose(1, 2, 0) - bg) * gain[0]
     errors = {}
     for cells in ((1, 1), (1, 2)):
         table = fit_calibration(
