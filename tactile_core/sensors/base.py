@@ -164,7 +164,9 @@ class SceneGeometry:
     for sensors that resolve less (:meth:`object_surface`) are embedded; None: none are."""
     cache: StateCache = field(default_factory=StateCache, compare=False, repr=False)
     """Per-state results shared by the sensors bound to this scene."""
-    _coarser: dict[float, SensingSurface] = field(default_factory=dict, compare=False, repr=False)
+    _coarser: dict[float, SensingSurface] = field(
+        default_factory=dict, init=False, compare=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         surface = self.sensing_surface
@@ -177,12 +179,7 @@ class SceneGeometry:
         """(V, 3) world positions of the vertices that ``object_faces`` index, for ``state``:
         the sensing surface moved with ``state.object_vertices`` (computed once per state,
         shared by every sensor of the scene), or those nodes themselves."""
-        surface = self.sensing_surface
-        if surface is None:
-            return state.object_vertices
-        return self.cache.get(
-            state, "object_surface_vertices", lambda: surface.vertices(state.object_vertices)
-        )
+        return self.object_surface(state)[0]
 
     def surface_at(self, resolution_m: float | None) -> SensingSurface | None:
         """The object's surface for a sensor that needs detail only down to ``resolution_m``
@@ -211,8 +208,8 @@ class SceneGeometry:
         """(V, 3) world vertices for ``state`` and (F, 3) faces of the object surface at
         :meth:`surface_at` ``(resolution_m)``; the vertices are computed once per state."""
         surface = self.surface_at(resolution_m)
-        if surface is None or surface is self.sensing_surface:
-            return self.object_surface_vertices(state), self.object_faces
+        if surface is None:
+            return state.object_vertices, self.object_faces
         key = ("object_surface_vertices", surface.resolution_m)
         vertices = self.cache.get(state, key, lambda: surface.vertices(state.object_vertices))
         return vertices, surface.faces
