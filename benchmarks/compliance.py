@@ -46,7 +46,7 @@ import trimesh  # noqa: E402
 
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot, make_backend  # noqa: E402
 from tactile_core.backend import BackendState, PhysicsBackend, backend_names  # noqa: E402
-from tactile_core.specs import ObjectSpec, RobotSpec  # noqa: E402
+from tactile_core.specs import ObjectSpec, RobotSpec, SimulationSpec  # noqa: E402
 
 try:  # the shared helpers, when the benchmarks package has them
     from benchmarks.common import markdown_table, write_outputs
@@ -154,6 +154,7 @@ def squeeze_curve(
     centre: bool = True,
     contact_force_n: float = 0.2,
     observer: Callable[[PhysicsBackend], Callable[[BackendState], Any]] | None = None,
+    stiffness: str = "engine",
 ) -> dict[str, Any]:
     """Close at ``speed_mps`` until the mean pad force passes ``max_force_n``; return the
     per-step gap and force samples and the wall time per step. ``obj`` is a spec or a
@@ -165,7 +166,7 @@ def squeeze_curve(
     ``observer``, if given, is called once with the loaded backend and returns a function
     called with the state after every closing step; its results are returned as
     ``"observations"`` (one per step) and its time is left out of ``step_ms``
-    (``observe_ms``)."""
+    (``observe_ms``). ``stiffness``: ``SimulationSpec.stiffness``."""
     if isinstance(obj, str):
         obj = get_object(obj)
     robot = get_robot("floating_2f85")
@@ -173,6 +174,7 @@ def squeeze_curve(
         robot=robot,
         object=obj,
         gripper_start_pose=(0.0, 0.0, grasp_height_m(robot, obj), 0.0, 0.0, 0.0),
+        simulation=SimulationSpec(stiffness=stiffness),  # type: ignore[arg-type]
     )
     backend = make_backend(backend_name)
     t0 = time.perf_counter()
@@ -221,6 +223,8 @@ def squeeze_curve(
         "rest_width_m": obj.rest_width_m,
         "nodes": nodes,
         "calibration": None if calibration is None else float(calibration),
+        # The engine's modulus factor against the FEM reference (tactile_core.calibration).
+        "modulus_factor": float(getattr(backend, "modulus_factor", 1.0)),
     }
     if observe is not None:
         out.update(observations=observations, observe_ms=1e3 * observe_s / max(steps, 1))

@@ -202,7 +202,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
       None: the default, its grasp phase sized for the gripper
       (:meth:`~tactile_core.task.GraspTaskConfig.for_gripper`).
     - ``simulation=None``: a :class:`~tactile_core.specs.SimulationSpec` (control period,
-      physics steps per backend, gravity); None: the default.
+      physics steps per backend, gravity, object stiffness) or a mapping of its fields (e.g.
+      ``{"stiffness": "engine"}`` in JSON env kwargs); None: the default.
     - ``sensor=None``: a :class:`~tactile_core.specs.TactileSensorSpec` for the reward's pads
       and the default ``tactile`` sensor; None: the robot's pads with a 3 mm gel.
     - ``camera=None``: a :class:`~tactile_core.specs.CameraSpec` for the default
@@ -272,7 +273,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         renderer: str = "numpy",
         tactile_dtype: Literal["float32", "uint8"] = "float32",
         task: GraspTaskConfig | None = None,
-        simulation: SimulationSpec | None = None,
+        simulation: SimulationSpec | Mapping[str, Any] | None = None,
         sensor: TactileSensorSpec | None = None,
         camera: CameraSpec | None = None,
         render_mode: str | None = None,
@@ -299,6 +300,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
+        if isinstance(simulation, Mapping):  # e.g. from JSON env kwargs
+            simulation = SimulationSpec(**simulation)
         for field_name, value, expected in (
             ("task", task, GraspTaskConfig),
             ("simulation", simulation, SimulationSpec),

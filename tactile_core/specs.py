@@ -32,6 +32,8 @@ ObjectShape = Literal["cylinder", "box", "mesh"]
 OBJECT_SHAPES: tuple[str, ...] = ("cylinder", "box", "mesh")
 RestPose = Literal["stable", "as_given"]
 REST_POSES: tuple[str, ...] = ("stable", "as_given")
+ObjectStiffness = Literal["engine", "reference"]
+OBJECT_STIFFNESS: tuple[str, ...] = ("engine", "reference")
 MESH_EXTENT_RANGE_M: tuple[float, float] = (0.005, 2.0)
 """Allowed bounding-box extents of a ``shape="mesh"`` object (m): below, too small to mesh and
 to grasp; above, most likely a file in millimetres read as metres."""
@@ -460,9 +462,18 @@ class SimulationSpec:
     control_dt_s is not a multiple of it. Read one with :meth:`physics_dt_for`, all the
     shipped ones with :attr:`physics_steps`."""
     gravity_mps2: float = 9.81
+    stiffness: ObjectStiffness = "reference"
+    """How an engine maps the object's Young's modulus onto its coarse mesh, one of
+    :data:`OBJECT_STIFFNESS`. ``"engine"``: the engine's own mapping (PyBullet's FEM, SAPIEN's
+    springs matched to it), too stiff on the catalogue meshes (0.5-0.8x the converged FEM's
+    squeeze); what every published result here used. ``"reference"``: the modulus scaled by
+    the backend's factor fitted against that FEM (:mod:`tactile_core.calibration`), so an
+    object squeezes like the reference within 15 % from 1 N to 5 % strain; no extra cost.
+    Objects without a fitted factor get 1.0 either way."""
 
     def __post_init__(self) -> None:
         require_range("control_dt_s", self.control_dt_s, 0.0, 1.0, low_inclusive=False)
+        require_choice("stiffness", self.stiffness, OBJECT_STIFFNESS)
         object.__setattr__(
             self, "physics_dt_s", _physics_steps(self.physics_dt_s, self.control_dt_s)
         )

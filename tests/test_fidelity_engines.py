@@ -80,9 +80,13 @@ def test_reference_from_contact_and_ratio() -> None:
     ref["force_at_5pct_strain_n"] = 3.9
     _, squeeze = ec.from_contact_m(_engine_curve(), forces[:3])
     eng = {"from_contact_mm": [1e3 * s for s in squeeze] + [math.nan], "image_width_mm": [1] * 4}
+    # The object itself squeezed 0.9x the pad gap (the standoff shrank by the rest).
+    eng["object_from_contact_mm"] = [0.9 * v for v in eng["from_contact_mm"]]
     out = ec.compare(ref, eng, forces)
     assert out["ratio"][:3] == pytest.approx([0.45 / 0.448] * 3, rel=1e-9)
     assert out["worst_ratio"] == pytest.approx(0.45 / 0.448, rel=1e-9)  # 5 N is past 3.9 N
+    assert out["object_ratio"][:3] == pytest.approx([0.9 * 0.45 / 0.448] * 3, rel=1e-9)
+    assert out["object_worst_ratio"] == pytest.approx(0.9 * 0.45 / 0.448, rel=1e-9)
     assert not out["reached_all"]
 
 
@@ -143,11 +147,24 @@ def test_pybullet_box_squeeze_reads_sensible_widths_and_compressions() -> None:
     box's stiffness, and the standoff (PyBullet's collision margin) keeps the raw width 0."""
     forces = [0.5, 1.0, 2.0]
     run = ec.measure("pybullet", "box", forces, speed_mps=0.005, image_size_px=32)
+    engine = ec.measure(
+        "pybullet", "box", forces, speed_mps=0.005, image_size_px=32, stiffness="engine"
+    )
     assert run["max_force_n"] >= 2.0
     assert run["image_width_mm"][-1] == pytest.approx(20.0, abs=1.25)
     squeeze = run["from_contact_mm"]
     assert 0 < squeeze[0] < squeeze[1] < squeeze[2]
     assert 0.3 < squeeze[2] < 2.0  # the FEM: 0.81 mm from 0.2 N to 2 N
+    # The object's own squeeze: within 15 % of the FEM with the engine's fitted modulus.
+    body = run["object_from_contact_mm"]
+    assert 0 < body[0] < body[1] < body[2]
+    assert body[2] == pytest.approx(0.806, rel=0.15)
+    assert run["modulus_factor"] < 1.0  # the coarse box is softened
+    # The engine's own stiffness: too stiff, by the factor's inverse within a few %.
+    assert engine["modulus_factor"] == 1.0
+    stiff = engine["object_from_contact_mm"][2]
+    assert stiff == pytest.approx(run["modulus_factor"] * body[2], rel=0.1)
+    assert not stiff == pytest.approx(0.806, rel=0.15)
     fc = run["first_contact"]
     assert fc["force_n"] >= ec.CONTACT_FORCE_N and 0 < fc["image_width_mm"] <= 20.0 + 1e-9
     assert 0.3 < fc["standoff_mm"] < 2.0

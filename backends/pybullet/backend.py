@@ -8,6 +8,7 @@ build in a fresh world is also what makes two loads of a scene bit-identical.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -22,6 +23,7 @@ from tactile_core.backend import (
     register_backend,
     require_command,
 )
+from tactile_core.calibration import load_table, modulus_factor
 from tactile_core.catalogue import resolve_robot_file
 from tactile_core.geometry import pose_from_rpy
 from tactile_core.meshing import TetMesh
@@ -38,6 +40,8 @@ from .gripper import (
 )
 from .softbody import SoftObject, load_soft_object, quiet_stdout
 
+STIFFNESS_CALIBRATION_PATH = Path(__file__).with_name("stiffness_calibration.json")
+"""The PyBullet table of :mod:`tactile_core.calibration` (shipped with the backend)."""
 MAX_INTERNAL_DT_S = 0.001
 """Longest engine step (s) at which the FEM soft bodies stay stable under a squeeze."""
 FLOOR_HALF_THICKNESS_M = 0.05
@@ -64,12 +68,25 @@ class PyBulletBackend:
     default_physics_dt_s: ClassVar[float] = dict(PHYSICS_DT_S)["pybullet"]
     """Physics step (s) where the spec gives none for :attr:`name` (a subclass registered
     under another name steps like PyBullet)."""
+    stiffness_calibration_path: ClassVar[Path | None] = STIFFNESS_CALIBRATION_PATH
+    """This engine's table of modulus factors fitted against the FEM reference
+    (:mod:`tactile_core.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes it),
+    applied with ``SimulationSpec.stiffness="reference"``. ``None``: the spec's modulus."""
 
     def __init__(self) -> None:
         self._client: int | None = None
         self._scene: SceneSpec | None = None
+        self.modulus_factor = 1.0
+        """The factor the loaded object's Young's modulus was scaled by (1.0: uncalibrated)."""
 
     # ------------------------------------------------------------------ lifecycle
+    def _modulus_factor(self, scene: SceneSpec) -> float:
+        """The object's modulus factor: its entry in this engine's table with
+        ``SimulationSpec.stiffness="reference"``, else 1.0."""
+        if scene.simulation.stiffness != "reference":
+            return 1.0
+        return modulus_factor(scene.object, load_table(self.stiffness_calibration_path))
+
     def load(self, scene: SceneSpec) -> None:
         """(Re)build floor, robot (jaws open, at the start pose) and the resting object."""
         if not isinstance(scene, SceneSpec):
@@ -109,8 +126,9 @@ class PyBulletBackend:
         p.changeDynamics(self._floor, -1, lateralFriction=1.0, physicsClientId=c)
 
         self._load_robot(scene)
+        self.modulus_factor = self._modulus_factor(scene)
         self._object: SoftObject = load_soft_object(
-            scene.object, scene.object_position_m, scene.object_yaw_rad, c
+            scene.object, scene.object_position_m, scene.object_yaw_rad, c, self.modulus_factor
         )
         self._time = 0.0
         self._forces = np.zeros(2)

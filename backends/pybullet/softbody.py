@@ -117,8 +117,10 @@ def load_soft_object(
     position_m: tuple[float, float, float],
     yaw_rad: float,
     client: int,
+    modulus_factor: float = 1.0,
 ) -> SoftObject:
-    """Load ``spec`` as a Neo-Hookean FEM body resting (margin included) at the given pose."""
+    """Load ``spec`` as a Neo-Hookean FEM body resting (margin included) at the given pose,
+    its Lame parameters those of the spec's modulus times ``modulus_factor``."""
     mesh, vtk = mesh_and_vtk(spec)
     pose = rest_pose(position_m, yaw_rad)
     quat = p.getQuaternionFromEuler([0.0, 0.0, yaw_rad])
@@ -135,8 +137,8 @@ def load_soft_object(
                 useMassSpring=0,
                 useBendingSprings=0,
                 useNeoHookean=1,
-                NeoHookeanMu=mat.lame_mu_pa,
-                NeoHookeanLambda=mat.lame_lambda_pa,
+                NeoHookeanMu=modulus_factor * mat.lame_mu_pa,
+                NeoHookeanLambda=modulus_factor * mat.lame_lambda_pa,
                 NeoHookeanDamping=mat.damping,
                 frictionCoeff=mat.friction,
                 useFaceContact=1,

@@ -26,6 +26,7 @@ from tactile_core.backend import (
     register_backend,
     require_command,
 )
+from tactile_core.calibration import load_table, modulus_factor
 from tactile_core.catalogue import resolve_robot_file
 from tactile_core.geometry import pose_from_rpy
 from tactile_core.meshing import TetMesh, object_mesh
@@ -47,22 +48,25 @@ _ARM_ROOT_GROUPS = [_ROBOT, _OBJECT, 0, 0]
 # A position beyond this (m) from the origin means the simulation has exploded.
 _BLOW_UP_DISTANCE_M = 100.0
 
-_ModelKey = tuple[ObjectSpec, tuple[float, float], float]
+_ModelKey = tuple[ObjectSpec, tuple[float, float], float, float]
+STIFFNESS_CALIBRATION_PATH = Path(__file__).with_name("stiffness_calibration.json")
+"""The SAPIEN table of :mod:`tactile_core.calibration` (shipped with the backend)."""
 _MODEL_CACHE: dict[_ModelKey, tuple[TetMesh, ParticleModel]] = {}
 _NODE_TOLERANCE_M = 1e-6
 """Largest distance (m) of a spawned particle from its mesh node (PhysX poses are float32)."""
 
 
 def _particle_model(
-    spec: ObjectSpec, pad_size: tuple[float, float], solver_gain: float
+    spec: ObjectSpec, pad_size: tuple[float, float], solver_gain: float, modulus_factor: float
 ) -> tuple[TetMesh, ParticleModel]:
     """The shared mesh of a spec and its particle model, cached: the calibration solve costs
     ~0.1 s and every reset reloads the same object. Particle i is node i of the mesh."""
-    key = (spec, pad_size, solver_gain)
+    key = (spec, pad_size, solver_gain, modulus_factor)
+    gains = {"solver_gain": solver_gain, "modulus_factor": modulus_factor}
     mesh = object_mesh(spec)
     if key not in _MODEL_CACHE or _MODEL_CACHE[key][0] is not mesh:
         try:
-            model = build_particle_model(spec, mesh, pad_size, solver_gain=solver_gain)
+            model = build_particle_model(spec, mesh, pad_size, **gains)
         except ValueError:
             # A pad narrower than the mesh spacing (the Panda's 16 x 18 mm pads on a 2 cm
             # mesh) may cover no node of the object's face: calibrate the squeeze over one
@@ -73,7 +77,7 @@ def _particle_model(
             )
             if patch == pad_size:
                 raise
-            model = build_particle_model(spec, mesh, patch, solver_gain=solver_gain)
+            model = build_particle_model(spec, mesh, patch, **gains)
         _MODEL_CACHE[key] = (mesh, model)
     return _MODEL_CACHE[key]
 
@@ -102,6 +106,11 @@ class SapienBackend:
     """Spring gain that makes up for the solver's incomplete convergence at the substep and
     iterations above (see :mod:`.particles`); refit it with ``benchmarks/compliance.py``
     when changing either."""
+    stiffness_calibration_path: ClassVar[Path | None] = STIFFNESS_CALIBRATION_PATH
+    """This engine's table of modulus factors fitted against the FEM reference
+    (:mod:`tactile_core.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes it),
+    applied on top of :attr:`solver_stiffness_gain` with ``SimulationSpec.stiffness=
+    "reference"``. ``None``: the springs as mapped."""
     mesh_solver_iterations: ClassVar[tuple[int, int]] = (60, 1)
     """PhysX iterations for the particles of a ``shape="mesh"`` object. Its tetrahedra are
     irregular and the pads press on a few nodes of a curved surface: at 20 iterations some
@@ -121,8 +130,17 @@ class SapienBackend:
     def __init__(self) -> None:
         self._scene: sapien.Scene | None = None
         self._spec: SceneSpec | None = None
+        self.modulus_factor = 1.0
+        """The factor the loaded object's springs were scaled by (1.0: uncalibrated)."""
 
     # -- Protocol -----------------------------------------------------------------------------
+
+    def _modulus_factor(self, scene: SceneSpec) -> float:
+        """The object's modulus factor: its entry in this engine's table with
+        ``SimulationSpec.stiffness="reference"``, else 1.0."""
+        if scene.simulation.stiffness != "reference":
+            return 1.0
+        return modulus_factor(scene.object, load_table(self.stiffness_calibration_path))
 
     def load(self, scene: SceneSpec) -> None:
         """Build floor, gripper (open, at its start pose) and object from scratch."""
@@ -157,7 +175,10 @@ class SapienBackend:
         self._add_ground(world, material)
         self._load_robot(world, scene, material)
         pad_size = self._pad_size()
-        self._mesh, self._model = _particle_model(obj, pad_size, self.solver_stiffness_gain)
+        self.modulus_factor = self._modulus_factor(scene)
+        self._mesh, self._model = _particle_model(
+            obj, pad_size, self.solver_stiffness_gain, self.modulus_factor
+        )
         object_pose = pose_from_rpy(scene.object_position_m, (0.0, 0.0, scene.object_yaw_rad))
         self._particles: ParticleBodies = spawn_particles(
             world,

@@ -52,6 +52,14 @@ so that the gap at 2-10 N matches PyBullet's Neo-Hookean FEM of the same mesh wi
 on the training objects. Other meshes need more iterations rather than another gain (see
 ``SapienBackend.mesh_solver_iterations``).
 
+Both factors make the springs follow linear FEM *of the same coarse mesh* (and PyBullet),
+which is itself too stiff: a 3 x 3 cross-section squeezes about 0.65x as far as the
+mesh-converged reference. A third factor, the backend's modulus factor m fitted against that
+reference on the engine's own squeeze (:mod:`tactile_core.calibration`, ``python -m
+benchmarks.fidelity.calibrate``), scales every spring last: ``k_e = m * g * c * E * sum V_t
+/ l_e**2``. m is not 1 / (the stiffness error): softer springs also converge better in
+PhysX, so the network softens less than they do, and the fit measures it.
+
 Damping is stiffness-proportional like the spec's Rayleigh beta: ``d_e = beta * k_e``.
 Mass: ``spec.mass_kg`` split over the nodes by lumped tet volumes (a quarter of each tet's
 volume to each of its nodes).
@@ -98,6 +106,9 @@ class ParticleModel:
     """The mesh factor c of the stiffness mapping (dimensionless)."""
     solver_gain: float
     """The solver factor g of the stiffness mapping (dimensionless)."""
+    modulus_factor: float
+    """The engine's modulus factor m fitted against the FEM reference (1.0: uncalibrated;
+    :mod:`tactile_core.calibration`)."""
     sphere_radius: float
     """Collision sphere radius (m): large enough that a pad edge cannot slip between spheres."""
     contact_radius: float
@@ -331,12 +342,15 @@ def build_particle_model(
     contact_radius: float = 0.001,
     solver_gain: float = 1.0,
     calibration_force_n: float = 5.0,
+    modulus_factor: float = 1.0,
 ) -> ParticleModel:
     """Particle masses, springs and radii for ``spec`` meshed as ``mesh`` (see module doc).
 
     ``solver_gain`` multiplies every spring on top of the mesh calibration: it makes up for
     the PhysX solver not converging a stiff network fully (see the module doc).
     ``calibration_force_n`` is the squeeze force whose plate contact calibrates the mesh.
+    ``modulus_factor`` scales every spring (and its damping) last: the engine's factor fitted
+    against the FEM reference (:mod:`tactile_core.calibration`).
     """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     edges = mesh.edges()
@@ -355,7 +369,7 @@ def build_particle_model(
             f"object {spec.name!r}: the squeeze calibration of its mesh failed "
             f"(FEM {k_fem:.3g} N/m, springs {k_spr:.3g} N/m)"
         )
-    stiffness = solver_gain * calibration * k_unit
+    stiffness = modulus_factor * solver_gain * calibration * k_unit
     # The sphere reaches ~30 % of the shortest edge: neighbouring surface spheres nearly touch
     # across short edges, and a sphere overlaps a pad edge it is close to, so a 20 mm pad
     # cannot slip between two columns of nodes ~18 mm apart.
@@ -369,6 +383,7 @@ def build_particle_model(
         damping=spec.material.damping * stiffness,
         calibration=float(calibration),
         solver_gain=float(solver_gain),
+        modulus_factor=float(modulus_factor),
         sphere_radius=sphere_radius,
         contact_radius=contact_radius,
     )

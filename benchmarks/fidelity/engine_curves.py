@@ -24,7 +24,7 @@ from tactile_core import get_object, get_robot
 from tactile_core.backend import BackendState, PhysicsBackend
 from tactile_core.meshing import object_mesh
 from tactile_core.observation import scene_geometry
-from tactile_core.sensors.base import SensorContext, build_sensors
+from tactile_core.sensors.base import SceneGeometry, SensorContext, build_sensors
 from tactile_core.sensors.gel_depth import GelDepthSensor, GelDepthSpec
 from tactile_core.specs import ObjectSpec, TactileSensorSpec
 from tactile_core.urdf import robot_link_names, robot_visuals
@@ -64,6 +64,42 @@ def indentation_widths_m(image: ArrayLike, spec: TactileSensorSpec) -> dict:
     return {"image": width, "raw": width, "standoff": math.nan}
 
 
+def centre_line_width_m(
+    vertices: ArrayLike, faces: ArrayLike, start: ArrayLike, end: ArrayLike
+) -> float:
+    """How far apart (m) the first and last crossings of the line through ``start`` and
+    ``end`` with the triangle surface (``vertices``, ``faces``) lie: the object's thickness
+    along the pads' centre line. NaN if the line misses the surface."""
+    v = np.asarray(vertices, dtype=np.float64)
+    tri = v[np.asarray(faces, dtype=np.int64)]
+    origin = np.asarray(start, dtype=np.float64)
+    axis = np.asarray(end, dtype=np.float64) - origin
+    axis /= np.linalg.norm(axis)
+    # Moller-Trumbore on every triangle at once, for the infinite line (t of either sign).
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    h = np.cross(axis, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    ok = np.abs(det) > 1e-18
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = origin - tri[:, 0]
+    u = inv * np.einsum("ij,ij->i", s, h)
+    q = np.cross(s, e1)
+    w = inv * (q @ axis)
+    hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1)
+    if not hit.any():
+        return math.nan
+    t = inv[hit] * np.einsum("ij,ij->i", e2[hit], q[hit])
+    return float(t.max() - t.min())
+
+
+def object_width_m(geometry: SceneGeometry, state: BackendState) -> float:
+    """The object's thickness (m) between the pads, along the line joining the two pad frames'
+    origins, on the surface the sensors render for ``state``."""
+    vertices, faces = geometry.object_surface(state)
+    pads = state.pad_poses[:, :3, 3]
+    return centre_line_width_m(vertices, faces, pads[0], pads[1])
+
+
 def tactile_observer(
     obj: str | ObjectSpec,
     image_size_px: int,
@@ -99,12 +135,14 @@ def tactile_observer(
 
     def bind(backend: PhysicsBackend) -> Callable[[BackendState], dict]:
         visuals = robot_visuals(robot)
-        sensor.bind(scene_geometry(visuals, object_mesh(obj), obj, backend.link_names(), robot))
+        geometry = scene_geometry(visuals, object_mesh(obj), obj, backend.link_names(), robot)
+        sensor.bind(geometry)
 
         def observe(state: BackendState) -> dict:
             image = sensor.float_image(state)  # left pad | right pad
             pads = [read(image[:, k : k + half]) for k in (0, half)]
-            return {key: [p[key] for p in pads] for key in pads[0]}
+            out: dict[str, Any] = {key: [p[key] for p in pads] for key in pads[0]}
+            return out | {"object_width_m": object_width_m(geometry, state)}
 
         return observe
 
@@ -165,10 +203,14 @@ def engine_at(curve: dict[str, Any], forces_n: Sequence[float]) -> dict[str, Any
     values = {k: [float(np.mean(o[k])) for o in obs] for k in ("mean_value", "spread")}
     rest_mm = 1e3 * curve["rest_width_m"]
     g_c, squeeze = from_contact_m(curve, forces_n)
+    widths_m = [o["object_width_m"] for o in obs]
+    w_c, object_squeeze = from_contact_m(curve | {"gaps": widths_m}, forces_n)
     out: dict[str, Any] = {
         "contact_gap_mm": 1e3 * g_c,
         "from_contact_mm": [1e3 * d for d in squeeze],
         "compression_mm": [rest_mm - 1e3 * gap_at_force(gaps, forces, f) for f in forces_n],
+        "object_from_contact_mm": [1e3 * d for d in object_squeeze],
+        "object_width_at_contact_mm": 1e3 * w_c,
     }
     # gap_at_force reads any per-step series at the force's first crossing.
     for key, name in (("image", "image_width_mm"), ("raw", "raw_width_mm")):
@@ -200,14 +242,22 @@ def measure(
     tet_surface: bool = False,
     touch_tolerance_m: float | None = None,
     gel_model: str = "proximity",
+    stiffness: str = "reference",
 ) -> dict[str, Any]:
     """Squeeze ``obj`` on ``backend`` up to the largest force and read it off at each one
     (``tet_surface``: see :func:`tactile_observer`; widths within ``touch_tolerance_m``,
-    default :func:`~.reference.default_touch_tolerance_m`)."""
+    default :func:`~.reference.default_touch_tolerance_m`; ``stiffness``: the
+    ``SimulationSpec.stiffness`` setting)."""
     tol = default_touch_tolerance_m() if touch_tolerance_m is None else touch_tolerance_m
     observer = tactile_observer(obj, image_size_px, tol, tet_surface, gel_model)
     curve = squeeze_curve(
-        backend, obj, speed_mps, max(forces_n), max_time_s=max_time_s, observer=observer
+        backend,
+        obj,
+        speed_mps,
+        max(forces_n),
+        max_time_s=max_time_s,
+        observer=observer,
+        stiffness=stiffness,
     )
     return engine_at(curve, forces_n) | {
         "gaps": curve["gaps"],
@@ -217,20 +267,28 @@ def measure(
         "tactile_ms": curve["observe_ms"],
         "nodes": curve["nodes"],
         "rest_width_mm": 1e3 * curve["rest_width_m"],
+        "modulus_factor": curve["modulus_factor"],
     }
 
 
 def compare(ref: dict[str, Any], eng: dict[str, Any], forces_n: Sequence[float]) -> dict:
     """Ratios of an engine's squeeze from contact to the reference's at each force, the worst
-    over 1 N .. the reference's 5 % strain force, and the width slopes over 1-8 N."""
-    ratios = [
-        e / r if r > 0 else math.nan
-        for e, r in zip(eng["from_contact_mm"], ref["from_contact_mm"], strict=True)
-    ]
+    over 1 N .. the reference's 5 % strain force, and the width slopes over 1-8 N. Two
+    squeezes: of the pad gap (``ratio``; it includes any change of the engine's contact
+    standoff) and of the object itself, its thickness along the pads' centre line
+    (``object_ratio``: what the reference's compression is, its pads stuck to the surface)."""
+
+    def ratios(key: str) -> list[float]:
+        pairs = zip(eng[key], ref["from_contact_mm"], strict=True)
+        return [e / r if r > 0 else math.nan for e, r in pairs]
+
     strain_range = (1.0, ref["force_at_5pct_strain_n"])
+    gap, body = ratios("from_contact_mm"), ratios("object_from_contact_mm")
     return {
-        "ratio": ratios,
-        "worst_ratio": worst_ratio(forces_n, ratios, strain_range),
+        "ratio": gap,
+        "worst_ratio": worst_ratio(forces_n, gap, strain_range),
+        "object_ratio": body,
+        "object_worst_ratio": worst_ratio(forces_n, body, strain_range),
         "worst_ratio_range_n": list(strain_range),
         "image_width_slope": loglog_slope(forces_n, eng["image_width_mm"]),
         "reached_all": bool(np.isfinite(eng["from_contact_mm"]).all()),

@@ -37,7 +37,7 @@ from benchmarks.common import markdown_table, write_outputs
 from benchmarks.compliance import available_backends
 from tactile_core import get_object, get_robot
 from tactile_core.sensors.gel_depth import GEL_MODELS, GelDepthSpec
-from tactile_core.specs import ObjectSpec
+from tactile_core.specs import OBJECT_STIFFNESS, ObjectSpec
 
 from .engine_curves import (
     CONTACT_FORCE_N,
@@ -63,6 +63,20 @@ def _force_tables(obj: str, ref: dict, runs: dict[str, dict], forces: list[float
     """Compression from contact and the widths of one object, one row per force."""
     head = ["force (N)", "reference (mm)"]
     for b in runs:
+        head += [f"{b} object (mm)", f"{b} / ref"]
+    rows = []
+    for i, f in enumerate(forces):
+        row = [f"{f:g}", _mm(ref["from_contact_mm"][i])]
+        for r in runs.values():
+            row += [_mm(r["object_from_contact_mm"][i]), _mm(r["object_ratio"][i], 2)]
+        rows.append(row)
+    text = (
+        f"### {obj}: the object's compression from first contact, its thickness along the "
+        "pads' centre line at 0.2 N minus at F\n\n"
+    )
+    text += markdown_table(head, rows)
+    head = ["force (N)", "reference (mm)"]
+    for b in runs:
         head += [f"{b} (mm)", f"{b} / ref", f"{b}: rest - gap (mm)"]
     rows = []
     for i, f in enumerate(forces):
@@ -71,7 +85,7 @@ def _force_tables(obj: str, ref: dict, runs: dict[str, dict], forces: list[float
             row += [_mm(r["from_contact_mm"][i]), _mm(r["ratio"][i], 2)]
             row.append(_mm(r["compression_mm"][i]))
         rows.append(row)
-    text = f"### {obj}: compression from first contact, gap(0.2 N) - gap(F)\n\n"
+    text += f"\n\n### {obj}: the pad gap's closure from first contact, gap(0.2 N) - gap(F)\n\n"
     text += markdown_table(head, rows)
     head = ["force (N)", "ref contact width (mm)", "ref active-set width (mm)"]
     for b in runs:
@@ -114,7 +128,8 @@ def report(data: dict[str, Any]) -> str:
             fc = r["first_contact"]
             where = "" if fc["force_n"] is None else f" ({fc['force_n']:.2f} N)"
             rows.append(
-                [obj, b, _mm(r["worst_ratio"], 2), _mm(r["image_width_slope"], 2, "n/a")]
+                [obj, b, f"{r.get('modulus_factor', 1.0):.3f}", _mm(r["object_worst_ratio"], 2)]
+                + [_mm(r["worst_ratio"], 2), _mm(r["image_width_slope"], 2, "n/a")]
                 + [_mm(fc["image_width_mm"], 2) + where, _mm(fc["standoff_mm"], 2)]
                 + [f"{r['max_force_n']:.1f}", f"{r['step_ms']:.1f}", r["nodes"]]
             )
@@ -122,7 +137,9 @@ def report(data: dict[str, Any]) -> str:
     head += ["active-set width slope 1-8 N", "contact width @ 0.2 N (mm)"]
     head += ["active-set width @ 0.2 N (mm)"]
     parts.append("### Summary: FEM reference\n\n" + markdown_table(head, ref_rows))
-    head = ["object", "engine", "worst compression ratio, 1 N .. 5 % strain force"]
+    head = ["object", "engine", "modulus factor", "worst object compression ratio, 1 N .. "]
+    head[-1] += "5 % strain force"
+    head += ["worst pad-gap closure ratio, same range"]
     head += ["image width slope 1-8 N", "image width at first contact (mm)"]
     head += ["standoff at first contact (mm)", "max force (N)", "ms / step", "nodes"]
     parts.append("### Summary: engines\n\n" + markdown_table(head, rows))
@@ -149,7 +166,10 @@ def report(data: dict[str, Any]) -> str:
         "active-set width: where it truly touches. Log-log slopes: least squares over the "
         "listed forces in 1-8 N. First contact: the first step with >= 0.2 N on each pad (its "
         "force in brackets); the reference's at 0.2 N. Worst ratio: the engine / reference "
-        "compression ratio furthest from 1 over the listed forces in that range. ms / step: "
+        "ratio furthest from 1 over the listed forces in that range, for the object's own "
+        "compression (what the reference's is: its pads are stuck to the surface) and for the "
+        "pad gap (which adds any change of the engine's contact standoff). Modulus factor: "
+        "the engine's fitted E_engine / E (tactile_core.calibration). ms / step: "
         "one control step of the backend (step + state), without the tactile rendering. "
         f"Run time {data['wall_s']:.0f} s wall."
     )
@@ -243,6 +263,14 @@ def main(argv: list[str] | None = None) -> int:
         help="the gel_depth sensor's model; 'indentation' widths are the indented patch "
         "(no tolerance) and write engines[...]_indentation.*",
     )
+    parser.add_argument(
+        "--stiffness",
+        choices=OBJECT_STIFFNESS,
+        default="reference",
+        help="SimulationSpec.stiffness: the engines' modulus factors fitted against the FEM "
+        "('reference'), or their own mapping ('engine', what the benchmark's results used; "
+        "writes engines[...]_engine_stiffness.*)",
+    )
     args = parser.parse_args(argv)
     if args.touch_tolerance is not None and not (
         math.isfinite(args.touch_tolerance) and 0 < args.touch_tolerance < 0.003
@@ -294,6 +322,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.tet_surface,
                 args.touch_tolerance,
                 args.gel_model,
+                args.stiffness,
             )
             run["mesh_resolution_m"] = spec.mesh_resolution_m
             engines.setdefault(b, {})[obj] = run | compare(reference[obj], run, forces)
@@ -308,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
         "rendered_surface": "tetrahedral boundary" if args.tet_surface else "sensing surface",
         "mesh_resolution_m": args.mesh_resolution,
         "gel_model": args.gel_model,
+        "stiffness": args.stiffness,
         "pixel_mm": 1e3 * get_robot(ROBOT).gripper.pad_size_m[0] / (args.image_size // 2),
         "touch_tolerance_mm": tol_mm,
         "contact_force_n": CONTACT_FORCE_N,
@@ -325,6 +355,8 @@ def main(argv: list[str] | None = None) -> int:
         name += f"_tol{1e3 * args.touch_tolerance:g}mm"
     if args.gel_model != "proximity":
         name += f"_{args.gel_model}"
+    if args.stiffness != "reference":
+        name += f"_{args.stiffness}_stiffness"
     out = write_outputs(args.out, name, data, table)
     curves = {o: json.loads(path.read_text())["results"][o]["curve"] for o in args.objects}
     plot(data, curves, out / f"{name}.png")
