@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .specs import ObjectSpec
+from .specs import ObjectSpec, SceneSpec
 from .validation import require_positive, require_range
 
 MODULUS_FACTOR_RANGE: tuple[float, float] = (0.2, 5.0)
@@ -130,3 +130,11 @@ def modulus_factor(spec: ObjectSpec, table: Sequence[StiffnessEntry]) -> float:
         if entry.matches(spec):
             return entry.modulus_factor
     return 1.0
+
+
+def scene_modulus_factor(scene: SceneSpec, table_path: str | Path | None) -> float:
+    """What a backend scales ``scene``'s object modulus by: its entry in the table at
+    ``table_path`` with ``SimulationSpec.stiffness="reference"``, else 1.0."""
+    if scene.simulation.stiffness != "reference":
+        return 1.0
+    return modulus_factor(scene.object, load_table(table_path))

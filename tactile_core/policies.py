@@ -17,8 +17,8 @@ from .specs import RobotSpec
 from .task.reward import contact_fraction
 from .validation import require_range
 
-REFERENCE_WIDTH_PER_STROKE = 0.043 / 0.085
-"""The baseline's reference width as a fraction of the stroke (43 mm for the 85 mm 2F-85)."""
+REFERENCE_WIDTH_PER_STROKE = 0.04 / 0.085
+"""The baseline's reference width as a fraction of the stroke (40 mm for the 85 mm 2F-85)."""
 
 
 class ScriptedGraspPolicy:
@@ -38,8 +38,8 @@ class ScriptedGraspPolicy:
         self,
         target_contact_fraction: float = 0.3,
         closing_action: float = 0.4,
-        squeeze_gain: float = 0.2,
-        reference_width_m: float = 0.043,
+        squeeze_gain: float = 0.125,
+        reference_width_m: float = 0.04,
         stroke_m: float = 0.085,
         threshold: float = 0.3,
     ) -> None:

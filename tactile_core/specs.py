@@ -462,14 +462,18 @@ class SimulationSpec:
     control_dt_s is not a multiple of it. Read one with :meth:`physics_dt_for`, all the
     shipped ones with :attr:`physics_steps`."""
     gravity_mps2: float = 9.81
-    stiffness: ObjectStiffness = "reference"
+    stiffness: ObjectStiffness = "engine"
     """How an engine maps the object's Young's modulus onto its coarse mesh, one of
-    :data:`OBJECT_STIFFNESS`. ``"engine"``: the engine's own mapping (PyBullet's FEM, SAPIEN's
-    springs matched to it), too stiff on the catalogue meshes (0.5-0.8x the converged FEM's
-    squeeze); what every published result here used. ``"reference"``: the modulus scaled by
-    the backend's factor fitted against that FEM (:mod:`tactile_core.calibration`), so an
-    object squeezes like the reference within 15 % from 1 N to 5 % strain; no extra cost.
-    Objects without a fitted factor get 1.0 either way."""
+    :data:`OBJECT_STIFFNESS`. ``"engine"`` (the default): the engine's own mapping
+    (PyBullet's FEM, SAPIEN's springs matched to it), too stiff on the catalogue meshes (they
+    squeeze 0.5-0.8x as far as the converged FEM); what every result here used.
+    ``"reference"``: the modulus scaled by the backend's factor fitted against that FEM
+    (:mod:`tactile_core.calibration`), so a catalogue object squeezes like the reference
+    within 15 % from 1 N to 5 % strain, at no extra cost per step. Not the default because
+    the scripted baseline's width-based squeeze, tuned on the stiffer objects, then drops
+    the softened box on SAPIEN; retuned to hold it, it breaks the stiffer uncalibrated mesh
+    shapes (README, "Each engine calibrated"). Objects with no fitted factor (mesh files,
+    generated shapes) get 1.0 either way."""
 
     def __post_init__(self) -> None:
         require_range("control_dt_s", self.control_dt_s, 0.0, 1.0, low_inclusive=False)

@@ -100,17 +100,17 @@ def test_the_shipped_tables_calibrate_the_catalogue_objects(backend: str) -> Non
 
 @pytest.mark.parametrize("backend", ["pybullet", "sapien"])
 def test_the_table_applies_only_with_reference_stiffness(backend: str) -> None:
-    """A loaded box gets its table factor with ``stiffness="reference"`` (the default) and
-    1.0 with ``"engine"``; a subclass with no table gets 1.0 either way."""
+    """A loaded box gets its table factor with ``stiffness="reference"`` and 1.0 with
+    ``"engine"`` (the default); a subclass with no table gets 1.0 either way."""
     from tactile_core.backend import backend_class
     from tactile_core.specs import SceneSpec, SimulationSpec
 
     cls = backend_class(backend)
     table = load_table(cls.stiffness_calibration_path)  # type: ignore[attr-defined]
     box = get_object("box")
-    calibrated = SceneSpec(robot=tc_robot(), object=box)
-    assert calibrated.simulation.stiffness == "reference"
-    scene = replace(calibrated, simulation=SimulationSpec(stiffness="engine"))
+    scene = SceneSpec(robot=tc_robot(), object=box)
+    assert scene.simulation.stiffness == "engine"
+    calibrated = replace(scene, simulation=SimulationSpec(stiffness="reference"))
     b = cls()
     try:
         b.load(scene)

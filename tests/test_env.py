@@ -139,8 +139,7 @@ def test_env_and_backend_share_one_mesh_and_its_node_order(backend: str) -> None
     finally:
         env.close()
     # A fresh load with the object moved and turned: row i of the reported nodes is node i of
-    # the shared mesh (SAPIEN has settled it for 0.3 s by then: with the reference stiffness
-    # the box's top sags 1.5 mm; PyBullet lifts it by its 1 mm collision margin).
+    # the shared mesh (SAPIEN has settled it for 0.3 s by then: a sag under a millimetre).
     engine = make_backend(backend)
     yaw = 0.4
     scene = tc.SceneSpec(
@@ -159,7 +158,7 @@ def test_env_and_backend_share_one_mesh_and_its_node_order(backend: str) -> None
     placed = mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
     distance = np.linalg.norm(state.object_vertices[:, None] - placed[None], axis=2)
     np.testing.assert_array_equal(distance.argmin(axis=1), np.arange(len(placed)))
-    assert np.diag(distance).max() < 3e-3  # nodes are 20 mm apart: argmin is unambiguous
+    assert np.diag(distance).max() < 2e-3
     assert state.pad_gap_m == pad_gap(state.pad_poses, state.tcp_pose)  # the core's formula
 
 

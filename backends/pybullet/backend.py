@@ -23,7 +23,7 @@ from tactile_core.backend import (
     register_backend,
     require_command,
 )
-from tactile_core.calibration import load_table, modulus_factor
+from tactile_core.calibration import scene_modulus_factor
 from tactile_core.catalogue import resolve_robot_file
 from tactile_core.geometry import pose_from_rpy
 from tactile_core.meshing import TetMesh
@@ -80,13 +80,6 @@ class PyBulletBackend:
         """The factor the loaded object's Young's modulus was scaled by (1.0: uncalibrated)."""
 
     # ------------------------------------------------------------------ lifecycle
-    def _modulus_factor(self, scene: SceneSpec) -> float:
-        """The object's modulus factor: its entry in this engine's table with
-        ``SimulationSpec.stiffness="reference"``, else 1.0."""
-        if scene.simulation.stiffness != "reference":
-            return 1.0
-        return modulus_factor(scene.object, load_table(self.stiffness_calibration_path))
-
     def load(self, scene: SceneSpec) -> None:
         """(Re)build floor, robot (jaws open, at the start pose) and the resting object."""
         if not isinstance(scene, SceneSpec):
@@ -126,7 +119,7 @@ class PyBulletBackend:
         p.changeDynamics(self._floor, -1, lateralFriction=1.0, physicsClientId=c)
 
         self._load_robot(scene)
-        self.modulus_factor = self._modulus_factor(scene)
+        self.modulus_factor = scene_modulus_factor(scene, self.stiffness_calibration_path)
         self._object: SoftObject = load_soft_object(
             scene.object, scene.object_position_m, scene.object_yaw_rad, c, self.modulus_factor
         )

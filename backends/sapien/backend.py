@@ -26,7 +26,7 @@ from tactile_core.backend import (
     register_backend,
     require_command,
 )
-from tactile_core.calibration import load_table, modulus_factor
+from tactile_core.calibration import scene_modulus_factor
 from tactile_core.catalogue import resolve_robot_file
 from tactile_core.geometry import pose_from_rpy
 from tactile_core.meshing import TetMesh, object_mesh
@@ -135,13 +135,6 @@ class SapienBackend:
 
     # -- Protocol -----------------------------------------------------------------------------
 
-    def _modulus_factor(self, scene: SceneSpec) -> float:
-        """The object's modulus factor: its entry in this engine's table with
-        ``SimulationSpec.stiffness="reference"``, else 1.0."""
-        if scene.simulation.stiffness != "reference":
-            return 1.0
-        return modulus_factor(scene.object, load_table(self.stiffness_calibration_path))
-
     def load(self, scene: SceneSpec) -> None:
         """Build floor, gripper (open, at its start pose) and object from scratch."""
         self.close()
@@ -175,7 +168,7 @@ class SapienBackend:
         self._add_ground(world, material)
         self._load_robot(world, scene, material)
         pad_size = self._pad_size()
-        self.modulus_factor = self._modulus_factor(scene)
+        self.modulus_factor = scene_modulus_factor(scene, self.stiffness_calibration_path)
         self._mesh, self._model = _particle_model(
             obj, pad_size, self.solver_stiffness_gain, self.modulus_factor
         )

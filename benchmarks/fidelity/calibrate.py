@@ -208,10 +208,11 @@ def report(data: dict[str, Any]) -> str:
                     f"{fit['modulus_factor']:.3f}",
                     f"{fit['worst_ratio']:.2f}",
                     str(len(fit["trials"])),
+                    "yes" if abs(math.log(fit["worst_ratio"])) <= _LOG_LIMIT else "no",
                 ]
             )
     head = ["engine", "object", "5 % strain force (N)", "start factor", "worst ratio at start"]
-    head += ["fitted factor", "worst ratio fitted", "runs"]
+    head += ["fitted factor", "worst ratio fitted", "runs", f"written (within {WRITE_LIMIT})"]
     return (
         "### Modulus factors fitted against the FEM reference\n\n"
         + markdown_table(head, rows)
