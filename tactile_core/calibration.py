@@ -110,10 +110,17 @@ def _read_table(path: str, stamp: tuple[int, int]) -> tuple[StiffnessEntry, ...]
 
 
 def load_table(path: str | Path | None) -> tuple[StiffnessEntry, ...]:
-    """The entries of the table at ``path`` (none for ``None`` or a missing file); read once
-    per file version. ``ValueError`` naming the file and entry when one is malformed."""
-    if path is None or not Path(path).is_file():
+    """The entries of the table at ``path`` (none for ``None``); read once per file version.
+    ``ValueError`` naming the file when it is missing (a calibrated object must not quietly
+    run uncalibrated) and naming the entry when one is malformed."""
+    if path is None:
         return ()
+    if not Path(path).is_file():
+        raise ValueError(
+            f"no stiffness calibration table at {path}: make it with `python -m "
+            "benchmarks.fidelity.calibrate --write`, or give the backend "
+            "stiffness_calibration_path = None to run every object at its spec's modulus"
+        )
     st = Path(path).stat()
     return _read_table(str(path), (st.st_mtime_ns, st.st_size))
 

@@ -63,14 +63,15 @@ def test_bad_entries_are_refused_naming_the_field_and_the_file(tmp_path: Path) -
         load_table(path)
 
 
-def test_a_table_round_trips_and_a_missing_one_is_empty(tmp_path: Path) -> None:
+def test_a_table_round_trips_and_a_missing_one_is_an_error(tmp_path: Path) -> None:
     path = tmp_path / "t.json"
     entries = [entry_for(get_object(n), f) for n, f in (("box", 0.74), ("cylinder", 0.9))]
     write_table(path, "x", entries)
     loaded = load_table(path)
     assert [e.modulus_factor for e in loaded] == [0.74, 0.9]
     assert loaded[0] == entries[0]
-    assert load_table(tmp_path / "none.json") == ()
+    with pytest.raises(ValueError, match=r"none.json.*calibrate --write"):
+        load_table(tmp_path / "none.json")
     assert load_table(None) == ()
 
 

@@ -259,7 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     fits: dict[str, dict[str, Any]] = {}
     for backend in args.backends:
         fits[backend] = {}
-        table = load_table(_table_path(backend))
+        path = _table_path(backend)
+        # A backend calibrated for the first time has no table yet.
+        table = load_table(path) if path is not None and path.is_file() else ()
         for name in objects:
             spec = get_object(name)
             start = modulus_factor(spec, table)
