@@ -46,7 +46,7 @@ import trimesh  # noqa: E402
 
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot, make_backend  # noqa: E402
 from tactile_core.backend import BackendState, PhysicsBackend, backend_names  # noqa: E402
-from tactile_core.specs import ObjectSpec, RobotSpec, SimulationSpec  # noqa: E402
+from tactile_core.specs import ObjectSpec, ObjectStiffness, RobotSpec, SimulationSpec  # noqa: E402
 
 try:  # the shared helpers, when the benchmarks package has them
     from benchmarks.common import markdown_table, write_outputs
@@ -154,7 +154,7 @@ def squeeze_curve(
     centre: bool = True,
     contact_force_n: float = 0.2,
     observer: Callable[[PhysicsBackend], Callable[[BackendState], Any]] | None = None,
-    stiffness: str = "engine",
+    stiffness: ObjectStiffness = "engine",
 ) -> dict[str, Any]:
     """Close at ``speed_mps`` until the mean pad force passes ``max_force_n``; return the
     per-step gap and force samples and the wall time per step. ``obj`` is a spec or a
@@ -174,7 +174,7 @@ def squeeze_curve(
         robot=robot,
         object=obj,
         gripper_start_pose=(0.0, 0.0, grasp_height_m(robot, obj), 0.0, 0.0, 0.0),
-        simulation=SimulationSpec(stiffness=stiffness),  # type: ignore[arg-type]
+        simulation=SimulationSpec(stiffness=stiffness),
     )
     backend = make_backend(backend_name)
     t0 = time.perf_counter()

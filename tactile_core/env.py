@@ -42,7 +42,7 @@ from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, 
 from .task.grasp import Outcome
 from .task.state_check import state_fault
 from .urdf import robot_link_names, robot_visuals
-from .validation import require_choice, require_instance, require_int_range
+from .validation import require_choice, require_instance, require_int_range, spec_from_mapping
 from .variation import Variation, VariationSpec, resolve_variation
 
 SIM_ERROR_REWARD = 0.0
@@ -301,7 +301,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         if isinstance(simulation, Mapping):  # e.g. from JSON env kwargs
-            simulation = SimulationSpec(**simulation)
+            simulation = spec_from_mapping("simulation", SimulationSpec, simulation)
         for field_name, value, expected in (
             ("task", task, GraspTaskConfig),
             ("simulation", simulation, SimulationSpec),

@@ -9,8 +9,9 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from collections.abc import Iterable, Sequence
-from typing import TypeVar
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import fields
+from typing import Any, TypeVar
 
 T = TypeVar("T")
 
@@ -126,3 +127,14 @@ def require_instance(field: str, value: object, expected: type[T]) -> T:
             f"{field} must be a {expected.__name__}, got {type(value).__name__} {value!r}"
         )
     return value
+
+
+def spec_from_mapping(field: str, cls: type[T], value: Mapping[Any, Any]) -> T:
+    """The dataclass ``cls`` built from a dict of its fields (e.g. JSON env kwargs); unknown
+    keys are refused naming ``field`` and listing the valid ones (the spec validates the
+    values itself)."""
+    valid = [f.name for f in fields(cls)]  # type: ignore[arg-type]
+    unknown = sorted(str(k) for k in value if k not in valid)
+    if unknown:
+        raise ValueError(f"{field}: unknown field(s) {unknown}; valid fields: {', '.join(valid)}")
+    return cls(**{str(k): v for k, v in value.items()})

@@ -30,7 +30,7 @@ import numpy as np
 
 from .registry import Registry, require_named
 from .specs import ObjectSpec
-from .validation import require_vector
+from .validation import require_vector, spec_from_mapping
 
 Range = tuple[float, float]
 
@@ -178,14 +178,8 @@ def resolve_variation(field: str, value: object) -> VariationSpec | None:
             )
         return VARIATIONS.get(value)
     if isinstance(value, Mapping):
-        valid = [f.name for f in fields(VariationSpec)]
-        unknown = sorted(str(k) for k in value if k not in valid)
-        if unknown:
-            raise ValueError(
-                f"{field}: unknown field(s) {unknown}; valid fields: {', '.join(valid)}"
-            )
         # Lists (JSON) are fine: the spec validates each range and names its field.
-        return VariationSpec(**{str(k): v for k, v in value.items()})
+        return spec_from_mapping(field, VariationSpec, value)
     raise ValueError(
         f"{field} must be None, a VariationSpec, a level name ({', '.join(VARIATIONS.names())}) "
         f"or a dict of its fields, got {type(value).__name__} {value!r}"

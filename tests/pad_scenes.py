@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import trimesh
+from numpy.typing import ArrayLike
 
 import tactile_core as tc
 from tactile_core.backend import BackendState
@@ -29,12 +30,14 @@ def pad_scene(mesh: trimesh.Trimesh) -> SceneGeometry:
 
 
 def pad_state(
-    mesh: trimesh.Trimesh,
+    mesh: trimesh.Trimesh | ArrayLike,
     left: np.ndarray | None = None,
     right: np.ndarray = FAR,
     pad_forces_n: Sequence[float] = (0.0, 0.0),
 ) -> BackendState:
-    """The object at ``mesh``'s vertices, the left pad at ``left`` (default the identity)."""
+    """The object at ``mesh``'s vertices (or at the (N, 3) vertices given), the left pad at
+    ``left`` (default the identity)."""
+    vertices = mesh.vertices if isinstance(mesh, trimesh.Trimesh) else mesh
     return BackendState(
         time_s=0.0,
         tcp_pose=np.eye(4),
@@ -44,6 +47,6 @@ def pad_state(
         pad_forces_n=np.asarray(pad_forces_n, dtype=np.float64),
         pad_poses=np.stack([np.eye(4) if left is None else left, right]),
         link_poses=np.eye(4)[None],
-        object_vertices=np.asarray(mesh.vertices, dtype=np.float64),
+        object_vertices=np.asarray(vertices, dtype=np.float64),
         object_com=np.zeros(3),
     )

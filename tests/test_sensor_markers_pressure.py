@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import trimesh
+from pad_scenes import pad_state
 
 import tactile_core as tc
 from tactile_core import GripperCommand, SceneSpec, make_backend
@@ -61,20 +62,10 @@ def scene_of(mesh: trimesh.Trimesh) -> SceneGeometry:
 
 def state_of(vertices, forces=(5.0, 0.0), offset=(0.0, 0.0, 0.0)) -> BackendState:
     """Left pad frame = world; the right pad 1 m away (it never touches)."""
-    pads = np.stack([np.eye(4), np.eye(4)])
-    pads[1, :3, 3] = (0.0, 0.0, 1.0)
-    return BackendState(
-        time_s=0.0,
-        tcp_pose=np.eye(4),
-        finger_positions_m=np.zeros(2),
-        finger_velocities_mps=np.zeros(2),
-        pad_gap_m=0.05,
-        pad_forces_n=np.asarray(forces, dtype=np.float64),
-        pad_poses=pads,
-        link_poses=np.eye(4)[None],
-        object_vertices=np.asarray(vertices, dtype=np.float64) + offset,
-        object_com=np.zeros(3),
-    )
+    right = np.eye(4)
+    right[:3, 3] = (0.0, 0.0, 1.0)
+    moved = np.asarray(vertices, dtype=np.float64) + offset
+    return pad_state(moved, right=right, pad_forces_n=forces)
 
 
 def bound(sensor_cls, spec, mesh):

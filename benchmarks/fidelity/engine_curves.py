@@ -26,7 +26,7 @@ from tactile_core.meshing import object_mesh
 from tactile_core.observation import scene_geometry
 from tactile_core.sensors.base import SceneGeometry, SensorContext, build_sensors
 from tactile_core.sensors.gel_depth import GelDepthSensor, GelDepthSpec
-from tactile_core.specs import ObjectSpec, TactileSensorSpec
+from tactile_core.specs import ObjectSpec, ObjectStiffness, TactileSensorSpec
 from tactile_core.urdf import robot_link_names, robot_visuals
 
 from .reference import ROBOT, contact_width_m, default_touch_tolerance_m, interpolate_curve
@@ -242,7 +242,7 @@ def measure(
     tet_surface: bool = False,
     touch_tolerance_m: float | None = None,
     gel_model: str = "proximity",
-    stiffness: str = "reference",
+    stiffness: ObjectStiffness = "reference",
 ) -> dict[str, Any]:
     """Squeeze ``obj`` on ``backend`` up to the largest force and read it off at each one
     (``tet_surface``: see :func:`tactile_observer`; widths within ``touch_tolerance_m``,
