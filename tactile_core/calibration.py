@@ -49,6 +49,11 @@ class StiffnessEntry:
     poisson_ratio: float
     modulus_factor: float
     """``E_engine / E`` (dimensionless), in :data:`MODULUS_FACTOR_RANGE`."""
+    contact_resolution_m: float | None = None
+    """The graded mesh's edge length at the pads (``ObjectSpec.contact_resolution_m``), or
+    None for a uniform mesh (tables written before graded meshes have none)."""
+    contact_patch_m: tuple[float, float] | None = None
+    """The graded mesh's refined patch (``ObjectSpec.contact_patch_m``); None when uniform."""
     fit: dict[str, Any] = field(default_factory=dict, compare=False)
     """How it was fitted (force range, worst ratio after the fit, command): a record only."""
 
@@ -58,6 +63,15 @@ class StiffnessEntry:
         )
         require_positive("mesh_resolution_m", self.mesh_resolution_m)
         object.__setattr__(self, "size_m", tuple(float(v) for v in self.size_m))
+        if (self.contact_resolution_m is None) != (self.contact_patch_m is None):
+            raise ValueError(
+                "contact_resolution_m and contact_patch_m are set together (a graded mesh) or "
+                f"both None, got {self.contact_resolution_m!r} and {self.contact_patch_m!r}"
+            )
+        if self.contact_patch_m is not None:
+            object.__setattr__(
+                self, "contact_patch_m", tuple(float(v) for v in self.contact_patch_m)
+            )
 
     def matches(self, spec: ObjectSpec) -> bool:
         """Whether ``spec`` is meshed like the object this was fitted on, of the same
@@ -71,6 +85,14 @@ class StiffnessEntry:
             and spec.node_budget == self.node_budget
             and spec.mesh_generator == self.mesh_generator
             and _close((spec.material.poisson_ratio,), (self.poisson_ratio,))
+            and self._same_grading(spec)
+        )
+
+    def _same_grading(self, spec: ObjectSpec) -> bool:
+        if spec.contact_resolution_m is None or self.contact_resolution_m is None:
+            return spec.contact_resolution_m is None and self.contact_resolution_m is None
+        return _close((spec.contact_resolution_m,), (self.contact_resolution_m,)) and _close(
+            spec.contact_patch_m, self.contact_patch_m or ()
         )
 
 
@@ -91,6 +113,8 @@ def entry_for(spec: ObjectSpec, factor: float, fit: dict[str, Any] | None = None
         mesh_generator=spec.mesh_generator,
         poisson_ratio=spec.material.poisson_ratio,
         modulus_factor=float(factor),
+        contact_resolution_m=spec.contact_resolution_m,
+        contact_patch_m=None if spec.contact_resolution_m is None else spec.contact_patch_m,
         fit=dict(fit or {}),
     )
 

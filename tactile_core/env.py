@@ -31,6 +31,7 @@ from .backend import (
 )
 from .catalogue import OBJECTS, ROBOTS
 from .geometry import pose_from_rpy
+from .grading import graded_object
 from .meshing import TetMesh, object_mesh
 from .observation import SensorSuite, scene_geometry
 from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
@@ -287,6 +288,17 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.robot = ROBOTS.get(robot)
         self.backend_name = backend
         self.grasp_limits = GraspLimits.for_robot(self.robot)
+        if isinstance(simulation, Mapping):  # e.g. from JSON env kwargs
+            simulation = spec_from_mapping("simulation", SimulationSpec, simulation)
+        for field_name, value, expected in (
+            ("task", task, GraspTaskConfig),
+            ("simulation", simulation, SimulationSpec),
+            ("sensor", sensor, TactileSensorSpec),
+            ("camera", camera, CameraSpec),
+        ):
+            if value is not None:
+                require_instance(field_name, value, expected)
+        self.simulation = simulation or SimulationSpec()
         self.fixed_object = self._checked_object(object) if object is not None else None
         # The scenario's object set (unless an object is fixed), resolved now against the
         # live registry; every object is checked.
@@ -300,17 +312,6 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        if isinstance(simulation, Mapping):  # e.g. from JSON env kwargs
-            simulation = spec_from_mapping("simulation", SimulationSpec, simulation)
-        for field_name, value, expected in (
-            ("task", task, GraspTaskConfig),
-            ("simulation", simulation, SimulationSpec),
-            ("sensor", sensor, TactileSensorSpec),
-            ("camera", camera, CameraSpec),
-        ):
-            if value is not None:
-                require_instance(field_name, value, expected)
-        self.simulation = simulation or SimulationSpec()
         # The grasp phase follows the gripper (20 steps for the 2F-85, the paper's).
         self.task = task or GraspTaskConfig.for_gripper(
             self.robot.gripper, self.simulation.control_dt_s
@@ -377,10 +378,14 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         return self.grasp_limits.grasp_height_m(obj)
 
     def _checked_object(self, name: str) -> ObjectSpec:
-        """Registered object ``name`` in its rest pose, refused (ValueError with the numbers)
-        if the backend cannot run it or the gripper cannot grasp it."""
+        """Registered object ``name`` in its rest pose (meshed graded under the pads when
+        ``simulation.object_contact_resolution_m`` is set), refused (ValueError with the
+        numbers) if the backend cannot run it or the gripper cannot grasp it."""
         spec = OBJECTS.get(name)
         check_capabilities(self.backend_name, self.robot, (spec,))
+        spec = graded_object(
+            spec, self.simulation.object_contact_resolution_m, self.robot.gripper.pad_size_m
+        )
         obj = rest_object(spec)
         self.grasp_limits.check(obj)
         return obj

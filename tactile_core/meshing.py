@@ -47,6 +47,7 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay
 
+from . import grading
 from .atomic import atomic_path
 from .specs import MESH_EXTENT_RANGE_M, ObjectSpec
 
@@ -97,16 +98,30 @@ def tetrahedralize(spec: ObjectSpec) -> TetMesh:
     their own copies of the arrays."""
     sx, sy, sz = spec.resolved_size_m
     h = spec.mesh_resolution_m
+    if spec.contact_resolution_m is not None and spec.shape != "mesh":
+        return _graded_mesh(spec, spec.contact_resolution_m)
     layers = max(2, math.ceil(sz / h))
     if spec.shape == "box":
         nx, ny = max(2, math.ceil(sx / h)), max(2, math.ceil(sy / h))
         xs, ys = np.linspace(-sx / 2, sx / 2, nx + 1), np.linspace(-sy / 2, sy / 2, ny + 1)
         points = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
-        return _extrude(points, _grid_triangles(nx, ny), sz, layers)
+        return _extrude(points, _grid_triangles(nx, ny), np.linspace(0.0, sz, layers + 1))
     if spec.shape == "cylinder":
         points = _disk_points(sx / 2, h)
-        return _extrude(points, Delaunay(points).simplices, sz, layers)
+        return _extrude(points, Delaunay(points).simplices, np.linspace(0.0, sz, layers + 1))
     return _mesh_object(spec)
+
+
+def _graded_mesh(spec: ObjectSpec, contact_resolution_m: float) -> TetMesh:
+    """A box or cylinder meshed from :mod:`tactile_core.grading`'s layouts."""
+    sx, sy, sz = spec.resolved_size_m
+    h = spec.mesh_resolution_m
+    if spec.shape == "box":
+        xs, ys, zs = grading.box_axes((sx, sy, sz), contact_resolution_m, h, spec.contact_patch_m)
+        points = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
+        return _extrude(points, _grid_triangles(len(xs) - 1, len(ys) - 1), zs)
+    points, zs = grading.cylinder_axes(sx / 2, sz, contact_resolution_m, h, spec.contact_patch_m)
+    return _extrude(points, Delaunay(points).simplices, zs)
 
 
 OBJECT_MESH_CACHE_SIZE = 64
@@ -153,6 +168,8 @@ def _geometry_key(spec: ObjectSpec) -> tuple[Any, ...]:
         spec.mesh_generator,
         spec.node_budget,
         spec.mesh_resolution_m,
+        spec.contact_resolution_m,
+        spec.contact_patch_m if spec.contact_resolution_m is not None else None,
     )
 
 
@@ -189,10 +206,10 @@ def _disk_points(radius: float, h: float) -> NDArray[np.float64]:
 
 
 def _extrude(
-    points2d: NDArray[np.float64], tris: NDArray[np.int64], height: float, layers: int
+    points2d: NDArray[np.float64], tris: NDArray[np.int64], zs: NDArray[np.float64]
 ) -> TetMesh:
-    n = len(points2d)
-    zs = np.linspace(0.0, height, layers + 1)
+    """Prisms of the 2-D triangles between consecutive heights ``zs``, three tets each."""
+    n, layers = len(points2d), len(zs) - 1
     vertices = np.vstack([np.column_stack([points2d, np.full(n, z)]) for z in zs])
     tets = []
     for tri in np.sort(tris, axis=1):

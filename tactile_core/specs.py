@@ -117,7 +117,21 @@ class ObjectSpec:
     mesh_file: str | None = None
     """Watertight triangle mesh (any trimesh format) for ``shape="mesh"``; scaled to size_m."""
     mesh_resolution_m: float = 0.02
-    """Target tetrahedral edge length (m), > 0: smaller is more accurate and slower."""
+    """Target tetrahedral edge length (m), > 0: smaller is more accurate and slower. With
+    ``contact_resolution_m`` set, the largest edge length, away from the pads."""
+    contact_resolution_m: float | None = None
+    """A box's or cylinder's tetrahedral edge length (m) where the pads press it, in
+    [0.001, ``mesh_resolution_m``]: on the faces normal to the closing axis x (a cylinder's
+    mantle about the x axis) over ``contact_patch_m``, growing away from it up to
+    ``mesh_resolution_m`` (:mod:`tactile_core.grading`), with node lines at the patch's
+    edges. ``None`` (the default): uniform at ``mesh_resolution_m``. More accurate per node
+    than a uniform refinement, still costlier than the default (README, "Graded meshes");
+    ``SimulationSpec(object_mesh="graded")`` sets it for every catalogue object. Not for
+    ``shape="mesh"`` (meshed to ``node_budget``)."""
+    contact_patch_m: tuple[float, float] = (0.02, 0.04)
+    """Extent (along y, along z; m, each > 0) of the patch on each x face, centred on y = 0 at
+    mid-height, that ``contact_resolution_m`` refines: the pad's footprint (the 2F-85's
+    20 x 40 mm by default). Unused when ``contact_resolution_m`` is None."""
     rest_pose: RestPose = "stable"
     """How a ``shape="mesh"`` object is set on the floor: ``"stable"`` turns it onto its most
     stable face (:mod:`tactile_core.placement`; ``size_m`` is then the bounding box in the
@@ -173,6 +187,22 @@ class ObjectSpec:
             check_mesh_source(self)
         require_int_range("node_budget", self.node_budget, *NODE_BUDGET_RANGE)
         require_range("mesh_resolution_m", self.mesh_resolution_m, 1e-3, min(size))
+        patch = require_vector("contact_patch_m", self.contact_patch_m, 2)
+        for axis, extent in zip("yz", patch, strict=True):
+            require_positive(f"contact_patch_m.{axis}", extent)
+        object.__setattr__(self, "contact_patch_m", patch)
+        if self.contact_resolution_m is not None:
+            if self.shape == "mesh":
+                raise ValueError(
+                    "contact_resolution_m grades box and cylinder meshes only; a shape='mesh' "
+                    f"object is meshed to node_budget, got {self.contact_resolution_m!r}"
+                )
+            require_range(
+                "contact_resolution_m (m, at most mesh_resolution_m)",
+                self.contact_resolution_m,
+                1e-3,
+                self.mesh_resolution_m,
+            )
         if self.sensing_resolution_m is not None:
             require_range(
                 "sensing_resolution_m (None: the tetrahedral mesh's own surface)",
@@ -474,10 +504,22 @@ class SimulationSpec:
     the softened box on SAPIEN; retuned to hold it, it breaks the stiffer uncalibrated mesh
     shapes (README, "Each engine calibrated"). Objects with no fitted factor (mesh files,
     generated shapes) get 1.0 either way."""
+    object_contact_resolution_m: float | None = None
+    """A quality setting: when set (m, in [0.001, 0.02]), every box and cylinder object that
+    does not set its own ``ObjectSpec.contact_resolution_m`` is meshed graded, this fine
+    under the robot's pads (their footprint as the patch) and as coarse as its
+    ``mesh_resolution_m`` away from them (:func:`tactile_core.grading.graded_object`). ``None``
+    (the default): the objects' meshes as registered. Finer meshes follow the FEM reference
+    more closely and cost more per step (README, "Graded meshes": nodes, error and ms per
+    step of each setting)."""
 
     def __post_init__(self) -> None:
         require_range("control_dt_s", self.control_dt_s, 0.0, 1.0, low_inclusive=False)
         require_choice("stiffness", self.stiffness, OBJECT_STIFFNESS)
+        if self.object_contact_resolution_m is not None:
+            require_range(
+                "object_contact_resolution_m (m)", self.object_contact_resolution_m, 1e-3, 0.02
+            )
         object.__setattr__(
             self, "physics_dt_s", _physics_steps(self.physics_dt_s, self.control_dt_s)
         )

@@ -119,13 +119,20 @@ class SapienBackend:
     none did, and the four mesh shapes of ``benchmarks/compliance.py --shapes`` follow
     PyBullet's FEM within 6 % of the gap up to 10 N with the same
     :attr:`solver_stiffness_gain` (``benchmarks/results/compliance_mesh``). Costs ~2x per
-    step (15 -> 32 ms for a 106-node ball). The catalogue's extruded meshes keep
+    step (15 -> 32 ms for a 106-node ball). Meshes graded under the pads
+    (``ObjectSpec.contact_resolution_m``) get them too: their short edges near the pads make
+    springs of very different stiffness, and at 20 iterations the network came out 1.2-1.8x
+    softer than the same network solved statically (a graded 8 mm box and cylinder: 1.24-1.31
+    and 1.47-1.83x the FEM reference's compression; at 60, 0.71 and 0.90-1.14, the box exactly
+    its mesh's linear FEM). The catalogue's uniform extruded meshes keep
     :attr:`solver_iterations`."""
 
     @classmethod
     def particle_solver_iterations(cls, obj: ObjectSpec) -> tuple[int, int]:
         """PhysX position / velocity iterations of ``obj``'s particles."""
-        return cls.mesh_solver_iterations if obj.shape == "mesh" else cls.solver_iterations
+        if obj.shape == "mesh" or obj.contact_resolution_m is not None:
+            return cls.mesh_solver_iterations
+        return cls.solver_iterations
 
     def __init__(self) -> None:
         self._scene: sapien.Scene | None = None

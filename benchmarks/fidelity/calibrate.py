@@ -237,6 +237,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--write", action="store_true", help="store the factors in the backends' tables"
     )
+    parser.add_argument(
+        "--contact-resolution",
+        type=float,
+        default=None,
+        help="fit the objects meshed graded, ObjectSpec.contact_resolution_m (m) under the "
+        "pads (the entries then apply to that mesh only); writes calibration_graded<mm>.*",
+    )
     parser.add_argument("--out", default=str(REPO_ROOT / "benchmarks" / "results" / "fidelity"))
     args = parser.parse_args(argv)
     known = available_backends()
@@ -255,6 +262,13 @@ def main(argv: list[str] | None = None) -> int:
     missing = [o for o in objects if o not in results]
     if missing:
         parser.error(f"--objects: no reference for {missing}; valid: {list(results)}")
+    try:
+        specs = {name: _spec(name, args.contact_resolution) for name in objects}
+    except ValueError as err:
+        parser.error(f"--contact-resolution: {err}")
+    command = "python -m benchmarks.fidelity.calibrate --write"
+    if args.contact_resolution is not None:
+        command += f" --contact-resolution {args.contact_resolution:g}"
     t0 = time.perf_counter()
     fits: dict[str, dict[str, Any]] = {}
     for backend in args.backends:
@@ -262,27 +276,40 @@ def main(argv: list[str] | None = None) -> int:
         path = _table_path(backend)
         # A backend calibrated for the first time has no table yet.
         table = load_table(path) if path is not None and path.is_file() else ()
-        for name in objects:
-            spec = get_object(name)
+        for name, spec in specs.items():
             start = modulus_factor(spec, table)
             fits[backend][name] = fit_object(backend, spec, results[name], args.iterations, start)
         if args.write:
-            _write(backend, table, objects, fits[backend])
+            _write(backend, table, specs, fits[backend], command)
     data = {"backends": args.backends, "objects": objects, "fits": fits}
+    data["contact_resolution_m"] = args.contact_resolution
     data["wall_s"] = time.perf_counter() - t0
     out = Path(args.out)
-    write_outputs(out, "calibration", data, report(data))
+    name = "calibration"
+    if args.contact_resolution is not None:
+        name += f"_graded{1e3 * args.contact_resolution:g}mm"
+    write_outputs(out, name, data, report(data))
     print(report(data))
     return 0
 
 
+def _spec(name: str, contact_resolution_m: float | None) -> ObjectSpec:
+    spec = get_object(name)
+    if contact_resolution_m is None:
+        return spec
+    return replace(spec, contact_resolution_m=contact_resolution_m)
+
+
 def _write(
-    backend: str, table: Sequence[StiffnessEntry], objects: Sequence[str], fits: dict
+    backend: str,
+    table: Sequence[StiffnessEntry],
+    specs: dict[str, ObjectSpec],
+    fits: dict,
+    command: str,
 ) -> None:
     path = _table_path(backend)
     if path is None:
         raise ValueError(f"backend {backend!r} has no stiffness_calibration_path to write")
-    specs = {name: get_object(name) for name in objects}
     kept = [e for e in table if not any(e.matches(s) for s in specs.values())]
     skipped = [n for n, f in fits.items() if not abs(math.log(f["worst_ratio"])) <= _LOG_LIMIT]
     for name in skipped:
@@ -295,7 +322,7 @@ def _write(
             {
                 "worst_ratio": fit["worst_ratio"],
                 "force_range_n": [1.0, fit["force_at_5pct_strain_n"]],
-                "command": "python -m benchmarks.fidelity.calibrate --write",
+                "command": command,
             },
         )
         for name, fit in fits.items()

@@ -248,6 +248,13 @@ def main(argv: list[str] | None = None) -> int:
         "catalogue one (a finer mesh: the accuracy/cost trade-off); writes engines[_tet]_h<mm>.*",
     )
     parser.add_argument(
+        "--contact-resolution",
+        type=float,
+        default=None,
+        help="grade every object's mesh: ObjectSpec.contact_resolution_m (m) under the pads, "
+        "growing to its mesh resolution away from them; writes engines[...]_graded<mm>.*",
+    )
+    parser.add_argument(
         "--touch-tolerance",
         type=float,
         default=None,
@@ -293,8 +300,10 @@ def main(argv: list[str] | None = None) -> int:
             spec = get_object(obj)
             if args.mesh_resolution is not None:
                 spec = replace(spec, mesh_resolution_m=args.mesh_resolution)
+            if args.contact_resolution is not None:
+                spec = replace(spec, contact_resolution_m=args.contact_resolution)
         except ValueError as err:
-            parser.error(f"--objects / --mesh-resolution: {err}")
+            parser.error(f"--objects / --mesh-resolution / --contact-resolution: {err}")
         specs[obj] = spec
     try:
         GelDepthSpec(image_size_px=args.image_size)
@@ -325,6 +334,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.stiffness,
             )
             run["mesh_resolution_m"] = spec.mesh_resolution_m
+            run["contact_resolution_m"] = spec.contact_resolution_m
             engines.setdefault(b, {})[obj] = run | compare(reference[obj], run, forces)
     tol_m = default_touch_tolerance_m() if args.touch_tolerance is None else args.touch_tolerance
     tol_mm = 1e3 * tol_m
@@ -336,6 +346,7 @@ def main(argv: list[str] | None = None) -> int:
         "image_size_px": args.image_size,
         "rendered_surface": "tetrahedral boundary" if args.tet_surface else "sensing surface",
         "mesh_resolution_m": args.mesh_resolution,
+        "contact_resolution_m": args.contact_resolution,
         "gel_model": args.gel_model,
         "stiffness": args.stiffness,
         "pixel_mm": 1e3 * get_robot(ROBOT).gripper.pad_size_m[0] / (args.image_size // 2),
@@ -351,6 +362,8 @@ def main(argv: list[str] | None = None) -> int:
     name = "engines_tet" if args.tet_surface else "engines"
     if args.mesh_resolution is not None:
         name += f"_h{1e3 * args.mesh_resolution:g}mm"
+    if args.contact_resolution is not None:
+        name += f"_graded{1e3 * args.contact_resolution:g}mm"
     if args.touch_tolerance is not None:
         name += f"_tol{1e3 * args.touch_tolerance:g}mm"
     if args.gel_model != "proximity":

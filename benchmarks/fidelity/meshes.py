@@ -8,7 +8,8 @@ conditions there); when the pad is centred on the object's mid-height only z >= 
 Each mesh is a union of structured hexahedral blocks, each hexahedron cut into six
 tetrahedra along its main diagonal (Kuhn): every quadrilateral face then gets the diagonal
 from its lowest to its highest local corner, so neighbouring hexahedra, and blocks whose
-shared faces run the same way, match. Spacing along each axis is graded (:func:`graded_axis`):
+shared faces run the same way, match. Spacing along each axis is graded
+(:func:`tactile_core.grading.graded_axis`, which the simulation's graded meshes use too):
 about ``h_min`` at the focus lines (the pad's edges, the contacting face), growing by
 :data:`GROWTH` per unit distance up to ``h_max``; each ``level`` halves ``h_min``. The cylinder's
 quarter cross-section is a square core with two curved blocks around it (no degenerate
@@ -17,7 +18,6 @@ elements at the axis), and its P2 midside nodes on the mantle lie on the true ci
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -26,10 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tactile_core.grading import GROWTH, graded_axis
+
 from .fem import EDGES, Mesh
 
-GROWTH = 0.35
-"""Element-size growth per unit distance from a focus line (dimensionless)."""
 _MERGE_TOLERANCE_M = 1e-9  # blocks meet on computed coordinates that agree to round-off
 
 
@@ -44,44 +44,6 @@ class ReferenceMesh:
     """Nodes on the face that meets the +x pad (box face x = half width, cylinder mantle)."""
     surface_x_m: float
     """Largest x of the object: where the +x pad surface first touches it (m)."""
-
-
-def graded_axis(
-    length_m: float,
-    focus_m: Sequence[float | tuple[float, ...]],
-    h_min_m: float,
-    h_max_m: float,
-    growth: float,
-) -> NDArray[np.float64]:
-    """Node coordinates on [0, ``length_m``]. Each focus is a point, an interval ``(lo, hi)``
-    or ``(lo, hi, h)`` with its own smallest spacing ``h`` (else ``h_min_m``); it gets nodes
-    at its ends, and the spacing is the least over the foci of ``h + growth * distance``,
-    capped at ``h_max_m``."""
-    if not (length_m > 0 and 0 < h_min_m <= h_max_m and growth > 0):
-        raise ValueError(
-            "need length_m > 0, 0 < h_min_m <= h_max_m and growth > 0, got "
-            f"{length_m}, {h_min_m}, {h_max_m}, {growth}"
-        )
-    spans: list[tuple[float, float, float]] = []
-    for f in focus_m:
-        item = (float(f),) * 2 if isinstance(f, int | float) else tuple(float(v) for v in f)
-        lo, hi, h_f = (*item, h_min_m)[:3] if len(item) == 2 else item[:3]
-        if hi >= 0 and lo <= length_m:
-            spans.append((max(lo, 0.0), min(hi, length_m), h_f))
-    breaks = np.unique(np.concatenate([[0.0, length_m], [e for sp in spans for e in sp[:2]]]))
-    s = np.linspace(0.0, length_m, 8001)
-    h = np.full_like(s, h_max_m)
-    for lo, hi, h0 in spans:
-        h = np.minimum(h, h0 + growth * np.maximum(0.0, np.maximum(lo - s, s - hi)))
-    density = np.concatenate([[0.0], np.cumsum(0.5 * (1 / h[1:] + 1 / h[:-1]) * np.diff(s))])
-    nodes = [0.0]
-    for lo, hi in itertools.pairwise(breaks):
-        d_lo, d_hi = np.interp([lo, hi], s, density)
-        cells = max(1, round(d_hi - d_lo))
-        inner = np.interp(np.linspace(d_lo, d_hi, cells + 1)[1:], density, s)
-        inner[-1] = hi
-        nodes.extend(inner.tolist())
-    return np.asarray(nodes)
 
 
 def _kuhn_tets(shape: tuple[int, int, int]) -> NDArray[np.int64]:
