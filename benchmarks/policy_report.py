@@ -8,16 +8,20 @@ a policy saved by ``python -m agents.train``.
 
     python -m benchmarks.policy_report --backends pybullet sapien --episodes 20
     python -m benchmarks.policy_report --backends pybullet sapien --robot panda --scenarios basic
+    python -m benchmarks.policy_report --simulation '{"stiffness": "reference"}'
 
 ``--robot`` picks a registered robot; the task's grasp phase, the gel sensors' pad size and the
 scripted baseline then follow its gripper (:meth:`GraspTaskConfig.for_gripper`, the pad box of
 its URDF, :meth:`ScriptedGraspPolicy.for_robot`): for the default 2F-85 that is the library's
-default task, sensor and baseline.
+default task, sensor and baseline. ``--simulation`` takes a JSON object of
+:class:`~tactile_core.specs.SimulationSpec` fields (quality settings such as ``stiffness`` or
+``object_contact_resolution_m``), passed to every env.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from typing import Any
 
 from tqdm import tqdm
@@ -26,6 +30,7 @@ import tactile_core as tc
 from agents.policies import POLICY_FORMS, PolicySpec, load_policy
 from tactile_core.env import TactileGraspEnv
 from tactile_core.evaluation import evaluate, summarise
+from tactile_core.validation import spec_from_mapping
 
 from .common import markdown_table, write_outputs
 
@@ -36,6 +41,21 @@ def _policy_name(text: str) -> str:
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from err
     return text
+
+
+def _simulation(text: str) -> dict[str, Any]:
+    """A --simulation JSON object, checked against SimulationSpec before any env is built."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise argparse.ArgumentTypeError(f"not JSON: {err}") from err
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object of SimulationSpec fields: {text}")
+    try:
+        spec_from_mapping("simulation", tc.SimulationSpec, value)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
+    return value
 
 
 def run(args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -57,6 +77,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
             robot=robot.name,
             image_size=args.image_size,
             renderer=args.renderer,
+            simulation=args.simulation,
         )
         policy = load_policy(policy_name, env, seed=args.seed)
         records = evaluate(
@@ -69,6 +90,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
                 "robot": robot.name,
                 "scenario": scenario if obj is None else f"object {obj}",
                 "policy": policy_name,
+                "simulation": args.simulation,
                 **summarise(records),
                 "records": [r.to_dict() for r in records],
             }
@@ -98,6 +120,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--renderer", default="auto")
     parser.add_argument("--out", default="benchmarks/out")
     parser.add_argument("--name", default="policy_report")
+    parser.add_argument(
+        "--simulation",
+        type=_simulation,
+        default=None,
+        help="JSON object of SimulationSpec fields for every env, e.g. "
+        '\'{"stiffness": "reference", "object_contact_resolution_m": 0.008}\'',
+    )
     args = parser.parse_args(argv)
     rows = run(args)
     headers = [

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -126,3 +127,31 @@ def test_the_benchmarks_use_the_loader(checkpoint: Path, capsys: Any) -> None:
     learned = jobs._policy({"policy": "ef", "checkpoint": str(checkpoint)}, env)
     obs, _ = env.reset(seed=1)
     assert np.array_equal(learned(obs), load_agent(checkpoint, env, "cpu").act(obs, eval=True))
+
+
+def test_the_policy_report_takes_simulation_settings(
+    tmp_path: Path, capsys: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with pytest.raises(SystemExit) as exit:  # refused while parsing, naming the field
+        policy_report.main(["--simulation", '{"stifness": "reference"}'])
+    assert exit.value.code == 2
+    assert "unknown field(s) ['stifness']" in capsys.readouterr().err
+    built: list[tc.SimulationSpec] = []
+
+    class Recording(policy_report.TactileGraspEnv):
+        def __init__(self, **kwargs: Any) -> None:
+            super().__init__(**kwargs)
+            built.append(self.simulation)
+
+    monkeypatch.setattr(policy_report, "TactileGraspEnv", Recording)
+    setting = {"stiffness": "reference", "object_contact_resolution_m": 0.012}
+    policy_report.main(
+        [
+            *("--backends", "pybullet", "--objects", "box", "--policies", "open"),
+            *("--episodes", "1", "--image-size", "32", "--out", str(tmp_path)),
+            *("--simulation", json.dumps(setting)),
+        ]
+    )
+    rows = json.loads((tmp_path / "policy_report.json").read_text())
+    assert rows[0]["simulation"] == setting and rows[0]["episodes"] == 1
+    assert built == [tc.SimulationSpec(stiffness="reference", object_contact_resolution_m=0.012)]
