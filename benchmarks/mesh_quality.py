@@ -10,7 +10,8 @@ dihedral angle, and the time to mesh.
   (pinned in ``tactile_core/assets/tetmesh``); the time is that of one fresh, uncached run of
   the pipeline on one thread.
 - ``cylinder`` and ``box``: the structured extrusion mesher, against the exact cylinder (a
-  256-gon) and box; the time is that of one call.
+  256-gon) and box, uniform and graded under the pads (``ObjectSpec.contact_resolution_m``);
+  the time is that of one call.
 - Probes (``probe_*``): surfaces written as OBJ files and loaded as a user's file would be
   (``mesh_file``, ``size_m=None``): a 12-vertex L-shaped prism, a torus, a non-convex bottle and
   a 2,562-vertex sphere, each meshed fresh (the time includes reading the file).
@@ -34,6 +35,7 @@ import platform
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -146,10 +148,19 @@ def shipped_rows(pin: bool) -> list[dict]:
     return rows
 
 
+GRADED_CONTACT_RESOLUTIONS_M = (0.008, 0.006)
+"""``contact_resolution_m`` of the graded catalogue meshes reported beside the uniform ones."""
+
+
 def catalogue_rows() -> list[dict]:
     rows = []
-    for name in ("cylinder", "box"):
-        spec = get_object(name)
+    variants = [(name, get_object(name)) for name in ("cylinder", "box")]
+    variants += [
+        (f"{name} graded {1e3 * h:g} mm", replace(get_object(name), contact_resolution_m=h))
+        for name in ("cylinder", "box")
+        for h in GRADED_CONTACT_RESOLUTIONS_M
+    ]
+    for name, spec in variants:
         start = time.perf_counter()
         mesh = tetrahedralize(spec)
         seconds = time.perf_counter() - start
