@@ -525,7 +525,8 @@ def _parse_names(text: str) -> tuple[str, ...]:
     return names
 
 
-def _parse_json_dict(text: str) -> dict[str, Any]:
+def parse_json_dict(text: str) -> dict[str, Any]:
+    """An argparse ``type``: a JSON object (``ArgumentTypeError`` for other JSON or none)."""
     try:
         value = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -558,7 +559,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         if hint is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif get_origin(hint) is dict:
-            kwargs.update(type=_parse_json_dict, metavar="JSON")
+            kwargs.update(type=parse_json_dict, metavar="JSON")
         elif get_origin(hint) is tuple:
             kwargs.update(type=_parse_names, metavar="NAME,NAME,...")
         elif hint == (float | None):

@@ -24,7 +24,7 @@ from agents.cli import (
     int_at_least,
     user_errors,
 )
-from agents.config import TrainConfig, _parse_json_dict
+from agents.config import TrainConfig, parse_json_dict
 
 # The library lives in agents.policies; these names stay importable from here for callers
 # written before the split.
@@ -56,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--env-id", help="gymnasium id (default: the training one)")
     parser.add_argument("--env-module", help="module that registers the env id")
     parser.add_argument(
-        "--env-kwargs", type=_parse_json_dict, metavar="JSON", help="extra env kwargs as JSON"
+        "--env-kwargs", type=parse_json_dict, metavar="JSON", help="extra env kwargs as JSON"
     )
     parser.add_argument(
         "--seed", type=int_at_least(0), default=10_000, help="seed of the first episode (>= 0)"

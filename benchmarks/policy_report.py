@@ -21,12 +21,12 @@ default task, sensor and baseline. ``--simulation`` takes a JSON object of
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 from tqdm import tqdm
 
 import tactile_core as tc
+from agents.config import parse_json_dict
 from agents.policies import POLICY_FORMS, PolicySpec, load_policy
 from tactile_core.env import TactileGraspEnv
 from tactile_core.evaluation import evaluate, summarise
@@ -45,12 +45,7 @@ def _policy_name(text: str) -> str:
 
 def _simulation(text: str) -> dict[str, Any]:
     """A --simulation JSON object, checked against SimulationSpec before any env is built."""
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise argparse.ArgumentTypeError(f"not JSON: {err}") from err
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"must be a JSON object of SimulationSpec fields: {text}")
+    value = parse_json_dict(text)
     try:
         spec_from_mapping("simulation", tc.SimulationSpec, value)
     except ValueError as err:
