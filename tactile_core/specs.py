@@ -124,10 +124,11 @@ class ObjectSpec:
     [0.001, ``mesh_resolution_m``]: on the faces normal to the closing axis x (a cylinder's
     mantle about the x axis) over ``contact_patch_m``, growing away from it up to
     ``mesh_resolution_m`` (:mod:`tactile_core.grading`), with node lines at the patch's
-    edges. ``None`` (the default): uniform at ``mesh_resolution_m``. More accurate per node
-    than a uniform refinement, still costlier than the default (README, "Graded meshes");
-    ``SimulationSpec(object_mesh="graded")`` sets it for every catalogue object. Not for
-    ``shape="mesh"`` (meshed to ``node_budget``)."""
+    edges. ``None`` (the default): uniform at ``mesh_resolution_m``. Its linear FEM
+    approaches the reference steadily, where a uniform refinement's jumps with how its nodes
+    fall against the pad; each step costs more (README, "Graded simulation meshes").
+    ``SimulationSpec(object_contact_resolution_m=...)`` sets it for every box and cylinder
+    of an env. Not for ``shape="mesh"`` (meshed to ``node_budget``)."""
     contact_patch_m: tuple[float, float] = (0.02, 0.04)
     """Extent (along y, along z; m, each > 0) of the patch on each x face, centred on y = 0 at
     mid-height, that ``contact_resolution_m`` refines: the pad's footprint (the 2F-85's
@@ -509,9 +510,10 @@ class SimulationSpec:
     does not set its own ``ObjectSpec.contact_resolution_m`` is meshed graded, this fine
     under the robot's pads (their footprint as the patch) and as coarse as its
     ``mesh_resolution_m`` away from them (:func:`tactile_core.grading.graded_object`). ``None``
-    (the default): the objects' meshes as registered. Finer meshes follow the FEM reference
-    more closely and cost more per step (README, "Graded meshes": nodes, error and ms per
-    step of each setting)."""
+    (the default): the objects' meshes as registered. With ``stiffness="reference"`` and
+    0.008 (the base box and cylinder have factors fitted for it) their compression follows
+    the FEM reference within 15 % from 1 N to 10 N on both engines, at 3-9x the cost of a
+    step (README, "Graded simulation meshes": nodes, error and ms per step of each setting)."""
 
     def __post_init__(self) -> None:
         require_range("control_dt_s", self.control_dt_s, 0.0, 1.0, low_inclusive=False)
