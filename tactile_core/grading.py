@@ -5,8 +5,8 @@ layouts instead of a uniform one (:func:`tactile_core.meshing.tetrahedralize`): 
 ``contact_resolution_m`` on the faces the gripper closes on (x = +-half width), over the pad
 patch ``contact_patch_m`` (centred on y = 0 at mid-height), growing by :data:`GROWTH` per unit
 distance from it up to ``mesh_resolution_m``. The cylinder's rings get more nodes where its
-mantle meets the pads (angles near 0 and pi), so the part that touches is round and the rest
-stays coarse. The same :func:`graded_axis` lays out the FEM reference's meshes
+mantle meets the pads (angles near 0 and pi), so the part that touches is rounder and the
+rest stays coarse. The same :func:`graded_axis` lays out the FEM reference's meshes
 (``benchmarks/fidelity/meshes.py``).
 """
 

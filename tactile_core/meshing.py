@@ -91,36 +91,29 @@ class TetMesh:
 
 def tetrahedralize(spec: ObjectSpec) -> TetMesh:
     """The object's tetrahedral mesh. Boxes and cylinders: extruded at
-    ``spec.mesh_resolution_m``. ``shape="mesh"``: :func:`tetrahedralize_surface` at
+    ``spec.mesh_resolution_m``, or graded under the pads (:mod:`tactile_core.grading`) when
+    ``spec.contact_resolution_m`` is set. ``shape="mesh"``: :func:`tetrahedralize_surface` at
     ``spec.node_budget``, cached by the hash of its input, so the same spec gives the same
     nodes in the same order in every call and every process (see the module docstring);
     ``ValueError`` naming the file or generator when its surface cannot be used. Callers get
     their own copies of the arrays."""
+    if spec.shape == "mesh":
+        return _mesh_object(spec)
     sx, sy, sz = spec.resolved_size_m
-    h = spec.mesh_resolution_m
-    if spec.contact_resolution_m is not None and spec.shape != "mesh":
-        return _graded_mesh(spec, spec.contact_resolution_m)
-    layers = max(2, math.ceil(sz / h))
+    h, fine, patch = spec.mesh_resolution_m, spec.contact_resolution_m, spec.contact_patch_m
+    uniform_zs = np.linspace(0.0, sz, max(2, math.ceil(sz / h)) + 1)
     if spec.shape == "box":
-        nx, ny = max(2, math.ceil(sx / h)), max(2, math.ceil(sy / h))
-        xs, ys = np.linspace(-sx / 2, sx / 2, nx + 1), np.linspace(-sy / 2, sy / 2, ny + 1)
-        points = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
-        return _extrude(points, _grid_triangles(nx, ny), np.linspace(0.0, sz, layers + 1))
-    if spec.shape == "cylinder":
-        points = _disk_points(sx / 2, h)
-        return _extrude(points, Delaunay(points).simplices, np.linspace(0.0, sz, layers + 1))
-    return _mesh_object(spec)
-
-
-def _graded_mesh(spec: ObjectSpec, contact_resolution_m: float) -> TetMesh:
-    """A box or cylinder meshed from :mod:`tactile_core.grading`'s layouts."""
-    sx, sy, sz = spec.resolved_size_m
-    h = spec.mesh_resolution_m
-    if spec.shape == "box":
-        xs, ys, zs = grading.box_axes((sx, sy, sz), contact_resolution_m, h, spec.contact_patch_m)
+        if fine is None:
+            xs, ys = (np.linspace(-e / 2, e / 2, max(2, math.ceil(e / h)) + 1) for e in (sx, sy))
+            zs = uniform_zs
+        else:
+            xs, ys, zs = grading.box_axes((sx, sy, sz), fine, h, patch)
         points = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
         return _extrude(points, _grid_triangles(len(xs) - 1, len(ys) - 1), zs)
-    points, zs = grading.cylinder_axes(sx / 2, sz, contact_resolution_m, h, spec.contact_patch_m)
+    if fine is None:
+        points, zs = _disk_points(sx / 2, h), uniform_zs
+    else:
+        points, zs = grading.cylinder_axes(sx / 2, sz, fine, h, patch)
     return _extrude(points, Delaunay(points).simplices, zs)
 
 
