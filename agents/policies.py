@@ -147,13 +147,7 @@ def load_policy(policy: str | PolicySpec, env: gym.Env, device: str = "auto", se
     import tactile_core as tc  # deferred: keeps `import agents` free of tactile_core
 
     if spec.kind == "scripted":
-        robot = getattr(env.unwrapped, "robot", None)
-        if robot is None:
-            raise ValueError(
-                f"policy 'scripted' needs an env with a robot (TactileGraspEnv); "
-                f"{type(env.unwrapped).__name__} has none"
-            )
-        return tc.ScriptedGraspPolicy.for_robot(robot)
+        return tc.ScriptedGraspPolicy.for_env(env)
     return tc.ConstantPolicy(1.0 if spec.kind == "close" else -1.0)
 
 

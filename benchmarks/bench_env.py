@@ -6,14 +6,17 @@ share of the same env steps. Two sensor sets run alternately, episode by episode
 seeds: the paper's default set and ``--sensors`` (default: every registered sensor), so their
 cost ratio is measured under the same machine load.
 
-``--compare-surfaces`` instead runs ``--sensors`` twice, alternately on the same seeds: once
+``--compare surfaces`` instead runs ``--sensors`` twice, alternately on the same seeds: once
 rendering the objects' sensing surfaces (``ObjectSpec.sensing_resolution_m`` as registered)
 and once rendering the tetrahedral meshes' own boundaries (``sensing_resolution_m=None``), and
 reports the fine / coarse ratio of the env step and of the observation (all sensors).
+``--compare gel-models`` does the same with the env's ``gel_model`` (the default indentation
+against the paper's proximity image).
 
     python -m benchmarks.bench_env --backends sapien --episodes 2 --image-size 128
     python -m benchmarks.bench_env --backends pybullet sapien --sensors default
-    python -m benchmarks.bench_env --backends sapien --sensors default --compare-surfaces
+    python -m benchmarks.bench_env --backends sapien --sensors default --compare surfaces
+    python -m benchmarks.bench_env --backends pybullet --sensors default --compare gel-models
 """
 
 from __future__ import annotations
@@ -82,9 +85,16 @@ class Run:
         image_size: int,
         renderer: str,
         tet_surface: bool = False,
+        gel_model: str = "indentation",
     ) -> None:
         self.env = TactileGraspEnv(
-            backend=backend, image_size=image_size, renderer=renderer, seed=0, sensors=sensors
+            backend=backend,
+            image_size=image_size,
+            renderer=renderer,
+            seed=0,
+            # The default set as the env's own, so that gel_model reaches its tactile image.
+            sensors=None if list(sensors) == list(DEFAULT_SENSORS) else sensors,
+            gel_model=gel_model,  # type: ignore[arg-type]
         )
         if tet_surface:
             # The scenario's objects, drawn as before, rendered from their tetrahedral meshes
@@ -105,7 +115,7 @@ class Run:
         self.backend_steps = 0
 
     def episode(self, seed: int, max_steps: int | None) -> None:
-        policy = tc.ScriptedGraspPolicy.for_robot(self.env.robot)
+        policy = tc.ScriptedGraspPolicy.for_env(self.env)
         before = {k: t.seconds for k, t in self.sensor_timers.items()}
         obs, _ = self.env.reset(seed=seed)
         self.timed.seconds, self.timed.steps = 0.0, 0  # agent steps only, not reset's descent
@@ -179,40 +189,51 @@ def measure(
     return out
 
 
-def measure_surfaces(
+VARIANTS: dict[str, tuple[tuple[str, dict[str, Any]], tuple[str, dict[str, Any]]]] = {
+    "surfaces": (("sensing_surface", {}), ("tet_surface", {"tet_surface": True})),
+    "gel-models": (("indentation", {}), ("proximity", {"gel_model": "proximity"})),
+}
+"""``--compare``: two settings of the same sensors, the first's cost over the second's."""
+
+
+def measure_variants(
     backend: str,
     episodes: int,
     image_size: int,
     renderer: str,
     sensors: Sequence[str],
     max_steps: int | None = None,
+    compare: str = "surfaces",
 ) -> dict[str, Any]:
-    """``sensors`` on the sensing surfaces and on the tetrahedral surfaces, alternately over
-    the same seeds; both summaries and the fine / coarse ratios."""
+    """``sensors`` in the two settings of ``VARIANTS[compare]``, alternately over the same
+    seeds; both summaries and the first / second ratios."""
+    (first, first_kwargs), (second, second_kwargs) = VARIANTS[compare]
     runs = {
-        "sensing_surface": Run(backend, sensors, image_size, renderer),
-        "tet_surface": Run(backend, sensors, image_size, renderer, tet_surface=True),
+        first: Run(backend, sensors, image_size, renderer, **first_kwargs),
+        second: Run(backend, sensors, image_size, renderer, **second_kwargs),
     }
-    out = {"backend": backend, "renderer": renderer, "image_size": image_size}
+    out: dict[str, Any] = {"backend": backend, "renderer": renderer, "image_size": image_size}
     out |= alternate(runs, episodes, max_steps)
     out["sensors"] = list(sensors)
-    fine, coarse = out["sensing_surface"], out["tet_surface"]
-    out["env_step_ratio_fine_to_coarse"] = fine["env_ms_per_step"] / coarse["env_ms_per_step"]
-    out["observation_ratio_fine_to_coarse"] = fine["observation_ms_per_env_step"] / max(
-        1e-12, coarse["observation_ms_per_env_step"]
+    out["variants"] = [first, second]
+    a, b = out[first], out[second]
+    out["env_step_ratio"] = a["env_ms_per_step"] / b["env_ms_per_step"]
+    out["observation_ratio"] = a["observation_ms_per_env_step"] / max(
+        1e-12, b["observation_ms_per_env_step"]
     )
     return out
 
 
-def surface_table(rows: list[dict[str, Any]]) -> str:
+def variant_table(rows: list[dict[str, Any]]) -> str:
+    first, second = rows[0]["variants"]
     return markdown_table(
         [
             "backend",
-            "rendered surface",
+            "setting",
             "env ms/step",
             "observation ms/step",
-            "env step fine/coarse",
-            "observation fine/coarse",
+            f"env step {first}/{second}",
+            f"observation {first}/{second}",
         ],
         [
             [
@@ -220,13 +241,11 @@ def surface_table(rows: list[dict[str, Any]]) -> str:
                 name,
                 r[name]["env_ms_per_step"],
                 r[name]["observation_ms_per_env_step"],
-                f"{r['env_step_ratio_fine_to_coarse']:.2f}x" if name == "sensing_surface" else "",
-                f"{r['observation_ratio_fine_to_coarse']:.2f}x"
-                if name == "sensing_surface"
-                else "",
+                f"{r['env_step_ratio']:.2f}x" if name == first else "",
+                f"{r['observation_ratio']:.2f}x" if name == first else "",
             ]
             for r in rows
-            for name in ("sensing_surface", "tet_surface")
+            for name in r["variants"]
         ],
     )
 
@@ -277,9 +296,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--max-steps", type=int, default=None, help="cap steps per episode")
     parser.add_argument(
-        "--compare-surfaces",
-        action="store_true",
-        help="time --sensors on the sensing surfaces against the tetrahedral surfaces",
+        "--compare",
+        choices=sorted(VARIANTS),
+        default=None,
+        help="time --sensors in two settings instead: 'surfaces', the sensing surfaces against "
+        "the tetrahedral ones; 'gel-models', the reward's pads on the indentation gel against "
+        "the proximity one (with --sensors default, the observed tactile image too)",
     )
     parser.add_argument("--out", default="benchmarks/out")
     args = parser.parse_args(argv)
@@ -291,19 +313,27 @@ def main(argv: list[str] | None = None) -> int:
         sensors = list(DEFAULT_SENSORS)
     else:
         sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
-    run = measure_surfaces if args.compare_surfaces else measure
     try:
         rows = [
-            run(b, args.episodes, args.image_size, args.renderer, sensors, args.max_steps)
+            measure_variants(
+                b,
+                args.episodes,
+                args.image_size,
+                args.renderer,
+                sensors,
+                args.max_steps,
+                args.compare,
+            )
+            if args.compare
+            else measure(b, args.episodes, args.image_size, args.renderer, sensors, args.max_steps)
             for b in args.backends
         ]
     except ValueError as err:
         parser.error(str(err))
-    table = surface_table(rows) if args.compare_surfaces else tables(rows)
+    table = variant_table(rows) if args.compare else tables(rows)
     print(table)
-    write_outputs(
-        args.out, "bench_env_surfaces" if args.compare_surfaces else "bench_env", rows, table
-    )
+    name = f"bench_env_{args.compare.replace('-', '_')}" if args.compare else "bench_env"
+    write_outputs(args.out, name, rows, table)
     return 0
 
 

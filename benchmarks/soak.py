@@ -50,7 +50,7 @@ def resources() -> dict[str, float]:
 def run_episode(env: gym.Env, policy: str, seed: int) -> dict[str, Any]:
     """One episode; every observation checked. Returns its outcome and length."""
     rng = np.random.default_rng(seed)
-    scripted = tc.ScriptedGraspPolicy.for_robot(env.unwrapped.robot)
+    scripted = tc.ScriptedGraspPolicy.for_env(env)
     obs, info = env.reset(seed=seed)
     space = env.observation_space
     steps, bad = 0, 0

@@ -38,6 +38,7 @@ from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
 from .placement import GraspLimits, rest_object
 from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, SegmentationSpec, SensorSpec
 from .sensors.base import SensorContext
+from .sensors.gel_depth import GEL_MODELS
 from .specs import CameraSpec, ObjectSpec, SceneSpec, SimulationSpec, TactileSensorSpec
 from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, step_reward
 from .task.grasp import Outcome
@@ -114,16 +115,19 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     | key | shape | dtype | bounds | meaning |
     |---|---|---|---|---|
     | ``segmentation`` | (1, S, S) | uint8 | [0, 2] | labels: 0 background, 1 robot, 2 object |
-    | ``tactile`` | (1, S, S) | float32 | [0, 1] | gel penetration, left and right pad |
+    | ``tactile`` | (1, S, S) | float32 | [0, 1] | gel indentation, left and right pad |
     | ``proprio`` | (7,) | float32 | per index, below | TCP pose (world) and jaw travel |
 
     - ``segmentation``: from the fixed scene camera (``camera``), framed to hold the object on the
       floor and the gripper at the goal.
-    - ``tactile``: the two pads side by side, each S x S/2; a pixel is
-      (gel_depth_m - d) / gel_depth_m clipped to [0, 1], d the distance from the pad surface to
-      the object (0 no contact, 1 the object on the pad through the full 3 mm gel); row 0 is the
+    - ``tactile``: the two pads side by side, each S x S/2; a pixel is the indentation of a
+      3 mm elastic gel that carries the pad's force, over that of a flat 10 N press on the
+      whole pad, clipped to [0, 1] (0 no force; a flat face reads F / 10 N everywhere, a round
+      one a patch growing with force; :mod:`tactile_core.sensors.indentation`); row 0 is the
       palm edge, column 0 the pad's -x edge (:class:`~tactile_core.specs.TactileSensorSpec`).
-      ``tactile_dtype="uint8"``: uint8 in [0, 255] (x 255, rounded).
+      ``tactile_dtype="uint8"``: uint8 in [0, 255] (x 255, rounded). The paper's proximity
+      image, (gel_depth_m - d) / gel_depth_m with d the distance from the pad to the object,
+      is ``gel_model="proximity"``.
     - ``proprio``: 0-2 TCP position x, y, z in [-10, 10] m; 3-5 TCP roll, pitch, yaw in
       [-pi, pi] rad (extrinsic xyz); 6 the mean jaw travel from fully open in [0, stroke / 2] m
       (0.0425 m for the 2F-85, 0.04 m for the Panda hand). Values are clipped into the bounds.
@@ -213,6 +217,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     - ``sensors=None``: registered sensor names or specs that compose the observation; None:
       the default three. ``camera`` and ``tactile_dtype`` configure the default sensors only and
       are refused with ``sensors=...`` (put them in the specs).
+    - ``gel_model="indentation"``: the gel model of the reward's pads and of the default
+      ``tactile`` sensor (``GelDepthSpec.gel_model``): ``"indentation"``, or ``"proximity"``,
+      the paper's image and the reward of every result made before #15 (with ``sensors=...``
+      it still sets the reward's pads).
     - ``variation=None``: per-episode variation of the object's start pose and material
       (:mod:`tactile_core.variation`): a :class:`~tactile_core.variation.VariationSpec`, a level
       name (``"trial"``: +-0.5 / +-3 mm across / along the pads, +-3 deg, +-5% stiffness,
@@ -280,8 +288,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         render_mode: str | None = None,
         sensors: Sequence[str | SensorSpec] | None = None,
         variation: VariationSpec | str | Mapping[str, Any] | None = None,
+        gel_model: Literal["indentation", "proximity"] = "indentation",
     ) -> None:
         require_choice("backend", backend, backend_names())
+        require_choice("gel_model", gel_model, GEL_MODELS)
         self.variation = resolve_variation("variation", variation)
         check_seed("seed", seed)
         self.scenario = SCENARIOS.get(scenario)
@@ -317,8 +327,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             self.robot.gripper, self.simulation.control_dt_s
         )
         self.image_size = image_size
-        # The reward's pads: the robot's pad size unless a TactileSensorSpec says otherwise.
+        # The reward's pads (observed sensors do not change the reward): the robot's pad size
+        # unless a TactileSensorSpec says otherwise, and the env's gel model.
         contact = GelDepthSpec() if sensor is None else GelDepthSpec.from_tactile_spec(sensor)
+        contact = replace(contact, gel_model=gel_model)
         if sensors is None:
             sensors = (
                 SegmentationSpec(camera=camera or CameraSpec()),

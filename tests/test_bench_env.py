@@ -22,9 +22,22 @@ def test_bench_env_runs_one_step_and_reports_each_sensor(tmp_path, capsys) -> No
 
 
 def test_bench_env_compares_the_sensing_and_the_tetrahedral_surfaces(tmp_path, capsys) -> None:
-    assert run_one_step(tmp_path, "--sensors", "default", "--compare-surfaces") == 0
+    assert run_one_step(tmp_path, "--sensors", "default", "--compare", "surfaces") == 0
     rows = json.loads((tmp_path / "bench_env_surfaces.json").read_text())
     assert rows[0]["sensing_surface"]["env_steps"] == rows[0]["tet_surface"]["env_steps"] == 1
-    assert rows[0]["env_step_ratio_fine_to_coarse"] > 0
-    assert rows[0]["observation_ratio_fine_to_coarse"] > 0
-    assert "observation fine/coarse" in capsys.readouterr().out
+    assert rows[0]["env_step_ratio"] > 0
+    assert rows[0]["observation_ratio"] > 0
+    assert "observation sensing_surface/tet_surface" in capsys.readouterr().out
+
+
+def test_bench_env_compares_the_gel_models(tmp_path, capsys) -> None:
+    assert run_one_step(tmp_path, "--sensors", "default", "--compare", "gel-models") == 0
+    rows = json.loads((tmp_path / "bench_env_gel_models.json").read_text())
+    assert rows[0]["variants"] == ["indentation", "proximity"]
+    assert rows[0]["indentation"]["env_steps"] == rows[0]["proximity"]["env_steps"] == 1
+    assert rows[0]["env_step_ratio"] > 0
+    assert "env step indentation/proximity" in capsys.readouterr().out
+    # With the default set, the observed tactile image follows the gel model too.
+    run = bench_env.Run("sapien", bench_env.DEFAULT_SENSORS, 32, "numpy", gel_model="proximity")
+    assert run.env.sensors.sensors[1].spec.gel_model == "proximity"
+    run.env.close()

@@ -336,7 +336,9 @@ def test_episode_monitor_outcomes() -> None:
 
 
 def test_scripted_policy_closes_squeezes_then_holds() -> None:
-    policy = tc.ScriptedGraspPolicy(target_contact_fraction=0.3, squeeze_gain=0.125)
+    policy = tc.ScriptedGraspPolicy(
+        target_contact_fraction=0.3, squeeze_gain=0.125, reference_width_m=0.04, ease_in=False
+    )
     obs = {"tactile": np.zeros((1, 64, 64), np.float32), "proprio": np.zeros(7, np.float32)}
     obs["proprio"][-1] = 0.0125  # jaws 60 mm apart
     assert policy(obs)[0] > 0  # no contact: close
@@ -352,5 +354,53 @@ def test_scripted_policy_closes_squeezes_then_holds() -> None:
     assert policy(obs)[0] > 0
     with pytest.raises(ValueError, match="target_contact_fraction"):
         tc.ScriptedGraspPolicy(target_contact_fraction=0)
+    with pytest.raises(ValueError, match="gel_model"):
+        tc.ScriptedGraspPolicy.for_robot(tc.get_robot("floating_2f85"), "gelsight")
+
+
+def _closing_run(policy: tc.ScriptedGraspPolicy) -> tuple[list[float], float]:
+    """Actions of ``policy`` and the final travel, on jaws that move 1 mm per step at its
+    closing action (in proportion below it), touching a 60 mm wide object at 12.5 mm."""
+    obs = {"tactile": np.zeros((1, 64, 64), np.float32), "proprio": np.zeros(7, np.float32)}
+    travel, actions = 0.0005, []
+    for _ in range(25):
+        obs["proprio"][-1] = travel
+        obs["tactile"][:] = 0.5 if travel >= 0.0125 - 1e-9 else 0.0
+        action = float(policy(obs)[0])
+        actions.append(action)
+        travel += 0.001 * action / policy.closing_action
+    return actions, travel
+
+
+def test_the_scripted_squeeze_eases_in_to_end_on_target() -> None:
+    """Touch at 12.5 mm of travel (width 60 mm): the squeeze target is 12.5 + 0.125 * (60 -
+    42.4) = 14.7 mm. Eased, the jaws stop there; not eased, a full step overshoots to 15.5."""
+    eased, travel = _closing_run(tc.ScriptedGraspPolicy(reference_width_m=0.0424))
+    assert travel == pytest.approx(0.0147, abs=1e-6)
+    assert [a for a in eased if 0.0 < a < 0.4] == [pytest.approx(0.08, abs=1e-5)]  # one 0.2 mm step
+    assert eased[-1] == 0.0
+    full, travel = _closing_run(tc.ScriptedGraspPolicy(reference_width_m=0.0424, ease_in=False))
+    assert set(np.float32(full)) == {np.float32(0.0), np.float32(0.4)}
+    assert travel == pytest.approx(0.0155, abs=1e-6)
+
+
+def test_the_scripted_baseline_follows_the_gel_model_of_the_observed_tactile_image() -> None:
+    from tactile_core.env import TactileGraspEnv
+    from tactile_core.policies import TOUCH_PRESETS
+    from tactile_core.sensors import GelDepthSpec, ProprioSpec
+
+    for model in ("indentation", "proximity"):
+        env = TactileGraspEnv(
+            backend="sapien", sensors=(GelDepthSpec(gel_model=model), ProprioSpec())
+        )
+        policy = tc.ScriptedGraspPolicy.for_env(env)
+        env.close()
+        preset = TOUCH_PRESETS[model]
+        assert (policy.threshold, policy.ease_in) == (preset.threshold, preset.ease_in)
+        assert policy.reference_width_m == pytest.approx(preset.reference_width_per_stroke * 0.085)
+    assert TOUCH_PRESETS["proximity"] != TOUCH_PRESETS["indentation"]
+    default = tc.ScriptedGraspPolicy()  # the 2F-85 on the default image
+    on_robot = tc.ScriptedGraspPolicy.for_robot(tc.get_robot("floating_2f85"))
+    assert vars(default) == vars(on_robot)
     with pytest.raises(ValueError, match="squeeze_gain"):
         tc.ScriptedGraspPolicy(squeeze_gain=-1)

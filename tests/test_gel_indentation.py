@@ -125,12 +125,13 @@ def test_bad_gel_settings_are_refused_naming_the_field(field: str, value: object
         GelDepthSpec(**{field: value})  # type: ignore[arg-type]
 
 
-def test_the_reward_keeps_its_own_proximity_image_beside_an_indentation_one() -> None:
-    """The reward's contact term is defined on the proximity image: an observed indentation
-    sensor with the same pads is not shared with it."""
+def test_the_reward_reads_the_default_indentation_image_not_an_observed_proximity_one() -> None:
+    """The reward's contact term is defined on the default (indentation) image: an observed
+    proximity sensor with the same pads is not shared with it."""
     context = SensorContext(image_size_px=64)
     same = SensorSuite([GelDepthSpec()], context)
     assert same.contact_sensor is same.sensors[0]
-    other = SensorSuite([GelDepthSpec(gel_model="indentation")], context)
+    assert same.contact_sensor.spec.gel_model == "indentation"
+    other = SensorSuite([GelDepthSpec(gel_model="proximity")], context)
     assert other.contact_sensor is not other.sensors[0]
-    assert other.contact_sensor.spec.gel_model == "proximity"
+    assert other.contact_sensor.spec.gel_model == "indentation"

@@ -15,7 +15,7 @@ import pytest
 from agents import load_checkpoint
 from agents.config import get_preset
 from benchmarks.grasp import jobs, sweep
-from benchmarks.grasp.presets import METHODS, PRESETS, SweepPreset, get_sweep_preset
+from benchmarks.grasp.presets import BASELINE, METHODS, PRESETS, SweepPreset, get_sweep_preset
 from benchmarks.grasp.report import results_markdown, write_report
 from benchmarks.grasp.sweep import Sweep
 
@@ -41,6 +41,34 @@ def test_every_preset_builds_valid_training_configs(name: str, tmp_path) -> None
     )
     assert len(evals) == expected
     assert {e["variation"] for e in evals} == {preset.eval_variation}
+    assert {e["gel_model"] for e in evals} == {"indentation"}
+
+
+def test_a_proximity_sweep_trains_and_evaluates_on_the_papers_image(tmp_path, monkeypatch) -> None:
+    import tactile_core.env
+
+    seen: list[str] = []
+    original = tactile_core.env.TactileGraspEnv.__init__
+
+    def spy(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        seen.append(kwargs.get("gel_model", "indentation"))
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(tactile_core.env.TactileGraspEnv, "__init__", spy)
+    preset = replace(get_sweep_preset("smoke"), gel_model="proximity")
+    plan = Sweep(preset, tmp_path, "sapien", ["sapien"])
+    for job in plan.train_jobs():
+        config = get_preset(job["train_preset"], **job["train_overrides"], encoder=job["encoder"])
+        assert config.env_make_kwargs()["gel_model"] == "proximity"
+    evals = plan.eval_jobs({})
+    assert {e["gel_model"] for e in evals} == {"proximity"}
+    scripted = next(e for e in evals if e["policy"] == BASELINE)
+    result = jobs.eval_job({**scripted, "episodes": 1, "video_path": None})
+    assert result["records"][0]["outcome"] == "success"
+    assert seen == ["proximity"]
+    # The default keeps the job specs of before (no env kwargs added).
+    default = Sweep(get_sweep_preset("smoke"), tmp_path, "sapien", ["sapien"]).train_jobs()[0]
+    assert "gel_model" not in default["train_overrides"].get("env_kwargs", {})
 
 
 def test_paper_preset_runs_a_few_updates(tmp_path) -> None:
@@ -192,6 +220,7 @@ def test_tables_and_plots_regenerate_from_results_json_alone(tmp_path) -> None:
         ("workers", 0, "workers"),
         ("seeds", (), "seeds"),
         ("methods", ("DRQ-XX",), r"unknown methods \['DRQ-XX'\]"),
+        ("gel_model", "gelsight", "gel_model"),
     ],
 )
 def test_sweep_preset_is_frozen_and_validated(field: str, value: object, match: str) -> None:

@@ -129,7 +129,7 @@ def test_the_env_runs_on_the_plugin_backend_sensor_and_object() -> None:
         assert params["numSolverIterations"] == SOLVER_ITERATIONS
         assert info["object"] == "soft_can"
         areas = [obs["contact_area"]]
-        for _ in range(16):
+        for _ in range(18):  # the baseline touches the can at step 16
             obs, _, terminated, truncated, info = env.step(policy(obs))
             assert space.contains(obs["contact_area"])
             assert not (terminated or truncated or info["sim_error"])

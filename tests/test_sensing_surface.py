@@ -185,9 +185,11 @@ def pressed_into_pad(nodes: np.ndarray, spec: tc.ObjectSpec, depth_m: float, yaw
 
 def contact_widths_px(spec: tc.ObjectSpec, depths_m: np.ndarray, yaw_rad: float) -> np.ndarray:
     """Width (pixels) of the full-contact band (pixel value 1: the object reaches the pad) in
-    the middle row of a 128 x 64 left-pad image, for each pressing depth."""
+    the middle row of a 128 x 64 left-pad proximity image (geometry alone, no force), for each
+    pressing depth."""
     sensor = build_sensors(
-        [GelDepthSpec(attach_to="left_pad")], SensorContext(image_size_px=128, robot=ROBOT)
+        [GelDepthSpec(attach_to="left_pad", gel_model="proximity")],
+        SensorContext(image_size_px=128, robot=ROBOT),
     )[0]
     sensor.bind(scene_for(spec))
     nodes = object_mesh(spec).vertices

@@ -1,5 +1,7 @@
-"""The default sensor tuple reproduces the library's observations from before sensors became
-plug-ins, bit for bit, on both engines (golden hashes from ``tests/golden/make_default_obs.py``).
+"""Golden observations, bit for bit, on both engines (hashes from
+``tests/golden/make_default_obs.py``): the default sensor tuple reproduces its recorded episode,
+and ``gel_model="proximity"`` (the paper's image, the default before #15) still reproduces the
+observations recorded before sensors became plug-ins.
 """
 
 from __future__ import annotations
@@ -14,9 +16,10 @@ import tactile_core as tc
 from tactile_core.sensors import GelDepthSpec, ProprioSpec, SegmentationSpec
 
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
-from make_default_obs import GOLDEN, run_episode
+from make_default_obs import GOLDEN, PAPER, PAPER_GOLDEN, run_episode
 
 RECORD = json.loads(GOLDEN.read_text())
+PAPER_RECORD = json.loads(PAPER_GOLDEN.read_text())
 
 
 @pytest.mark.parametrize("backend", ["pybullet", "sapien"])
@@ -26,6 +29,20 @@ def test_default_observations_are_bit_identical_to_the_recorded_ones(backend: st
     assert len(got) == len(expected)
     for step, (g, e) in enumerate(zip(got, expected, strict=True)):
         assert g == e, f"{backend} step {step}: observation hashes differ"
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "sapien"])
+def test_the_papers_gel_model_still_gives_the_observations_recorded_before_plugins(
+    backend: str,
+) -> None:
+    expected = PAPER_RECORD["steps"][backend]
+    got = run_episode(backend, **PAPER)
+    assert len(got) == len(expected)
+    for step, (g, e) in enumerate(zip(got, expected, strict=True)):
+        assert g == e, f"{backend} step {step}: observation hashes differ"
+    # ... and the default tuple is a different image now: its tactile key differs at contact.
+    default = RECORD["steps"][backend]
+    assert any(d["tactile"] != p["tactile"] for d, p in zip(default, expected, strict=False))
 
 
 def test_explicit_default_specs_give_the_same_episode() -> None:

@@ -2,7 +2,9 @@
 
 Every scene is an object mesh given straight in the left pad's frame (its pose is the identity),
 so a point (x, y) of the pad lies over the pixel (row, col) = ((L/2 - y)/dy - 0.5,
-(x + W/2)/dx - 0.5) of a 128 x 64 pad image.
+(x + W/2)/dx - 0.5) of a 128 x 64 pad image. The shading tests use ``gel_model="proximity"``
+(the heightmap is the scene's geometry, with no force to give); the default indentation gel is
+tested at the end, with pad forces.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ CONTEXT = SensorContext(image_size_px=ROWS)
 
 
 def observe(mesh: trimesh.Trimesh, spec: GelRGBSpec | None = None, **poses) -> np.ndarray:
-    sensor = GelRGBSensor(spec or GelRGBSpec(attach_to="left_pad"), CONTEXT)
+    sensor = GelRGBSensor(spec or GelRGBSpec(gel_model="proximity", attach_to="left_pad"), CONTEXT)
     sensor.bind(pad_scene(mesh))
     image = sensor.observe(pad_state(mesh, **poses))
     assert sensor.observation_space.contains(image)
@@ -82,7 +84,7 @@ def centroid(weights: np.ndarray) -> tuple[float, float]:
     return (weights * rows).sum() / total, (weights * cols).sum() / total
 
 
-LEFT = GelRGBSpec(attach_to="left_pad")
+LEFT = GelRGBSpec(gel_model="proximity", attach_to="left_pad")
 
 
 # ------------------------------------------------------------------------------ interface
@@ -95,15 +97,17 @@ def test_registered_with_its_space() -> None:
     assert both.key == "gel_rgb"
     assert both.observation_space.shape == (3, ROWS, ROWS)
     assert both.observation_space.dtype == np.uint8
-    one = GelRGBSensor(GelRGBSpec(attach_to="right_pad", image_size_px=32), CONTEXT)
+    one = GelRGBSensor(
+        GelRGBSpec(gel_model="proximity", attach_to="right_pad", image_size_px=32), CONTEXT
+    )
     assert one.observation_space.shape == (3, 32, 16)
     with pytest.raises(ValueError, match="attach_to"):
-        GelRGBSpec(attach_to="world")
+        GelRGBSpec(gel_model="proximity", attach_to="world")
 
 
 def test_pads_side_by_side_left_pad_in_the_left_half() -> None:
     press = sphere(0.0, 0.0, 0.001)
-    spec = GelRGBSpec()
+    spec = GelRGBSpec(gel_model="proximity")
     left_only = observe(press, spec)
     right_only = observe(press, spec, left=FAR, right=np.eye(4))
     assert left_only.shape == right_only.shape == (3, ROWS, ROWS)
@@ -114,7 +118,9 @@ def test_pads_side_by_side_left_pad_in_the_left_half() -> None:
     assert np.array_equal(right_only[:, :, :COLS], bg)
     # Each half is exactly what the one-pad sensor of that pad gives.
     assert np.array_equal(left_only[:, :, :COLS], observe(press, LEFT))
-    single_right = observe(press, GelRGBSpec(attach_to="right_pad"), left=FAR, right=np.eye(4))
+    single_right = observe(
+        press, GelRGBSpec(gel_model="proximity", attach_to="right_pad"), left=FAR, right=np.eye(4)
+    )
     assert np.array_equal(right_only[:, :, COLS:], single_right)
 
 
@@ -171,7 +177,9 @@ def crop_around_corner(image: np.ndarray, row: int, col: int, half: int) -> np.n
 @pytest.mark.parametrize("x, y", [(0.0, 0.0), (-0.001875, -0.005)])
 def test_sphere_pattern_is_radially_symmetric_under_an_overhead_light(x: float, y: float) -> None:
     # With one light straight above, the shading depends on the slope's size only.
-    spec = GelRGBSpec(attach_to="left_pad", lights=(GelLight((0, 0, 1), (255, 255, 255)),))
+    spec = GelRGBSpec(
+        gel_model="proximity", attach_to="left_pad", lights=(GelLight((0, 0, 1), (255, 255, 255)),)
+    )
     image = observe(sphere(x, y, 0.0015), spec)
     row, col = (round(v + 0.5) for v in pixel_of(x, y))  # the contact lies on a pixel corner
     half = 25  # contact radius 16.9 px, plus the blur's reach
@@ -202,13 +210,17 @@ def test_default_lights_are_mirror_symmetric_about_the_contact() -> None:
 def test_lights_light_the_faces_turned_towards_them() -> None:
     press = sphere(0.0, 0.0, 0.0015)
     row, col = (round(v + 0.5) for v in pixel_of(0.0, 0.0))
-    lit = GelRGBSpec(attach_to="left_pad", lights=(GelLight((1, 0, 1), (255, 255, 255)),))
+    lit = GelRGBSpec(
+        gel_model="proximity", attach_to="left_pad", lights=(GelLight((1, 0, 1), (255, 255, 255)),)
+    )
     image = observe(press, lit).astype(np.float64)[0] - lit.background_rgb[0]
     # The membrane bulges towards the camera: its +x side faces a light at +x.
     assert (
         image[row, col + 5 : col + 12].mean() > 10 and image[row, col - 12 : col - 5].mean() < -10
     )
-    lit = GelRGBSpec(attach_to="left_pad", lights=(GelLight((0, 1, 1), (255, 255, 255)),))
+    lit = GelRGBSpec(
+        gel_model="proximity", attach_to="left_pad", lights=(GelLight((0, 1, 1), (255, 255, 255)),)
+    )
     image = observe(press, lit).astype(np.float64)[0] - lit.background_rgb[0]
     # +y is towards row 0.
     assert (
@@ -231,7 +243,7 @@ def test_lights_light_the_faces_turned_towards_them() -> None:
 )
 def test_no_contact_is_exactly_the_background(mesh: trimesh.Trimesh) -> None:
     assert np.array_equal(observe(mesh), background(LEFT))
-    spec = GelRGBSpec()
+    spec = GelRGBSpec(gel_model="proximity")
     assert np.array_equal(observe(mesh, spec), background(spec, ROWS))
 
 
@@ -254,14 +266,17 @@ def test_background_image_file(tmp_path: Path, suffix: str) -> None:
         import imageio.v3 as iio
 
         iio.imwrite(path, bg)
-    spec = GelRGBSpec(attach_to="left_pad", background_file=str(path))
+    spec = GelRGBSpec(gel_model="proximity", attach_to="left_pad", background_file=str(path))
     assert np.array_equal(
         observe(box((0.01, 0.01, 0.01), (0, 0, 0.02)), spec), bg.transpose(2, 0, 1)
     )
     pressed = observe(sphere(0, 0, 0.001), spec)
     assert not np.array_equal(pressed, bg.transpose(2, 0, 1))
     # Both pads use the same image.
-    both = observe(box((0.01, 0.01, 0.01), (0, 0, 0.02)), GelRGBSpec(background_file=str(path)))
+    both = observe(
+        box((0.01, 0.01, 0.01), (0, 0, 0.02)),
+        GelRGBSpec(gel_model="proximity", background_file=str(path)),
+    )
     assert np.array_equal(both, np.concatenate([bg, bg], axis=1).transpose(2, 0, 1))
 
 
@@ -273,7 +288,7 @@ def test_background_image_of_another_size_is_resampled(tmp_path: Path) -> None:
     np.save(path, ramp)
     image = observe(
         box((0.01, 0.01, 0.01), (0, 0, 0.02)),
-        GelRGBSpec(attach_to="left_pad", background_file=str(path)),
+        GelRGBSpec(gel_model="proximity", attach_to="left_pad", background_file=str(path)),
     )
     assert image.shape == (3, ROWS, COLS)
     assert (image[1:] == 77).all()
@@ -286,7 +301,9 @@ def test_background_image_of_another_size_is_resampled(tmp_path: Path) -> None:
 
 def test_blur_hides_the_facets_of_a_coarse_mesh() -> None:
     coarse = sphere(0.0, 0.0, 0.0015, subdivisions=2)  # big flat facets
-    sharp = observe(coarse, GelRGBSpec(attach_to="left_pad", gel_blur_sigma_m=0.0)).astype(float)
+    sharp = observe(
+        coarse, GelRGBSpec(gel_model="proximity", attach_to="left_pad", gel_blur_sigma_m=0.0)
+    ).astype(float)
     soft = observe(coarse).astype(float)
 
     def jump(im: np.ndarray) -> float:
@@ -300,14 +317,17 @@ def test_heightmap_scale_sets_the_contrast() -> None:
     press = sphere(0.0, 0.0, 0.001)
     full = change(observe(press), LEFT).sum()
     weak = change(
-        observe(press, GelRGBSpec(attach_to="left_pad", heightmap_scale_m=0.001)), LEFT
+        observe(
+            press, GelRGBSpec(gel_model="proximity", attach_to="left_pad", heightmap_scale_m=0.001)
+        ),
+        LEFT,
     ).sum()
     assert 0.1 * full < weak < 0.6 * full
 
 
 def test_noise_is_seeded_and_bounded() -> None:
     press = sphere(0.0, 0.0, 0.001)
-    spec = GelRGBSpec(attach_to="left_pad", noise_std=4.0)
+    spec = GelRGBSpec(gel_model="proximity", attach_to="left_pad", noise_std=4.0)
 
     def noisy(seed: int) -> np.ndarray:
         sensor = GelRGBSensor(spec, SensorContext(image_size_px=ROWS, seed=seed))
@@ -330,7 +350,7 @@ def test_shade_checks_its_input() -> None:
 
 def test_observe_is_fast_at_128_px() -> None:
     press = sphere(0.002, 0.003, 0.0015, subdivisions=3)
-    sensor = GelRGBSensor(GelRGBSpec(), CONTEXT)
+    sensor = GelRGBSensor(GelRGBSpec(gel_model="proximity"), CONTEXT)
     sensor.bind(pad_scene(press))
     s = pad_state(press, right=np.eye(4))
     h = sensor.heightmap_m(s)
@@ -389,7 +409,7 @@ def test_calibration_round_trip(tmp_path: Path) -> None:
     table.save(path)
     loaded = load_calibration(path)
     assert np.array_equal(loaded.offset_rgb, table.offset_rgb)
-    calibrated = GelRGBSpec(attach_to="left_pad", calibration_file=str(path))
+    calibrated = GelRGBSpec(gel_model="proximity", attach_to="left_pad", calibration_file=str(path))
     assert calibrated.calibration_file == str(path)
 
     held_out = sphere(-0.002, 0.004, 0.0012, radius=0.012, subdivisions=4)
@@ -404,7 +424,10 @@ def test_calibration_round_trip(tmp_path: Path) -> None:
     unblurred = fit_calibration(heights, images, pixel_size_m=truth.pixel_size_m, max_gradient=1.2)
     unblurred.save(tmp_path / "raw.npz")
     worse = observe(
-        held_out, GelRGBSpec(attach_to="left_pad", calibration_file=str(tmp_path / "raw.npz"))
+        held_out,
+        GelRGBSpec(
+            gel_model="proximity", attach_to="left_pad", calibration_file=str(tmp_path / "raw.npz")
+        ),
     )
     assert np.abs(worse - expected).mean() > 2 * err.mean()
 
@@ -433,7 +456,12 @@ def test_calibration_cells_capture_a_response_that_varies_over_the_pad(tmp_path:
         assert table.cells == cells
         table.save(tmp_path / "cal.npz")
         got = observe(
-            held_out, GelRGBSpec(attach_to="left_pad", calibration_file=str(tmp_path / "cal.npz"))
+            held_out,
+            GelRGBSpec(
+                gel_model="proximity",
+                attach_to="left_pad",
+                calibration_file=str(tmp_path / "cal.npz"),
+            ),
         )
         errors[cells] = np.abs(got.transpose(1, 2, 0) - expected).mean()
     assert errors[(1, 2)] < 0.3 and errors[(1, 1)] > 3 * errors[(1, 2)], errors
@@ -478,7 +506,7 @@ def test_bad_calibration_file_names_the_file_and_the_array(tmp_path: Path, name:
     path = tmp_path / f"{name}.npz"
     np.savez(path, **arrays)
     with pytest.raises(ValueError, match=rf"calibration_file '{re.escape(str(path))}'.*{field}"):
-        GelRGBSpec(calibration_file=str(path))
+        GelRGBSpec(gel_model="proximity", calibration_file=str(path))
     with pytest.raises(ValueError, match=rf"calibration_file '{re.escape(str(path))}'.*{field}"):
         load_calibration(path)
 
@@ -488,7 +516,7 @@ def test_good_calibration_file_loads(tmp_path: Path) -> None:
     np.savez(path, **good_arrays(), notes=np.array([1, 2]))  # other arrays are ignored
     cal = load_calibration(path)
     assert cal.offset_rgb.shape == (1, 1, 4, 4, 3) and cal.background_rgb is None
-    GelRGBSensor(GelRGBSpec(calibration_file=str(path)), CONTEXT)
+    GelRGBSensor(GelRGBSpec(gel_model="proximity", calibration_file=str(path)), CONTEXT)
 
 
 def test_unreadable_calibration_files(tmp_path: Path) -> None:
@@ -497,11 +525,11 @@ def test_unreadable_calibration_files(tmp_path: Path) -> None:
     with pytest.raises(
         ValueError, match=rf"calibration_file '{re.escape(str(garbage))}' is not a readable"
     ):
-        GelRGBSpec(calibration_file=str(garbage))
+        GelRGBSpec(gel_model="proximity", calibration_file=str(garbage))
     with pytest.raises(ValueError, match=r"calibration_file .* does not exist"):
-        GelRGBSpec(calibration_file=str(tmp_path / "missing.npz"))
+        GelRGBSpec(gel_model="proximity", calibration_file=str(tmp_path / "missing.npz"))
     with pytest.raises(ValueError, match=r"calibration_file must be a \.npz file"):
-        GelRGBSpec(calibration_file=str(tmp_path / "cal.npy"))
+        GelRGBSpec(gel_model="proximity", calibration_file=str(tmp_path / "cal.npy"))
     with pytest.raises(ValueError, match=r"calibration path must end in \.npz"):
         GelCalibration(**good_arrays()).save(tmp_path / "cal")
 
@@ -567,11 +595,12 @@ def test_fit_calibration_checks_its_arguments() -> None:
         ({"image_size_px": 33}, "image_size_px must be even"),
         ({"gel_depth_m": 0.0}, "gel_depth_m must be > 0"),
         ({"key": "not a key"}, "key must be a non-empty identifier"),
+        ({"gel_modulus_pa": 0.0}, "gel_modulus_pa must be > 0"),
     ],
 )
 def test_bad_spec_values_name_the_field(kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
-        GelRGBSpec(**kwargs)
+        GelRGBSpec(gel_model="proximity", **kwargs)
 
 
 @pytest.mark.parametrize(
@@ -586,11 +615,35 @@ def test_bad_background_file_names_the_file(tmp_path: Path, content, message) ->
     path = tmp_path / "bg.npy"
     np.save(path, content)
     with pytest.raises(ValueError, match=rf"background_file '{re.escape(str(path))}' {message}"):
-        GelRGBSpec(background_file=str(path))
+        GelRGBSpec(gel_model="proximity", background_file=str(path))
 
 
 def test_spec_normalises_its_lights() -> None:
-    spec = GelRGBSpec(lights=(((3, 0, 4), (10, 20, 30)),))
+    spec = GelRGBSpec(gel_model="proximity", lights=(((3, 0, 4), (10, 20, 30)),))
     assert spec.lights[0].color_rgb == (10.0, 20.0, 30.0)
     assert spec.lights[0].direction == pytest.approx((0.6, 0.0, 0.8))
     assert all(abs(math.hypot(*lt.direction) - 1) < 1e-12 for lt in DEFAULT_LIGHTS)
+
+
+def test_the_default_gel_shades_the_indentation_that_carries_the_pad_force() -> None:
+    """Indentation gel (default): no force, no image, however close the surface; with force the
+    heightmap is the gel's indentation u (m), which carries the force exactly (k A sum u = F)
+    and deepens with it, so a firmer press of the same sphere shades a larger area."""
+    spec = GelRGBSpec(attach_to="left_pad", gel_blur_sigma_m=0.0)
+    assert spec.gel_model == "indentation"
+    sensor = GelRGBSensor(spec, CONTEXT)
+    sensor.bind(pad_scene(sphere(0.0, 0.0, 0.001)))
+    press = sphere(0.0, 0.0, 0.001)  # 1 mm into the gel's 3 mm: proximity would shade it
+    untouched = sensor.observe(pad_state(press))
+    assert np.array_equal(untouched, background(spec))
+    k = spec.gel_modulus_pa / spec.gel_depth_m
+    pixel_area = 0.02 * 0.04 / (ROWS * COLS)
+    areas = []
+    for force in (0.5, 1.0, 2.0):
+        image = sensor.observe(pad_state(press, pad_forces_n=(force, 0.0)))
+        h = sensor.last_heightmap_m
+        assert h is not None and h.min() >= 0.0 and h.max() < spec.gel_depth_m  # not clipped
+        assert k * pixel_area * h.sum() == pytest.approx(force, rel=1e-9)
+        areas.append(int(np.count_nonzero(change(image, spec))))
+    assert areas[0] > 0 and areas[0] < areas[1] < areas[2]
+    sensor.close()

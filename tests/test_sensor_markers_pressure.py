@@ -80,9 +80,27 @@ def in_space(sensor, value) -> bool:
     return value.shape == space.shape and value.dtype == space.dtype and space.contains(value)
 
 
+# The geometric tests: the normal component is the plate's reach into the gel (no force given).
+PROXIMITY = GelMarkersSpec(gel_model="proximity")
+
+
+def test_the_default_markers_sink_by_the_indentation_that_carries_the_force() -> None:
+    """Indentation gel (default): a plate over the whole pad pushes every marker in by the same
+    F / (k A_pad), in proportion to the force; no force, no normal displacement however close
+    the plate."""
+    mesh = plate((0.06, 0.08), gap_m=0.001)
+    sensor = bound(GelMarkersSensor, GelMarkersSpec(), mesh)
+    assert not sensor.observe(state_of(mesh.vertices, forces=(0.0, 0.0)))[..., 2].any()
+    k = sensor.spec.gel_modulus_pa / GEL
+    for force in (1.0, 4.0):
+        field = sensor.observe(state_of(mesh.vertices, forces=(force, 0.0)))
+        np.testing.assert_allclose(field[0, ..., 2], -force / (k * PAD_W * PAD_L), rtol=1e-6)
+        assert not field[1].any()
+
+
 def test_a_plate_sliding_across_the_pad_gives_its_offset_and_its_penetration() -> None:
     mesh = plate((0.06, 0.08), gap_m=0.001)  # covers the whole pad, 1 mm into the 3 mm gel
-    sensor = bound(GelMarkersSensor, GelMarkersSpec(), mesh)
+    sensor = bound(GelMarkersSensor, PROXIMITY, mesh)
     rest = sensor.observe(state_of(mesh.vertices))
     assert in_space(sensor, rest)
     assert rest.shape == (2, 16, 8, 3)
@@ -107,7 +125,7 @@ def test_a_plate_sliding_across_the_pad_gives_its_offset_and_its_penetration() -
 
 def test_a_small_plate_moves_the_markers_under_it_and_no_others() -> None:
     mesh = plate((0.008, 0.008), gap_m=0.0005)
-    sensor = bound(GelMarkersSensor, GelMarkersSpec(), mesh)
+    sensor = bound(GelMarkersSensor, PROXIMITY, mesh)
     sensor.observe(state_of(mesh.vertices))
     shift = np.array([-0.001, 0.0035, 0.0])
     field = sensor.observe(state_of(mesh.vertices, offset=shift))
@@ -128,7 +146,7 @@ def test_a_small_plate_moves_the_markers_under_it_and_no_others() -> None:
 
 def test_reset_and_loss_of_contact_forget_the_displacement() -> None:
     mesh = plate((0.06, 0.08), gap_m=0.001)
-    sensor = bound(GelMarkersSensor, GelMarkersSpec(), mesh)
+    sensor = bound(GelMarkersSensor, PROXIMITY, mesh)
     sensor.observe(state_of(mesh.vertices))
     moved = state_of(mesh.vertices, offset=(0.001, 0.0, 0.0))
     assert np.abs(sensor.observe(moved)[0, ..., 0]).max() > 9e-4
@@ -453,3 +471,20 @@ def test_both_outputs_in_one_env_share_the_work() -> None:
 def test_spec_replace_keeps_validation() -> None:
     with pytest.raises(ValueError, match="taxel_rows"):
         replace(PadPressureSpec(), taxel_rows=-1)
+
+
+def test_the_default_pressure_loads_only_where_the_gel_is_indented() -> None:
+    """A 10 mm sphere 2 mm off the pad, pressed with 0.1 N: the indentation gel (default) puts
+    the force on the patch the sphere indents, ``p = k u`` (0.3 mm deep, 2.4 mm in radius);
+    the proximity gel spreads it over every taxel the sphere comes within 3 mm of (4.5 mm)."""
+    ball = trimesh.creation.icosphere(subdivisions=5, radius=0.01)
+    ball.apply_translation((0.0, 0.0, 0.01 + 0.002))  # lowest point 2 mm off the pad
+    loaded = {}
+    for model in ("indentation", "proximity"):
+        spec = PadPressureSpec(attach_to="left_pad", gel_model=model, taxel_rows=32, taxel_cols=16)
+        sensor = bound(PadPressureSensor, spec, ball)
+        reading = sensor.observe(state_of(ball.vertices, forces=(0.1, 0.0)))[0, ..., 0]
+        area = sensor.spec.taxel_area_m2
+        assert reading.astype(np.float64).sum() * area == pytest.approx(0.1, 1e-5)
+        loaded[model] = int(np.count_nonzero(reading))
+    assert 0 < loaded["indentation"] < loaded["proximity"] / 2

@@ -267,8 +267,10 @@ def main(argv: list[str] | None = None) -> int:
         "--gel-model",
         choices=GEL_MODELS,
         default="proximity",
-        help="the gel_depth sensor's model; 'indentation' widths are the indented patch "
-        "(no tolerance) and write engines[...]_indentation.*",
+        help="the gel_depth sensor's model (default proximity, the geometric image this "
+        "benchmark's tolerance widths are defined on, not the library's default); "
+        "'indentation' (the env's default tactile image) widths are the indented patch (no "
+        "tolerance) and write engines[...]_indentation.*",
     )
     parser.add_argument(
         "--stiffness",

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import tactile_core as tc
 from agents.cli import ArgumentParser, check_writable_dir, int_at_least, user_errors
+from tactile_core.sensors.gel_depth import GEL_MODELS
 
 from .presets import PRESETS, get_sweep_preset
 from .report import write_report
@@ -42,6 +43,13 @@ def main(argv: list[str] | None = None) -> int:
         help="backends to evaluate on (default: all registered)",
     )
     parser.add_argument("--out", default=None, help="results folder (default results/PRESET)")
+    parser.add_argument(
+        "--gel-model",
+        choices=GEL_MODELS,
+        default=None,
+        help="the env's tactile image and reward in training and evaluation (default: the "
+        "preset's, indentation; proximity: the paper's, that of every sweep before #15)",
+    )
     parser.add_argument(
         "--workers", type=int_at_least(1), default=None, help="parallel local processes (>= 1)"
     )
@@ -84,6 +92,8 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError("--ray-address needs Ray: pip install 'tactile-grasp[ray]'")
     if args.workers is not None:
         preset = replace(preset, workers=args.workers)
+    if args.gel_model is not None:
+        preset = replace(preset, gel_model=args.gel_model)
     check_writable_dir(out)
     sweep = Sweep(
         preset,

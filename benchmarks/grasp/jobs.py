@@ -116,6 +116,7 @@ def eval_job(spec: dict[str, Any]) -> dict[str, Any]:
         render_mode="rgb_array" if video else None,
         # Per-trial variation: with it, the seeded trials are different episodes.
         variation=spec.get("variation"),
+        gel_model=spec.get("gel_model", "indentation"),  # jobs written before #15 lack it
     )
     try:
         policy = _policy(spec, env)

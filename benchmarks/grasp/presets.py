@@ -37,7 +37,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from tactile_core.validation import require_int_range
+from tactile_core.sensors.gel_depth import GEL_MODELS
+from tactile_core.validation import require_choice, require_int_range
 from tactile_core.variation import VARIATIONS
 
 METHODS: dict[str, str] = {"DRQ-CMA": "csca", "DRQ-EF": "ef", "DRQ-LF": "lf", "DRQ-SO": "so"}
@@ -76,6 +77,9 @@ class SweepPreset:
     """Methods trained on ``train_sets`` (None: every method)."""
     train_set_scenarios: tuple[str, ...] = ("basic",)
     """Scenarios the policies of ``train_sets`` are evaluated on (the transfer table's)."""
+    gel_model: str = "indentation"
+    """The env's ``gel_model`` in training and evaluation (its ``tactile`` image and reward):
+    ``"indentation"``, or ``"proximity"`` (the paper's, that of every sweep before #15)."""
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -85,6 +89,7 @@ class SweepPreset:
             raise ValueError("seeds must name at least one seed")
         require_int_range("eval_episodes", self.eval_episodes, 1)
         require_int_range("workers", self.workers, 1)
+        require_choice("gel_model", self.gel_model, GEL_MODELS)
         if self.eval_variation is not None and self.eval_variation not in VARIATIONS:
             raise ValueError(
                 f"unknown eval_variation {self.eval_variation!r}; valid names: "

@@ -106,7 +106,7 @@ class Sweep:
                         "backend": names[0],
                         "train_set": label,
                         "train_preset": self.preset.train_preset,
-                        "train_overrides": dict(self.preset.train_overrides),
+                        "train_overrides": self._train_overrides(),
                         "run_dir": str(self.out / "runs" / f"{label}-{method}-s{seed}"),
                         "threads": threads,
                     }
@@ -114,6 +114,14 @@ class Sweep:
                         job["backends"] = list(names)  # TrainConfig.backends: a mix
                     jobs.append(job)
         return jobs
+
+    def _train_overrides(self) -> dict[str, Any]:
+        """The preset's TrainConfig overrides, with its gel model in the env kwargs."""
+        overrides = dict(self.preset.train_overrides)
+        if self.preset.gel_model != "indentation":  # default runs keep their job specs
+            env_kwargs = {**overrides.get("env_kwargs", {}), "gel_model": self.preset.gel_model}
+            overrides["env_kwargs"] = env_kwargs
+        return overrides
 
     def eval_jobs(self, trained: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
         """Evaluation jobs for the baseline and each trained policy (``trained``: id -> spec)."""
@@ -155,6 +163,7 @@ class Sweep:
                             "checkpoint": trained.get(train_id, {}).get("checkpoint"),
                             "train_backend": train_set,
                             "variation": self.preset.eval_variation,
+                            "gel_model": self.preset.gel_model,
                             "backend": backend,
                             "scenario": scenario,
                             "episodes": episodes,

@@ -7,7 +7,8 @@ from a tuple of specs or registered names.
 
 Built in, each in its own module:
 
-- ``gel_depth`` (:mod:`.gel_depth`): the paper's penetration-depth pads (key ``tactile``);
+- ``gel_depth`` (:mod:`.gel_depth`): the gel pads of key ``tactile``, indentation by default or
+  the paper's proximity image;
 - ``segmentation`` (:mod:`.cameras`): the paper's label camera;
 - ``proprio`` (:mod:`.proprio`): TCP pose and jaw travel;
 - ``pad_force`` (:mod:`.template`): the pad normal forces, and the file to copy for a new

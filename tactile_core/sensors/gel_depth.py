@@ -1,5 +1,9 @@
-"""``gel_depth``: the paper's tactile observation, the penetration depth of the object into a
-virtual gel on each pad (:class:`tactile_core.sensors.tactile.TactileSensor` renders it).
+"""``gel_depth``: the ``tactile`` observation, what the object does to a gel on each pad.
+
+Two models (``GelDepthSpec.gel_model``): ``"indentation"`` (the default), the indentation of an
+elastic gel layer that carries the engine's pad force (:mod:`.indentation`); ``"proximity"``,
+the paper's penetration depth of the object into a virtual gel, from geometry alone
+(:class:`tactile_core.sensors.tactile.TactileSensor` renders both from the same depth).
 
 Observation (``attach_to="pads"``): (1, S, S), the left and right pad images side by side, each
 (S, S/2); float32 in [0, 1] or uint8 (x255, rounded). ``"left_pad"`` / ``"right_pad"``: one pad,
@@ -43,6 +47,9 @@ def image_side_px(spec_size: int | None, context: SensorContext) -> int:
 
 _P = TypeVar("_P", bound="GelPadSpec")
 
+GEL_MODELS: tuple[str, ...] = ("proximity", "indentation")
+"""``GelPadSpec.gel_model`` values."""
+
 
 @dataclass(frozen=True)
 class GelPadSpec(SensorSpec):
@@ -59,6 +66,22 @@ class GelPadSpec(SensorSpec):
     """Image rows S (each pad is S x S/2); None: the env's ``image_size``. Even, in [16, 1024]."""
     max_penetration_m: float = 0.01
     """How far behind the pad surface an object surface still counts as touching (m), > 0."""
+    gel_model: Literal["proximity", "indentation"] = "indentation"
+    """What the gel does where the object is. ``"indentation"`` (default): it is indented
+    until it carries the engine's pad force (:mod:`tactile_core.sensors.indentation`), so
+    nothing reads without force and the engine's contact standoff drops out: ``gel_depth``
+    reads ``u / u_full`` (a flat face a uniform value proportional to the force, 1 at
+    ``full_scale_force_n`` over the whole pad; a round one a patch growing from zero width),
+    ``gel_rgb`` shades the indentation u as the membrane's heightmap, ``gel_markers`` moves
+    its markers by -u, ``pad_pressure`` reads ``k u``. ``"proximity"`` (the paper's image, and
+    this library's default before #15): how far into a virtual gel the nearest surface
+    reaches, ``gel_depth_m - d``, from geometry alone; the engines hold a touching surface
+    ~1 mm off the pad, so touch reads ~0.67 of the gel whatever the force, and surfaces up
+    to 3 mm away read before they touch."""
+    gel_modulus_pa: float = 125_000.0
+    """``"indentation"``: the gel's Young's modulus (Pa), > 0; with ``gel_depth_m`` it sets
+    the layer's stiffness per area, E / h (a soft silicone; 125 kPa over 3 mm: 100 N over a
+    20 x 40 mm pad would indent it fully). Softer spreads a press over a wider patch."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -78,6 +101,13 @@ class GelPadSpec(SensorSpec):
             if self.image_size_px % 2:
                 raise ValueError(f"image_size_px must be even, got {self.image_size_px}")
         require_positive("max_penetration_m", self.max_penetration_m)
+        require_choice("gel_model", self.gel_model, GEL_MODELS)
+        require_positive("gel_modulus_pa", self.gel_modulus_pa)
+
+    @property
+    def gel_stiffness_pa_per_m(self) -> float:
+        """The layer's pressure per indentation, E / h (Pa/m)."""
+        return self.gel_modulus_pa / self.gel_depth_m
 
     def resolved(self: _P, context: SensorContext) -> _P:
         """The pad size taken from the robot's file where unset, and checked against it."""
@@ -126,6 +156,27 @@ def object_in_pad_frames(
     return out
 
 
+def pad_indentation_m(spec: GelPadSpec, depth_m: NDArray[np.float64], force_n: float) -> NDArray:
+    """Indentation (m) of a resolved spec's gel over one pad's raw depth image (any
+    resolution; pixels tile the sensing area), pressed with ``force_n`` (N)."""
+    width, length = spec.resolved_pad_size_m
+    rows, cols = depth_m.shape
+    k = spec.gel_stiffness_pa_per_m
+    return indentation_m(depth_m, force_n, k, width * length / (rows * cols))
+
+
+def pad_penetration(
+    spec: GelPadSpec, sensor: TactileSensor, depth_m: NDArray[np.float64], force_n: float
+) -> NDArray[np.float64]:
+    """How far the object presses into one pad's gel, as a fraction of its thickness in [0, 1],
+    per pixel of ``sensor``'s raw depth image, under the spec's ``gel_model``: the indentation
+    carrying ``force_n`` (clipped at the gel), or the proximity image (``sensor.normalise``)."""
+    if spec.gel_model == "indentation":
+        u = pad_indentation_m(spec, depth_m, force_n)
+        return np.minimum(u, spec.gel_depth_m) / spec.gel_depth_m
+    return sensor.normalise(depth_m).astype(np.float64)
+
+
 def pad_depths_m(
     scene: SceneGeometry, state: BackendState, pads: tuple[int, ...], sensor: TactileSensor
 ) -> list[NDArray[np.float64]]:
@@ -142,29 +193,14 @@ def pad_depths_m(
     return [render(i, v) for i, v in zip(pads, vertices, strict=True)]
 
 
-GEL_MODELS: tuple[str, ...] = ("proximity", "indentation")
-"""``GelDepthSpec.gel_model`` values."""
-
-
 @dataclass(frozen=True)
 class GelDepthSpec(GelPadSpec):
-    """The paper's penetration-depth pads."""
+    """The gel pads of the ``tactile`` observation: indentation (default) or proximity."""
 
     noise_std: float = 0.0
     """Std of additive Gaussian noise on the normalised image, >= 0 (0 = deterministic)."""
     dtype: Literal["float32", "uint8"] = "float32"
     """Storage: float32 in [0, 1], or uint8 = round(255 x value)."""
-    gel_model: Literal["proximity", "indentation"] = "proximity"
-    """What a pixel reads. ``"proximity"`` (the paper's image): how far into the virtual gel
-    the nearest surface reaches, ``(gel_depth_m - d) / gel_depth_m``, from geometry alone.
-    ``"indentation"``: the indentation of an elastic gel layer that carries the engine's pad
-    force (:mod:`tactile_core.sensors.indentation`), ``u / u_full``: a flat face reads a
-    uniform value proportional to the force, a round one a patch growing from zero width,
-    and nothing without force."""
-    gel_modulus_pa: float = 125_000.0
-    """``"indentation"``: the gel's Young's modulus (Pa), > 0; with ``gel_depth_m`` it sets
-    the layer's stiffness per area, E / h (a soft silicone; 125 kPa over 3 mm: 100 N over a
-    20 x 40 mm pad would indent it fully). Softer spreads a press over a wider patch."""
     full_scale_force_n: float = 10.0
     """``"indentation"``: a flat face pressed over the whole sensing area with this force
     (N), > 0, reads 1 (``u_full = F / (k x pad area)``); larger presses are clipped to 1."""
@@ -173,14 +209,7 @@ class GelDepthSpec(GelPadSpec):
         super().__post_init__()
         TactileSensorSpec(noise_std=self.noise_std)
         require_choice("dtype", self.dtype, ("float32", "uint8"))
-        require_choice("gel_model", self.gel_model, GEL_MODELS)
-        require_positive("gel_modulus_pa", self.gel_modulus_pa)
         require_positive("full_scale_force_n", self.full_scale_force_n)
-
-    @property
-    def gel_stiffness_pa_per_m(self) -> float:
-        """The layer's pressure per indentation, E / h (Pa/m)."""
-        return self.gel_modulus_pa / self.gel_depth_m
 
     @classmethod
     def from_tactile_spec(
@@ -199,7 +228,7 @@ class GelDepthSpec(GelPadSpec):
 
 @register_sensor("gel_depth")
 class GelDepthSensor(SensorBase):
-    """Penetration-depth image of each observed pad (the paper's ``tactile``)."""
+    """Gel image of each observed pad (``tactile``): indentation or proximity."""
 
     spec_type: ClassVar[type[SensorSpec]] = GelDepthSpec
     attachments: ClassVar[tuple[str, ...]] = PAD_ATTACHMENTS
@@ -244,10 +273,8 @@ class GelDepthSensor(SensorBase):
         """One pad's ``"indentation"`` image (float32 in [0, 1], noise added) from its raw
         depth and the force it carries."""
         width, length = self.spec.resolved_pad_size_m
-        rows, cols = self.pad_sensor.shape
-        k = self.spec.gel_stiffness_pa_per_m
-        u = indentation_m(depth_m, force_n, k, width * length / (rows * cols))
-        full_m = self.spec.full_scale_force_n / (k * width * length)
+        u = pad_indentation_m(self.spec, depth_m, force_n)
+        full_m = self.spec.full_scale_force_n / (self.spec.gel_stiffness_pa_per_m * width * length)
         return self.pad_sensor.add_noise(np.clip(u / full_m, 0.0, 1.0))
 
     def observe(self, state: BackendState) -> NDArray[np.float32] | NDArray[np.uint8]:

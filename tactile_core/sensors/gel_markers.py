@@ -14,7 +14,9 @@ tiling the sensing area (row 0 at the pad's +y edge, column 0 at its -x edge, as
   the way the touching surface moved relative to the pad, and relaxes when the surface leaves
   it;
 - normal ``dz``: minus the mean gel penetration over the marker's cell (the gel surface is
-  pushed towards the pad, along -z), in ``[-gel_depth_m, 0]``, from the ``gel_depth`` renderer.
+  pushed towards the pad, along -z), in ``[-gel_depth_m, 0]``, from the ``gel_depth`` renderer:
+  by default the indentation of the gel carrying the pad's force, or with
+  ``gel_model="proximity"`` how far into the gel the nearest surface reaches.
 
 In-plane components are clipped to ``[-max_displacement_m, max_displacement_m]``.
 

@@ -8,9 +8,13 @@ what every backend reports.
 
 Model, per pad and per step:
 
-1. **Heightmap.** h = ``heightmap_scale_m`` x the ``gel_depth`` pixel value, i.e. the gel
-   surface's indentation (m) towards the camera; with the default scale (None = ``gel_depth_m``)
-   h is the penetration depth itself, clipped at the gel thickness.
+1. **Heightmap.** h = ``heightmap_scale_m`` x the gel's penetration as a fraction of its
+   thickness, i.e. the gel surface's indentation (m) towards the camera; with the default
+   scale (None = ``gel_depth_m``) h is the penetration itself, clipped at the gel thickness.
+   The penetration follows ``gel_model``: by default the indentation u of the gel carrying
+   the pad's force (so nothing shows without force, and the engine's standoff drops out);
+   ``"proximity"``: how far into the gel the nearest surface reaches, as the paper's
+   ``gel_depth`` image reads it.
 2. **Elastomer spreading.** h is blurred by a Gaussian of std ``gel_blur_sigma_m`` (m; each
    pad on its own, borders extended), which rounds the mesh's facet edges the way a real gel
    rounds a sharp indenter.
@@ -92,7 +96,7 @@ from ..validation import (
     require_vector,
 )
 from .base import PAD_ATTACHMENTS, SensorBase, SensorContext, SensorSpec, register_sensor
-from .gel_depth import GelPadSpec, image_side_px, pad_depths_m
+from .gel_depth import GelPadSpec, image_side_px, pad_depths_m, pad_penetration
 from .tactile import TactileSensor
 
 MAX_LIGHTS = 16
@@ -637,8 +641,13 @@ class GelRGBSensor(SensorBase):
         """(P, S, S/2) gel indentation (m) of each observed pad (image order), blurred by
         ``gel_blur_sigma_m`` unless ``smoothed`` is False."""
         raw = pad_depths_m(self._bound(), state, self.spec.pads, self.pad_sensor)
-        depth = np.stack([self.pad_sensor.normalise(d) for d in raw])
-        h = depth.astype(np.float64) * self.height_scale_m
+        depth = np.stack(
+            [
+                pad_penetration(self.spec, self.pad_sensor, d, float(state.pad_forces_n[i]))
+                for i, d in zip(self.spec.pads, raw, strict=True)
+            ]
+        )
+        h = depth * self.height_scale_m
         if smoothed:
             h = smooth_heightmap(h, self.spec.gel_blur_sigma_m, self.pixel_size_m)
         return h

@@ -8,8 +8,13 @@ Normal pressure (Pa). The engine reports one number per pad, the normal force F 
 exerts on it (``BackendState.pad_forces_n``); the sensor spreads it over the taxels in
 proportion to the mean gel penetration over each taxel (rendered by the ``gel_depth`` renderer
 at ``samples_per_taxel`` samples per taxel along each axis): ``p_ij = F pen_ij / (A sum pen)``,
-so ``sum_ij p_ij A = F`` exactly. Where F > 0 but nothing reaches into the gel over the pad
-(the engine's contact lies off the sensing area, or beyond the gel), F is spread uniformly over
+so ``sum_ij p_ij A = F`` exactly. By default the penetration is the indentation u of the gel
+carrying F (``gel_model="indentation"``), so ``p = k u`` with ``k = gel_modulus_pa /
+gel_depth_m``, the Winkler layer's own pressure (while u stays under the gel's thickness);
+``"proximity"`` spreads F by how far into the gel the nearest surface reaches, which also
+loads surfaces up to 3 mm short of touching. Where F > 0 but nothing reaches into the gel over
+the pad (the engine's contact lies off the sensing area, or beyond the gel), F is spread
+uniformly over
 the pad, so the total still holds. F = 0 gives zero pressure whatever the penetration. F is
 first clipped to ``max_force_n``, so the pressure bound ``max_force_n / A`` (the whole bound on
 one taxel) is never exceeded and the total is exact for every force up to ``max_force_n``.

@@ -49,7 +49,7 @@ from ..geometry import invert
 from ..specs import TactileSensorSpec
 from ..validation import require_int_range, require_range
 from .base import SceneGeometry
-from .gel_depth import GelPadSpec, pad_depths_m
+from .gel_depth import GelPadSpec, pad_depths_m, pad_penetration
 from .tactile import TactileSensor
 
 MAX_LATTICE_STEPS = 64
@@ -341,8 +341,10 @@ class CellPenetration:
     """Mean gel penetration (m) over each cell of a rows x cols grid tiling a pad.
 
     The pad's depth image is rendered at ``k`` pixels per cell along each axis by a
-    :class:`TactileSensor` (the ``gel_depth`` renderer, noise-free); penetration is
-    ``gel_depth_m x`` pixel value, in [0, gel_depth_m], averaged per cell. ``k`` is
+    :class:`TactileSensor` (the ``gel_depth`` renderer, noise-free). Penetration, in [0,
+    gel_depth_m] and averaged per cell, follows the spec's ``gel_model``: the indentation of
+    the gel carrying the pad's force (``"indentation"``), or how far into the gel the nearest
+    surface reaches (``"proximity"``, ``gel_depth_m x`` the proximity pixel value). ``k`` is
     ``samples_per_cell``, raised where needed so the render has at least 8 pixels a side.
     Cells follow the image convention: row 0 at the pad's +y edge, column 0 at its -x edge.
     """
@@ -359,6 +361,7 @@ class CellPenetration:
                 f"{rows * k} x {cols * k} render; at most {self.MAX_RENDER_PX} a side"
             )
         self.rows, self.cols, self.k = rows, cols, k
+        self.spec = spec
         self.gel_depth_m = spec.gel_depth_m
         self.sensor = TactileSensor(
             TactileSensorSpec(
@@ -377,7 +380,7 @@ class CellPenetration:
 
         The render is shared (per state) with every sensor that renders the same pad view."""
         depth = pad_depths_m(scene, state, (pad,), self.sensor)[0]
-        image = self.sensor.normalise(depth).astype(np.float64)
+        image = pad_penetration(self.spec, self.sensor, depth, float(state.pad_forces_n[pad]))
         blocks = image.reshape(self.rows, self.k, self.cols, self.k)
         penetration = blocks.mean(axis=(1, 3)) * self.gel_depth_m
         touched = (blocks > 0.0).mean(axis=(1, 3))

@@ -4,6 +4,13 @@
 - r_f = -0.3 when the object breaks, -0.7 when it falls;
 - r_c = P / T on every non-terminal step, P the fraction of tactile pixels >= 0.3 (normalised)
   and T the episode step limit. The best return is therefore just under 2.
+
+P is read from the env's own gel-depth pads, whatever is observed (their model is the env's
+``gel_model``).
+The paper means "at least 30% of the maximum tactile value": on the default indentation image
+the maximum, 1, is a full-pad press at ``full_scale_force_n`` (10 N), so 0.3 keeps that meaning
+(a flat face counts from 3 N, a round one where its pressure passes 30% of the full-scale
+pressure); on the proximity image a pixel reaches 0.3 when a surface is within 2.1 mm of the pad.
 """
 
 from __future__ import annotations

@@ -27,9 +27,9 @@ POLICY_INPUTS: tuple[tuple[str, str], ...] = (("tactile", "gel_depth"), ("propri
 """(key, sensor) the scripted policy reads; added to a recording whose sensors lack the key."""
 
 
-def _policy(name: str) -> Callable[[Any], Any]:
+def _policy(name: str, env: gym.Env) -> Callable[[Any], Any]:
     if name == "scripted":
-        return ScriptedGraspPolicy()
+        return ScriptedGraspPolicy.for_env(env)
     return ConstantPolicy(1.0 if name == "always_close" else -1.0)
 
 
@@ -63,7 +63,7 @@ def record_sensor_episodes(
         env = gym.make(ENV_ID, **kwargs)
         try:
             space = env.observation_space
-            policy = _policy("scripted" if name == _AGAIN else name)
+            policy = _policy("scripted" if name == _AGAIN else name, env)
             obs, _ = env.reset(seed=seed)
             frames = [obs]
             done = False

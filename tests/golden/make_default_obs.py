@@ -1,17 +1,23 @@
 """Record the golden hashes of the default observations (run deliberately, then commit).
 
-The default sensor tuple must reproduce the observations of the library before sensors became
-plug-ins, bit for bit. This script runs the scripted baseline for one episode per backend and
-stores a SHA-256 of every observation array at every step; ``tests/test_sensor_defaults.py``
-replays the same episode and compares. Regenerate only when a change of the default
-observations is intended:  ``python tests/golden/make_default_obs.py``.
+Two records, each one scripted-baseline episode per backend with a SHA-256 of every observation
+array at every step; ``tests/test_sensor_defaults.py`` replays them and compares:
+
+- ``default_obs.json``: the default sensor tuple (its ``tactile`` the indentation gel since #15).
+  Regenerate only when a change of the default observations is intended:
+  ``python tests/golden/make_default_obs.py``.
+- ``paper_obs.json``: the paper's observations (``gel_model="proximity"``), recorded before
+  sensors became plug-ins and never regenerated: they must keep being reproduced bit for bit
+  (``python tests/golden/make_default_obs.py --check-paper`` compares).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -19,7 +25,10 @@ import numpy as np
 import tactile_core as tc
 
 GOLDEN = Path(__file__).with_name("default_obs.json")
+PAPER_GOLDEN = Path(__file__).with_name("paper_obs.json")
 EPISODE = {"image_size": 128, "seed": 7, "scenario": "basic"}
+PAPER = {"gel_model": "proximity"}
+"""Env kwargs of the paper's observations and reward, the library's defaults before #15."""
 
 
 def digest(obs: dict[str, np.ndarray]) -> dict[str, str]:
@@ -32,9 +41,10 @@ def digest(obs: dict[str, np.ndarray]) -> dict[str, str]:
     return out
 
 
-def run_episode(backend: str, **env_kwargs: object) -> list[dict[str, str]]:
+def run_episode(backend: str, **env_kwargs: Any) -> list[dict[str, str]]:
+    """Hashes of one scripted episode; the baseline tuned to the env's ``tactile`` model."""
     env = gym.make(tc.ENV_ID, backend=backend, **{**EPISODE, **env_kwargs})
-    policy = tc.ScriptedGraspPolicy()
+    policy = tc.ScriptedGraspPolicy.for_env(env)
     obs, _ = env.reset(seed=EPISODE["seed"])
     hashes = [digest(obs)]
     done = False
@@ -46,9 +56,18 @@ def run_episode(backend: str, **env_kwargs: object) -> list[dict[str, str]]:
     return hashes
 
 
+def record(**env_kwargs: Any) -> dict[str, Any]:
+    return {
+        "episode": EPISODE,
+        "steps": {b: run_episode(b, **env_kwargs) for b in ("pybullet", "sapien")},
+    }
+
+
 if __name__ == "__main__":
-    record = {"episode": EPISODE, "steps": {b: run_episode(b) for b in ("pybullet", "sapien")}}
-    GOLDEN.write_text(json.dumps(record, indent=1) + "\n")
-    print(
-        f"wrote {GOLDEN}: " + ", ".join(f"{b} {len(s)} frames" for b, s in record["steps"].items())
-    )
+    if sys.argv[1:] == ["--check-paper"]:
+        same = record(**PAPER) == json.loads(PAPER_GOLDEN.read_text())
+        print(f"paper tuple reproduces {PAPER_GOLDEN.name}: {same}")
+        sys.exit(0 if same else 1)
+    rec = record()
+    GOLDEN.write_text(json.dumps(rec, indent=1) + "\n")
+    print(f"wrote {GOLDEN}: " + ", ".join(f"{b} {len(s)} frames" for b, s in rec["steps"].items()))
