@@ -94,7 +94,8 @@ class ScriptedGraspPolicy:
         cls, robot: RobotSpec, gel_model: str = "indentation", **overrides: float | bool
     ) -> ScriptedGraspPolicy:
         """The baseline scaled to ``robot``'s gripper: its stroke, and a reference width of
-        the same fraction of the stroke as the 2F-85's (40 of 85 mm). Actions are fractions
+        the same fraction of the stroke as the 2F-85's (44 of 85 mm on the indentation image,
+        40 on the proximity one). Actions are fractions
         of the gripper's own top speed, so the default closing action covers the same share
         of the stroke per second on every gripper, and the grasp phase of
         :meth:`GraspTaskConfig.for_gripper` leaves it the same share of the phase. For the

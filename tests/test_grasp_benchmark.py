@@ -69,6 +69,26 @@ def test_a_proximity_sweep_trains_and_evaluates_on_the_papers_image(tmp_path, mo
     # The default keeps the job specs of before (no env kwargs added).
     default = Sweep(get_sweep_preset("smoke"), tmp_path, "sapien", ["sapien"]).train_jobs()[0]
     assert "gel_model" not in default["train_overrides"].get("env_kwargs", {})
+    # One model for training and evaluation: the preset's field, not an env kwarg of training.
+    overrides = {"env_kwargs": {"gel_model": "proximity"}}
+    with pytest.raises(ValueError, match=r"env_kwargs'\]\['gel_model'\]: set SweepPreset"):
+        replace(get_sweep_preset("smoke"), train_overrides=overrides)
+
+
+def test_a_sweep_does_not_resume_a_folder_made_on_another_gel_model(tmp_path) -> None:
+    """Job ids do not name the gel model: resuming a folder of the other model would mix two
+    images' results in one table. A folder from before #15 (no gel_model) is proximity."""
+    preset = get_sweep_preset("smoke")
+    out = tmp_path / "old"
+    out.mkdir()
+    old_preset = {k: v for k, v in dataclasses.asdict(preset).items() if k != "gel_model"}
+    (out / "results.json").write_text(json.dumps({"preset": old_preset}))
+    with pytest.raises(ValueError, match=r"gel_model: .* 'proximity', this run asks for 'indent"):
+        Sweep(preset, out, "sapien", ["sapien"]).run()
+    assert sorted(p.name for p in out.iterdir()) == ["results.json"]  # refused before any job
+    # The same folder with the model it was made on passes the check (and the plan is empty).
+    empty = replace(preset, gel_model="proximity", methods=(), scenarios=())
+    Sweep(empty, out, "sapien", ["sapien"]).run()
 
 
 def test_paper_preset_runs_a_few_updates(tmp_path) -> None:

@@ -90,6 +90,12 @@ class SweepPreset:
         require_int_range("eval_episodes", self.eval_episodes, 1)
         require_int_range("workers", self.workers, 1)
         require_choice("gel_model", self.gel_model, GEL_MODELS)
+        if "gel_model" in dict(self.train_overrides).get("env_kwargs", {}):
+            # Evaluation reads the preset's field: one set here alone would train on another image.
+            raise ValueError(
+                "train_overrides['env_kwargs']['gel_model']: set SweepPreset.gel_model instead "
+                "(it applies to training and evaluation alike)"
+            )
         if self.eval_variation is not None and self.eval_variation not in VARIATIONS:
             raise ValueError(
                 f"unknown eval_variation {self.eval_variation!r}; valid names: "

@@ -220,8 +220,25 @@ class Sweep:
         write_json_atomic(path, self.collect())
         return path
 
+    def _check_same_gel_model(self) -> None:
+        """Refuse to resume a results folder made on another gel model: job ids do not name
+        it, so its finished jobs would join this sweep's table. A folder from before #15
+        records none; those sweeps ran on the proximity image."""
+        path = self.out / "results.json"
+        if not path.is_file():
+            return
+        preset = json.loads(path.read_text()).get("preset", {})
+        recorded = preset.get("gel_model", "proximity")
+        if recorded != self.preset.gel_model:
+            raise ValueError(
+                f"gel_model: {self.out} holds a sweep on {recorded!r}, this run asks for "
+                f"{self.preset.gel_model!r}; resume it with --gel-model {recorded} or use "
+                "another --out"
+            )
+
     # -- execution -----------------------------------------------------------------------
     def run(self) -> Path:
+        self._check_same_gel_model()
         self.out.mkdir(parents=True, exist_ok=True)
         self._execute([j for j in self.train_jobs() if self._done(j["id"]) is None], "train")
         trained = {

@@ -14,10 +14,10 @@ gel_depth_m``, the Winkler layer's own pressure (while u stays under the gel's t
 ``"proximity"`` spreads F by how far into the gel the nearest surface reaches, which also
 loads surfaces up to 3 mm short of touching. Where F > 0 but nothing reaches into the gel over
 the pad (the engine's contact lies off the sensing area, or beyond the gel), F is spread
-uniformly over
-the pad, so the total still holds. F = 0 gives zero pressure whatever the penetration. F is
-first clipped to ``max_force_n``, so the pressure bound ``max_force_n / A`` (the whole bound on
-one taxel) is never exceeded and the total is exact for every force up to ``max_force_n``.
+uniformly over the pad, so the total still holds. F = 0 gives zero pressure whatever the
+penetration. F is first clipped to ``max_force_n``, so the pressure bound ``max_force_n / A``
+(the whole bound on one taxel) is never exceeded and the total is exact for every force up to
+``max_force_n``.
 
 Shear (Pa, along the pad's x and y). An elastic gel layer of shear modulus G and thickness h
 (``gel_shear_modulus_pa``, ``gel_depth_m``), bonded to the rigid pad, sheared by the object's
