@@ -90,6 +90,11 @@ if ENV_ID not in _gym.registry:
         # limit from the env itself: a task of another horizon needs
         # gym.make(..., max_episode_steps=task.max_steps) (documented in the env).
         max_episode_steps=GraspTaskConfig().max_steps,
+        # gymnasium's passive checker marks itself done before the env's first reset returns,
+        # so a refused first reset() left every later step() failing inside the checker. The
+        # env validates its own arguments, actions and reports (and the test suite runs
+        # gymnasium's full check_env on it), so the passive one is off.
+        disable_env_checker=True,
     )
 
 __all__ += ["ENV_ID", "SCENARIOS", "ConstantPolicy", "GraspTaskConfig", "ScriptedGraspPolicy"]

@@ -55,6 +55,12 @@ RESET_OPTIONS: tuple[str, ...] = ("object", "variation")
 SCENE_VIEW_COLOURS = np.array([[235, 235, 240], [90, 90, 100], [200, 60, 60]], dtype=np.uint8)
 
 
+def _exception_text(err: BaseException) -> str:
+    """``Type: message`` on one line, so that a fault's reason names what was raised."""
+    message = " ".join(str(err).split())
+    return f"{type(err).__name__}: {message}" if message else type(err).__name__
+
+
 def check_seed(field: str, seed: object) -> int | None:
     """None or a non-negative int (numpy's seeding range), else ValueError naming ``field``."""
     if seed is None:
@@ -105,7 +111,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
 
     The unit is the gripper's maximum closing speed per jaw (``robot.gripper``: 0.05 m/s for the
     2F-85, 0.2 m/s for the Panda hand). Out-of-range values are clipped to [-1, 1]; a NaN or
-    infinite action, or one of another shape than (1,), raises ``ValueError``.
+    infinite action, one of another shape than (1,) (a scalar or (1, 1) too), or one that is not
+    int or float (complex, string, bool, object) raises ``ValueError``.
 
     ## Observation Space
 
@@ -163,8 +170,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     Randomness (the object, ``random_move``'s three way points and goal, the engine's seed and,
     with ``variation``, the object's offset, turn, stiffness, friction and mass) comes from the
     env's ``np_random``. An object that collapsed under its own weight while
-    settling is refused (``ValueError``); a fault while settling raises
-    :class:`~tactile_core.backend.SimulationError`. At construction, an object the gripper cannot
+    settling is refused (``ValueError``); a fault while settling (any exception from the
+    backend included) raises :class:`~tactile_core.backend.SimulationError`, and the env stays
+    usable: a later ``reset()`` starts afresh. At construction, an object the gripper cannot
     grasp (:class:`tactile_core.placement.GraspLimits`) or the backend cannot run is refused.
 
     ## Episode End
@@ -177,8 +185,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
       below ``task.collapse_volume_fraction``, 0.5, of rest); or a simulation fault.
     - Simulation fault: a backend report with a non-finite or malformed field, a negative force,
       an object node more than ``task.blowup_distance_m`` (1 m) from the TCP, or a
-      :class:`~tactile_core.backend.SimulationError` from the engine ends the episode:
-      ``terminated=True``, ``info["sim_error"]`` and ``info["sim_error_reason"]``, reward 0 and
+      :class:`~tactile_core.backend.SimulationError` or any other exception out of the
+      backend's ``step()`` or ``state()`` ends the episode: ``terminated=True``,
+      ``info["sim_error"]`` and ``info["sim_error_reason"]`` (for an exception, ``"engine
+      error: <type>: <message>"``), reward 0 and
       the last valid observation (inside the space). The next ``reset()`` reloads the world.
     - Truncation: the env judges its own last step (success or failure) and terminates there,
       so by itself it never truncates. ``gym.make`` adds gymnasium's ``TimeLimit`` of 64 steps
@@ -467,15 +477,22 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             target = start + (grasp - start) * min(1.0, k / max(1, cfg.descent_steps - 1))
             try:
                 self._backend.step(GripperCommand(pose_from_rpy(target, (0, 0, 0)), 0.0))
-            except SimulationError as err:
+            except Exception as err:  # any engine exception is a fault, not only ours
                 raise SimulationError(
-                    f"reset(): the simulation failed while object {obj.name!r} settled: {err}"
+                    f"reset(): the simulation failed while object {obj.name!r} settled: "
+                    f"{_exception_text(err)}"
                 ) from err
         self._object = obj
         self._monitor = EpisodeMonitor(cfg, obj, mesh)
         self._step_count = 0
         self._episode_over = False
-        state = self._backend.state()
+        try:
+            state = self._backend.state()
+        except Exception as err:
+            raise SimulationError(
+                f"reset(): the engine failed to report the scene of object {obj.name!r}: "
+                f"{_exception_text(err)}"
+            ) from err
         fault = self._fault(state, mesh)
         if fault is not None:
             raise SimulationError(
@@ -506,8 +523,11 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             self._backend.step(GripperCommand(target, speed))
             state = self._backend.state()
             fault = self._fault(state, self._monitor.mesh)
-        except SimulationError as err:
-            fault = f"engine error: {err}"
+        except Exception as err:
+            # Whatever an engine raises (a solver's RuntimeError, a binding's TypeError...)
+            # ends the episode under the fault contract: an escaped exception would leave the
+            # episode open with the engine in an unknown state.
+            fault = f"engine error: {_exception_text(err)}"
         if fault is not None:
             return self._end_with_sim_error(fault)
         self._last_state = state
@@ -562,9 +582,16 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             )
 
     def _action_to_speed(self, action: NDArray[np.float32]) -> float:
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (1,):
-            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
+        raw = np.asarray(action)
+        # Real numbers only: numpy would turn "0.5" into 0.5 and drop a complex part.
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(
+                f"action must be real numbers (an int or float array of shape (1,) in "
+                f"[-1, 1]), got dtype {raw.dtype}"
+            )
+        if raw.shape != (1,):
+            raise ValueError(f"action must have shape (1,), got {raw.shape}")
+        a = raw.astype(np.float64)
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {a[0]!r}")
         # Documented behaviour: out-of-range commands are clipped, not rejected.
