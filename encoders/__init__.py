@@ -35,7 +35,7 @@ Example:
 
 Add your own with ``@register_encoder("mine")`` on a subclass, or from another distribution
 with a ``tactile_grasp.encoders`` entry point naming the class; :data:`ENCODERS` is the
-registry (the library's one :class:`tactile_core.registry.Registry` type).
+registry (the library's one :class:`tactile_registry.Registry` type).
 
 The Stable-Baselines3 adapter lives in :mod:`encoders.sb3` (needs the ``sb3`` extra).
 """

@@ -1,4 +1,4 @@
-"""The encoder registry behind :func:`make_encoder`: a :class:`tactile_core.registry.Registry`
+"""The encoder registry behind :func:`make_encoder`: a :class:`tactile_registry.Registry`
 of :class:`VisuoTactileEncoder` subclasses, with the same semantics as every other registry
 (exact names, ``ValueError`` for every refusal, entry points of the ``tactile_grasp.encoders``
 group loaded on first lookup)."""
@@ -9,7 +9,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 from encoders.base import VisuoTactileEncoder
-from tactile_core.registry import ENTRY_POINT_PREFIX, Registry
+from tactile_registry import ENTRY_POINT_PREFIX, Registry
 
 __all__ = ["ENCODERS", "available_encoders", "encoder_class", "make_encoder", "register_encoder"]
 

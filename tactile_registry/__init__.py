@@ -1,6 +1,10 @@
 """Name -> entry registries: adding a backend, object, robot, sensor, scenario or encoder is a
 registration, never an edit of the core.
 
+This package is the bottom layer of the library: it imports the standard library only, so that
+both :mod:`tactile_core` and the simulator-free :mod:`encoders` use the one :class:`Registry`
+without ``import encoders`` loading the core. :mod:`tactile_core.registry` re-exports it.
+
 Every registry in the library is a :class:`Registry` and has three sources, the same for every
 kind:
 
@@ -17,7 +21,7 @@ is itself an entry of the registry's type (or something the registry's ``adapt``
 one); anything else, and any failure to import it, is a ``ValueError`` naming the entry point,
 its group and its distribution when that name is looked up.
 
->>> from tactile_core.registry import Registry
+>>> from tactile_registry import Registry
 >>> shapes = Registry("shape", builtins={"sqrt": "math:sqrt"})
 >>> @shapes.register("square")
 ... def make_square():
@@ -36,6 +40,8 @@ import sys
 from collections.abc import Callable, Iterator, Mapping
 from types import ModuleType
 from typing import Any, Generic, NoReturn, TypeVar
+
+__all__ = ["ENTRY_POINT_PREFIX", "Registry", "require_named"]
 
 T = TypeVar("T")
 

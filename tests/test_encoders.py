@@ -218,10 +218,13 @@ def test_same_seed_same_output(name: str) -> None:
     torch.testing.assert_close(outs[0], outs[1], rtol=0, atol=0)
 
 
-def test_import_does_not_pull_simulators_or_sb3() -> None:
+def test_import_needs_torch_and_numpy_alone() -> None:
+    # The encoders are usable in a project that has no simulator: no engine, no SB3, and none
+    # of the core (nor gymnasium or scipy, which the core brings).
     code = (
         "import sys, encoders\n"
-        "bad = {'pybullet', 'sapien', 'stable_baselines3', 'tactile_core.env', 'backends'}\n"
+        "bad = {'pybullet', 'sapien', 'stable_baselines3', 'backends', 'agents',\n"
+        "       'tactile_core', 'gymnasium', 'scipy'}\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in bad))\n"
     )
     proc = subprocess.run(

@@ -3,6 +3,7 @@ type checks, errors that list the valid names; and configs validated against liv
 
 from __future__ import annotations
 
+import subprocess
 import sys
 import textwrap
 from dataclasses import replace
@@ -254,3 +255,25 @@ def test_scenario_path_is_checked_against_the_live_lift_paths() -> None:
         assert scenario.path == "registry_test_hop"
     finally:
         LIFT_PATHS.remove("registry_test_hop")
+
+
+def test_one_registry_type_importable_without_the_core() -> None:
+    # tactile_core.registry re-exports the dependency-free leaf: one class, both names work.
+    import doctest
+
+    import tactile_core.registry as core_registry
+    import tactile_registry
+
+    assert tc.Registry is core_registry.Registry is tactile_registry.Registry
+    for module in (tactile_registry, core_registry):
+        result = doctest.testmod(module)
+        assert result.attempted > 0 and result.failed == 0, module.__name__
+    code = (
+        "import sys, tactile_registry\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in\n"
+        "             {'tactile_core', 'encoders', 'numpy', 'torch'}))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
+    assert proc.stdout.strip() == "[]"
