@@ -11,6 +11,7 @@ from benchmarks.grasp.stats import (
     PAPER_ORDER,
     VERDICTS,
     bootstrap_rates,
+    clopper_pearson,
     compare,
     estimate,
     order_summary,
@@ -40,9 +41,24 @@ def test_seed_spread_widens_the_interval() -> None:
     assert (spread.high - spread.low) > 1.5 * (steady.high - steady.low)
 
 
-def test_all_or_nothing_has_a_zero_width_interval() -> None:
-    assert estimate(trials([1.0, 1.0])).cell() == "100% [100, 100]"
-    assert estimate(trials([0.0])).cell() == "0% [0, 0]"
+def test_all_or_nothing_gets_the_exact_binomial_interval() -> None:
+    """Resampling all-alike trials gives a point; the exact (Clopper-Pearson) bound does not:
+    0 of 2 is [0, 84%], 40 of 40 is [91, 100%], 0 of 20 is [0, 17%]."""
+    assert estimate([[0, 0]]).cell() == "0% [0, 84]"
+    assert estimate([[0]]).cell() == "0% [0, 98]"
+    assert estimate(trials([1.0, 1.0])).cell() == "100% [91, 100]"
+    assert estimate(trials([0.0])).cell() == "0% [0, 17]"
+    assert clopper_pearson(0, 2)[1] == pytest.approx(1 - 0.025**0.5)
+    low, high = clopper_pearson(5, 10)
+    assert low < 0.5 < high and high - 0.5 == pytest.approx(0.5 - low)
+
+
+def test_few_trials_do_not_decide_a_pair() -> None:
+    """2 of 2 against 0 of 2 always differ by 100 points in the bootstrap, yet prove nothing."""
+    pair = compare("A", [[1, 1]], "B", [[0, 0]])
+    assert pair.difference == pytest.approx(1.0) and pair.low < 0 < pair.high
+    assert pair.verdict.startswith("undecided")
+    assert compare("A", [[0, 0]], "B", [[0]]).verdict.startswith("undecided")
 
 
 def test_a_clear_gap_decides_and_equal_rates_stay_undecided() -> None:

@@ -7,6 +7,13 @@ trials with replacement (trial outcomes are 0/1, so a seed's resampled rate is a
 Binomial(n, p) / n draw). Resampling seeds is what makes two seeds honest: the spread between
 training runs, not only the trial count, sets the width.
 
+The bootstrap alone is blind where trials are few or all alike: 0 successes in 2 trials
+resample to 0 every time, a "0% [0, 0]" interval. So every interval is also at least as wide as
+the exact binomial one of the pooled trials (Clopper-Pearson: 0 of 2 is [0, 84%]), and a
+difference's interval at least as wide as the MOVER interval built from the two exact ones
+(Newcombe's construction: 2 of 2 against 0 of 2 does not decide). With many trials and
+several seeds the bootstrap is the wider and decides; with few, the binomial bound does.
+
 Two methods are compared by the bootstrap of the difference of their rates (independent
 replicates of each): its 95% interval and the probability that the first beats the second
 (the share of replicates with a positive difference, ties counted half). A pair of the paper's
@@ -18,6 +25,7 @@ fixed, so the same results give the same report.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -43,7 +51,7 @@ class Estimate:
     """Mean over seeds of the per-seed success rate."""
     low: float
     high: float
-    """The bootstrap interval (``CONFIDENCE``)."""
+    """The interval (``CONFIDENCE``): the bootstrap's, widened to the exact binomial one."""
     seeds: int
     trials: int
     """Trials in all (summed over seeds)."""
@@ -107,6 +115,30 @@ def bootstrap_rates(
     return (rng.binomial(n[picks], p[picks]) / n[picks]).mean(axis=1)
 
 
+def clopper_pearson(
+    successes: int, trials: int, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
+    """Exact (Clopper-Pearson) binomial interval of ``successes`` in ``trials``."""
+    require_int_range("trials", trials, 1)
+    require_int_range("successes", successes, 0, trials)
+    require_range("confidence", confidence, 0.0, 1.0, low_inclusive=False, high_inclusive=False)
+    from scipy.stats import beta  # on use: the report's import stays light
+
+    alpha = 1.0 - confidence
+    low = 0.0 if successes == 0 else float(beta.ppf(alpha / 2, successes, trials - successes + 1))
+    high = (
+        1.0
+        if successes == trials
+        else float(beta.ppf(1 - alpha / 2, successes + 1, trials - successes))
+    )
+    return low, high
+
+
+def _pooled(arrays: list[np.ndarray]) -> tuple[int, int]:
+    """(successes, trials) over every seed."""
+    return int(sum(a.sum() for a in arrays)), int(sum(a.size for a in arrays))
+
+
 def _interval(values: np.ndarray, confidence: float) -> tuple[float, float]:
     tail = 50 * (1 - confidence)
     low, high = np.percentile(values, [tail, 100 - tail])
@@ -119,10 +151,13 @@ def estimate(
     replicates: int = BOOTSTRAP_REPLICATES,
     rng: np.random.Generator | None = None,
 ) -> Estimate:
-    """Success rate of grouped trials with its hierarchical-bootstrap interval."""
+    """Success rate of grouped trials with its hierarchical-bootstrap interval, widened to the
+    exact binomial interval of the pooled trials (never narrower than the trial count allows)."""
     require_range("confidence", confidence, 0.0, 1.0, low_inclusive=False, high_inclusive=False)
     arrays = _checked("groups", groups)
     low, high = _interval(bootstrap_rates(arrays, replicates, rng), confidence)
+    exact_low, exact_high = clopper_pearson(*_pooled(arrays), confidence)
+    low, high = min(low, exact_low), max(high, exact_high)
     rate = float(np.mean([a.mean() for a in arrays]))
     return Estimate(rate, low, high, len(arrays), int(sum(a.size for a in arrays)))
 
@@ -142,10 +177,13 @@ def compare(
     b = bootstrap_rates(_checked(second, second_groups), replicates, rng)
     diff = a - b
     low, high = _interval(diff, confidence)
+    first_arrays, second_arrays = _checked(first, first_groups), _checked(second, second_groups)
     point = float(
-        np.mean([np.mean(g) for g in _checked(first, first_groups)])
-        - np.mean([np.mean(g) for g in _checked(second, second_groups)])
+        np.mean([np.mean(g) for g in first_arrays]) - np.mean([np.mean(g) for g in second_arrays])
     )
+    # Few trials: the bootstrap of 2 vs 2 all-alike trials is a point; the exact bound is not.
+    exact_low, exact_high = mover(*_pooled(first_arrays), *_pooled(second_arrays), confidence)
+    low, high = min(low, exact_low), max(high, exact_high)
     if low > 0:
         verdict = VERDICTS[0]
     elif high < 0:
@@ -154,6 +192,26 @@ def compare(
         verdict = VERDICTS[2]
     p_better = float(np.mean(diff > 0) + 0.5 * np.mean(diff == 0))
     return Comparison(first, second, point, low, high, p_better, verdict)
+
+
+def mover(
+    first_successes: int,
+    first_trials: int,
+    second_successes: int,
+    second_trials: int,
+    confidence: float = CONFIDENCE,
+) -> tuple[float, float]:
+    """Interval of the difference of two binomial rates (first minus second) by the method of
+    variance estimates recovery (MOVER, Newcombe's construction) from the two exact
+    Clopper-Pearson intervals: conservative where trials are few."""
+    p1, p2 = first_successes / first_trials, second_successes / second_trials
+    l1, u1 = clopper_pearson(first_successes, first_trials, confidence)
+    l2, u2 = clopper_pearson(second_successes, second_trials, confidence)
+    d = p1 - p2
+    return (
+        d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
+        d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2),
+    )
 
 
 def order_verdict(
