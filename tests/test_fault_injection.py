@@ -1,11 +1,14 @@
 """The fault contract on both engines: a backend wrapped to inject NaN and inf into every
-field of its report, a far-flung object, or an engine exception; each fault ends its episode
-with ``sim_error``, an observation inside the space and reward 0, and the next episode runs."""
+field of its report, a far-flung object, or an engine exception (``SimulationError``, or any
+other exception out of the backend's ``step()`` or ``state()``); each fault ends its episode
+with ``sim_error``, an observation inside the space and reward 0, and the next episode runs.
+``evaluate()`` records a faulted episode and keeps every other record; an env whose first
+``reset()`` was refused stays usable."""
 
 from __future__ import annotations
 
 from dataclasses import fields, replace
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -13,12 +16,18 @@ import pytest
 
 import tactile_core as tc
 from tactile_core.backend import BACKENDS, BackendState, SimulationError
+from tactile_core.evaluation import evaluate
 
 STATE_FIELDS = [f.name for f in fields(BackendState)]
 FAULTS = [(name, v) for name in STATE_FIELDS for v in ("nan", "inf")] + [
     ("far_object", None),
     ("engine_error", None),
+    ("step_raises", "RuntimeError"),
+    ("step_raises", "TypeError"),
+    ("state_raises", "RuntimeError"),
 ]
+#: What an engine may raise besides SimulationError (a solver, a binding, a bad index...).
+RAISED: dict[str, type[Exception]] = {"RuntimeError": RuntimeError, "TypeError": TypeError}
 INJECT_AT_STEP = 3  # agent steps into the episode
 
 
@@ -60,9 +69,17 @@ def faulty_backend(inner: str) -> str:
                 if self.countdown == 0 and self.fault[0] == "engine_error":
                     self.fault = None
                     raise SimulationError("injected engine failure")
+                if self.countdown == 0 and self.fault[0] == "step_raises":
+                    kind = self.fault[1]
+                    self.fault = None
+                    raise RAISED[str(kind)]("injected step failure")
             self.inner.step(command)
 
         def state(self) -> BackendState:
+            if self.fault is not None and self.countdown == 0 and self.fault[0] == "state_raises":
+                kind = self.fault[1]
+                self.fault = None
+                raise RAISED[str(kind)]("injected state failure")
             state = self.inner.state()
             if self.fault is not None and self.countdown == 0:
                 state = _corrupt(state, *self.fault)
@@ -98,6 +115,8 @@ def test_fault_ends_the_episode_cleanly_and_the_next_one_runs(env, fault) -> Non
             assert not terminated and not info["sim_error"]
     assert terminated and not truncated and info["sim_error"], info
     assert reward == 0.0 and info["sim_error_reason"]
+    if fault[0] in ("step_raises", "state_raises"):  # the reason names what was raised
+        assert f"{fault[1]}: injected" in info["sim_error_reason"], info["sim_error_reason"]
     assert env.observation_space.contains(obs)
     with pytest.raises(RuntimeError, match="episode has ended"):
         env.step(action)
@@ -105,3 +124,93 @@ def test_fault_ends_the_episode_cleanly_and_the_next_one_runs(env, fault) -> Non
     for _ in range(INJECT_AT_STEP + 2):
         obs, reward, terminated, truncated, info = env.step(action)
         assert not info["sim_error"] and env.observation_space.contains(obs)
+
+
+class _ArmedPolicy:
+    """Closes the jaws; arms the env's faulty backend at the start of chosen episodes."""
+
+    def __init__(self, env: gym.Env, fault: tuple[str, str | None], episodes: set[int]) -> None:
+        self.env, self.fault, self.episodes, self.episode = env, fault, episodes, -1
+
+    def reset(self) -> None:
+        self.episode += 1
+        self.armed = self.episode in self.episodes
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        if self.armed:  # on the episode's first step, once reset() has run
+            self.env.unwrapped._backend.arm(self.fault, INJECT_AT_STEP)
+            self.armed = False
+        return np.array([0.3], np.float32)
+
+
+def test_evaluate_records_a_faulted_episode_and_keeps_the_others(env) -> None:
+    policy = _ArmedPolicy(env, ("step_raises", "RuntimeError"), episodes={1})
+    records = evaluate(env, policy, episodes=3, seed=0)
+    assert [r.seed for r in records] == [0, 1, 2]
+    assert records[1].outcome == "sim_error" and records[1].steps == INJECT_AT_STEP
+    assert "RuntimeError: injected step failure" in records[1].error
+    assert records[0].outcome != "sim_error" and records[2].outcome != "sim_error"
+    assert records[0].error == records[2].error == ""
+
+
+class _RaisingEnv(gym.Env):
+    """An env (not TactileGrasp) whose reset or step raises in chosen episodes."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, raise_in_reset: set[int], raise_in_step: set[int]) -> None:
+        self.raise_in_reset, self.raise_in_step, self.seed_now = raise_in_reset, raise_in_step, -1
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> Any:
+        self.seed_now = int(seed or 0)
+        if self.seed_now in self.raise_in_reset:
+            raise OSError("engine connection lost")
+        return np.zeros(1, np.float32), {"object": "thing"}
+
+    def step(self, action: Any) -> Any:
+        if self.seed_now in self.raise_in_step:
+            raise RuntimeError("solver diverged")
+        return np.zeros(1, np.float32), 1.0, True, False, {"success": True, "object": "thing"}
+
+
+def test_evaluate_records_an_env_that_raises_in_reset_or_step() -> None:
+    env = _RaisingEnv(raise_in_reset={1}, raise_in_step={3})
+    records = evaluate(env, lambda obs: np.zeros(1, np.float32), episodes=5, seed=0)
+    outcomes = [r.outcome for r in records]
+    assert outcomes == ["success", "sim_error", "success", "sim_error", "success"]
+    assert records[1].error == "OSError: engine connection lost" and records[1].steps == 0
+    assert records[3].error == "RuntimeError: solver diverged" and records[3].steps == 1
+
+
+def test_evaluate_raises_a_refused_input_instead_of_recording_it() -> None:
+    class Refusing(_RaisingEnv):
+        def step(self, action: Any) -> Any:
+            raise ValueError("action must have shape (1,), got (2,)")
+
+    with pytest.raises(ValueError, match="action must have shape"):
+        evaluate(Refusing(set(), set()), lambda obs: np.zeros(2, np.float32), episodes=2)
+
+
+@pytest.fixture
+def unreachable_object():
+    """A registered box too wide for the open 2F-85 (removed again afterwards)."""
+    spec = replace(tc.get_object("box"), name="fault_test_wide_box", size_m=(0.2, 0.2, 0.05))
+    tc.OBJECTS.add(spec.name, spec, overwrite=True)
+    yield spec.name
+    tc.OBJECTS.remove(spec.name)
+
+
+def test_a_refused_first_reset_leaves_the_env_usable(unreachable_object: str) -> None:
+    env = gym.make(tc.ENV_ID, backend="pybullet", image_size=32, seed=0)
+    try:
+        with pytest.raises(ValueError, match="fault_test_wide_box"):
+            env.reset(options={"object": unreachable_object})
+        with pytest.raises(RuntimeError, match="call reset"):
+            env.step(np.array([0.3], np.float32))
+        obs, _ = env.reset(seed=0)
+        for _ in range(3):
+            obs, _, _, _, info = env.step(np.array([0.3], np.float32))
+            assert env.observation_space.contains(obs) and not info["sim_error"]
+    finally:
+        env.close()
