@@ -195,7 +195,11 @@ def _backend_class_check(name: str, cls: object) -> None:
 BACKENDS: Registry[type[PhysicsBackend]] = Registry(
     "backend",
     # The shipped engines are imported on first lookup, so `import tactile_core` imports none.
-    builtins={"pybullet": "backends.pybullet", "sapien": "backends.sapien"},
+    builtins={
+        "pybullet": "backends.pybullet",
+        "sapien": "backends.sapien",
+        "mujoco": "backends.mujoco",
+    },
     group=ENTRY_POINT_PREFIX + "backends",
     check=_backend_class_check,
     install_hint="install the '{name}' extra: pip install 'tactile-grasp[{name}]'",
