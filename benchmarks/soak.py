@@ -8,6 +8,11 @@ first meshes, caches) are not counted as a leak.
 
     python -m benchmarks.soak --backend sapien --episodes 1000 --cycles 200
     python -m benchmarks.soak --backend pybullet --episodes 100 --cycles 20
+
+``--max-growth-mb-per-1000 X`` also checks the row (:func:`check`) and exits 1 on a failure;
+the nightly tier (``python -m benchmarks.nightly``) runs both with their memory bounds. The
+CI test (``tests/test_soak.py``) runs a short soak with every check but the memory slope,
+which only a long run measures.
 """
 
 from __future__ import annotations
@@ -27,6 +32,13 @@ import tactile_core as tc
 from .common import markdown_table, write_outputs
 
 POLICIES = ("random", "close", "scripted")
+
+#: The long soaks of the nightly tier: backend -> (episodes, make/close cycles, bound on the
+#: resident memory's growth in MB per 1,000 episodes after a 30-episode warm-up).
+LONG_SOAKS: dict[str, tuple[int, int, float]] = {
+    "sapien": (1000, 200, 20.0),
+    "pybullet": (100, 20, 200.0),
+}
 
 
 def resources() -> dict[str, float]:
@@ -116,6 +128,39 @@ def soak(backend: str, episodes: int, cycles: int, image_size: int, warmup: int)
     }
 
 
+def check(row: dict[str, Any], max_growth_mb_per_1000: float | None) -> list[str]:
+    """What is wrong with a soak's row (empty when nothing): every observation valid, no
+    simulator error, both a success and a broken object among the outcomes, no file handle or
+    thread left behind (episodes or make/close cycles), at most 20 MB over the make/close
+    cycles, and, when ``max_growth_mb_per_1000`` is given, the resident memory's growth per
+    1,000 episodes after the warm-up below it (a slope only a long soak measures)."""
+    failures = []
+    if row["bad_observations"] != 0:
+        failures.append(f"{row['bad_observations']} observations outside their space or NaN")
+    outcomes = row["outcomes"]
+    if outcomes.get("sim_error", 0) != 0:
+        failures.append(f"{outcomes['sim_error']} episodes ended in a simulator error")
+    if not (outcomes.get("success", 0) > 0 and outcomes.get("broken", 0) > 0):
+        failures.append(f"outcomes {outcomes}: expected both a success and a broken object")
+    growth = row["rss_growth_mb_per_1000_episodes"]
+    if max_growth_mb_per_1000 is not None and not growth < max_growth_mb_per_1000:
+        failures.append(
+            f"resident memory grew {growth:.2f} MB per 1000 episodes "
+            f"(limit {max_growth_mb_per_1000})"
+        )
+    if not (row["fds"][1] <= row["fds"][0] + 2 and row["cycle_fd_growth"] <= 2):
+        failures.append(
+            f"file descriptors {row['fds']}, {row['cycle_fd_growth']:+.0f} over the cycles"
+        )
+    if not (row["threads"][1] <= row["threads"][0] and row["cycle_thread_growth"] <= 0):
+        failures.append(
+            f"threads {row['threads']}, {row['cycle_thread_growth']:+.0f} over the cycles"
+        )
+    if not row["cycle_rss_growth_mb"] < 20.0:
+        failures.append(f"make/close cycles grew {row['cycle_rss_growth_mb']:.1f} MB (limit 20)")
+    return failures
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backend", default="sapien")
@@ -124,11 +169,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--warmup", type=int, default=30, help="episodes before measuring")
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--out", default="benchmarks/out")
+    parser.add_argument(
+        "--max-growth-mb-per-1000",
+        type=float,
+        default=None,
+        help="check the row (exit 1 on a failure), with this bound on the memory slope",
+    )
     args = parser.parse_args(argv)
     if args.backend not in tc.backend_names():
         parser.error(f"--backend {args.backend!r}: valid names: {', '.join(tc.backend_names())}")
     if args.episodes <= args.warmup or args.warmup < 0 or args.cycles < 0:
         parser.error("--episodes must exceed --warmup >= 0, and --cycles must be >= 0")
+    if args.max_growth_mb_per_1000 is not None and not args.max_growth_mb_per_1000 > 0:
+        parser.error(f"--max-growth-mb-per-1000 must be > 0, got {args.max_growth_mb_per_1000}")
     row = soak(args.backend, args.episodes, args.cycles, args.image_size, args.warmup)
     table = markdown_table(
         [
@@ -159,8 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(table)
     print("outcomes:", row["outcomes"])
+    limit = args.max_growth_mb_per_1000
+    failures = [] if limit is None else check(row, limit)
+    row["checked"] = {"max_growth_mb_per_1000": limit, "failures": failures}
     write_outputs(args.out, f"soak_{args.backend}", row, table)
-    return 0
+    for failure in failures:
+        print(f"soak {args.backend}: {failure}")
+    return 1 if failures else 0
 
 
 if __name__ == "__main__":
