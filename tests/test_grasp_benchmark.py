@@ -14,7 +14,7 @@ import pytest
 
 from agents import load_checkpoint
 from agents.config import get_preset
-from benchmarks.grasp import jobs, sweep
+from benchmarks.grasp import jobs, report, sweep
 from benchmarks.grasp.presets import BASELINE, METHODS, PRESETS, SweepPreset, get_sweep_preset
 from benchmarks.grasp.report import results_markdown, write_report
 from benchmarks.grasp.sweep import Sweep
@@ -85,7 +85,8 @@ def test_a_sweep_does_not_resume_a_folder_made_on_another_gel_model(tmp_path) ->
     (out / "results.json").write_text(json.dumps({"preset": old_preset}))
     with pytest.raises(ValueError, match=r"gel_model: .* 'proximity', this run asks for 'indent"):
         Sweep(preset, out, "sapien", ["sapien"]).run()
-    assert sorted(p.name for p in out.iterdir()) == ["results.json"]  # refused before any job
+    # Refused before any job (the lock file is the sweep's, not a job's).
+    assert sorted(p.name for p in out.iterdir() if p.name != sweep.LOCK_NAME) == ["results.json"]
     # The same folder with the model it was made on passes the check (and the plan is empty).
     empty = replace(preset, gel_model="proximity", methods=(), scenarios=())
     Sweep(empty, out, "sapien", ["sapien"]).run()
@@ -163,7 +164,8 @@ def test_sweep_records_a_failure_goes_on_and_resumes(tmp_path, monkeypatch) -> N
         return real_eval(spec)
 
     monkeypatch.setattr(sweep, "eval_job", flaky_eval)
-    run = Sweep(tiny_preset(), tmp_path, "sapien", ["sapien"])
+    # In this process (isolate=False), so that the monkeypatched jobs are the ones that run.
+    run = Sweep(tiny_preset(), tmp_path, "sapien", ["sapien"], isolate=False)
     results = json.loads(run.run().read_text())
     status = {e["policy"]: e["status"] for e in results["evaluations"]}
     assert status == {"scripted": "failed", "DRQ-EF": "ok"}
@@ -225,12 +227,15 @@ def test_tables_and_plots_regenerate_from_results_json_alone(tmp_path) -> None:
     md, reward_png, success_png, *_ = write_report(tmp_path)
     text = md.read_text()
     assert "| DRQ-CMA | 70 ± 10% |" in text
-    assert "order (CMA above EF and LF, all above SO) holds here" in text
+    # One verdict per scenario, from the intervals: EF and LF overlap, so undecided.
+    assert "| basic | The data cannot decide the paper's order CMA > EF > LF > SO" in text
+    assert text.count("paper's order CMA > EF > LF > SO") == 2  # basic, all scenarios
+    assert "hold" not in text and "Plumbing check" not in text
     assert reward_png.stat().st_size > 1000 and success_png.stat().st_size > 1000
     for cma_seed in results["evaluations"][:2]:
-        cma_seed["summary"]["success_rate"] = 0.3  # CMA 30%: below EF and LF (45%)
+        cma_seed["summary"]["success_rate"] = 0.0  # CMA 0%: far below EF (45%)
     text = results_markdown(results)
-    assert "does NOT hold (CMA is not above both EF and LF) here" in text
+    assert "| basic | The paper's order CMA > EF > LF > SO is contradicted" in text
 
 
 @pytest.mark.parametrize(
@@ -257,13 +262,13 @@ def test_command_line_uses_the_presets_backend_unless_told(tmp_path, monkeypatch
     from benchmarks.grasp import __main__ as cli
 
     seen = []
-    monkeypatch.setattr(cli.Sweep, "run", lambda self: seen.append(self.train_backend))
-    monkeypatch.setattr(cli, "write_report", lambda out: [])
+    monkeypatch.setattr(sweep.Sweep, "run", lambda self: seen.append(self.train_backend))
+    monkeypatch.setattr(report, "write_report", lambda out: [])
     cli.main(["--preset", "cpu", "--out", str(tmp_path)])
     cli.main(["--preset", "cpu", "--backend", "pybullet", "--out", str(tmp_path)])
     assert seen == ["sapien", "pybullet"]
     with pytest.raises(SystemExit):
-        cli.main(["--preset", "cpu", "--backend", "mujoco", "--out", str(tmp_path)])
+        cli.main(["--preset", "cpu", "--backend", "nosuchengine", "--out", str(tmp_path)])
 
 
 def test_sweep_runs_on_a_ray_cluster(tmp_path) -> None:
@@ -324,17 +329,18 @@ def test_transfer_path_trains_every_set_and_evaluates_it_everywhere(tmp_path, mo
         train_sets=("pybullet", "sapien,pybullet"),
     )
     results = json.loads(
-        Sweep(preset, tmp_path, "sapien", ["sapien", "pybullet"]).run().read_text()
+        Sweep(preset, tmp_path, "sapien", ["sapien", "pybullet"], isolate=False).run().read_text()
     )
     assert results["train_sets"] == ["sapien", "pybullet", "sapien+pybullet"]
     assert [s["backends"] for s in seen if "backends" in s] == [["sapien", "pybullet"]] * 3
     assert {e["variation"] for e in results["evaluations"]} == {"trial"}
     write_report(tmp_path)
     text = (tmp_path / "transfer.md").read_text()
-    assert "| DRQ-EF | sapien | 100% [100, 100] | 0% [0, 0] |" in text
-    assert "| DRQ-EF | pybullet | 0% [0, 0] | 100% [100, 100] |" in text
-    assert "| DRQ-EF | sapien+pybullet | 100% [100, 100] | 100% [100, 100] |" in text
-    assert "| scripted | - | 100% [100, 100] | 100% [100, 100] |" in text
+    # 12 trials each (3 seeds x 4): the exact binomial bound of 12 of 12 is [74, 100].
+    assert "| DRQ-EF | sapien | 100% [74, 100] | 0% [0, 26] |" in text
+    assert "| DRQ-EF | pybullet | 0% [0, 26] | 100% [74, 100] |" in text
+    assert "| DRQ-EF | sapien+pybullet | 100% [74, 100] | 100% [74, 100] |" in text
+    assert "| scripted | - | 100% [40, 100] | 100% [40, 100] |" in text  # 4 of 4
     rows = json.loads((tmp_path / "transfer.json").read_text())
     mix = next(r for r in rows if r["trained_on"] == "sapien+pybullet")
     assert mix["pybullet"]["seeds"] == 3 and mix["pybullet"]["trials"] == 12

@@ -1,23 +1,55 @@
 """The two kinds of sweep job: train one policy; evaluate one policy on one (backend, scenario).
 
 Jobs are plain functions of JSON-able dicts returning JSON-able dicts, so they run the same in a
-local process pool and on a Ray cluster. Any exception is caught by the sweep and recorded.
+local worker process and on a Ray cluster. Any exception is caught by the sweep and recorded.
+Each takes an optional ``progress(done, total)`` callback: training reports env steps,
+evaluation episodes.
 """
 
 from __future__ import annotations
 
 import csv
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 LABEL_COLOURS = np.array([[20, 20, 30], [120, 160, 230], [240, 120, 60]], dtype=np.uint8)
+PANEL_TITLES = ("segmentation", "tactile", "scene")
+MIN_FRAME_MS = 20
+"""Browsers and viewers play a shorter GIF frame delay as 100 ms (or not at all)."""
+
+Progress = Callable[[int, int], None]
 
 
-def train_job(spec: dict[str, Any]) -> dict[str, Any]:
-    """Train ``spec["encoder"]`` with ``spec["seed"]``; resumes a checkpoint left in its folder."""
+class _ProgressBar:
+    """What the trainer asks of its tqdm bar, reported to ``progress`` instead: in a sweep
+    the jobs' bars are drawn by the sweep process, one line per worker."""
+
+    def __init__(self, progress: Progress, total: int, initial: int) -> None:
+        self.progress, self.total, self.n = progress, total, initial
+        progress(initial, total)
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        self.progress(self.n, self.total)
+
+    def set_postfix(self, **_: Any) -> None:
+        pass
+
+    def write(self, text: str) -> None:
+        print(text, file=sys.stderr)
+
+    def close(self) -> None:
+        self.progress(self.n, self.total)
+
+
+def train_job(spec: dict[str, Any], progress: Progress | None = None) -> dict[str, Any]:
+    """Train ``spec["encoder"]`` with ``spec["seed"]``; resumes a checkpoint left in its folder.
+    ``progress(step, total_steps)`` follows the env steps."""
     import dataclasses
 
     import torch
@@ -47,7 +79,17 @@ def train_job(spec: dict[str, Any]) -> dict[str, Any]:
         },
     )
     checkpoint = run_dir / CHECKPOINT_NAME
-    trainer = Trainer(config, resume=checkpoint if checkpoint.is_file() else None)
+    trainer_class = Trainer
+    # The trainer draws its progress with ``_progress_bar()``; a sweep's worker sends it on.
+    if progress is not None and hasattr(Trainer, "_progress_bar"):
+        report = progress
+
+        class ReportingTrainer(Trainer):  # type: ignore[misc,valid-type]
+            def _progress_bar(self) -> Any:
+                return _ProgressBar(report, self.config.total_steps, self.step)
+
+        trainer_class = ReportingTrainer
+    trainer = trainer_class(config, resume=checkpoint if checkpoint.is_file() else None)
     try:
         trainer.train()
     finally:
@@ -102,8 +144,9 @@ def _policy(spec: dict[str, Any], env: Any) -> Any:
     return load_policy(PolicySpec("checkpoint", str(spec["checkpoint"])), env, device="cpu")
 
 
-def eval_job(spec: dict[str, Any]) -> dict[str, Any]:
-    """Evaluate one policy on one backend and scenario for ``episodes`` seeded trials."""
+def eval_job(spec: dict[str, Any], progress: Progress | None = None) -> dict[str, Any]:
+    """Evaluate one policy on one backend and scenario for ``episodes`` seeded trials;
+    ``progress(episodes_done, episodes)`` after each."""
     from tactile_core.env import TactileGraspEnv
     from tactile_core.evaluation import evaluate, summarise
 
@@ -120,9 +163,18 @@ def eval_job(spec: dict[str, Any]) -> dict[str, Any]:
     )
     try:
         policy = _policy(spec, env)
-        records = evaluate(env, policy, int(spec["episodes"]), seed=int(spec["eval_seed"]))
+        episodes = int(spec["episodes"])
+        done: list[Any] = []
+
+        def report(record: Any) -> None:
+            done.append(record)
+            if progress is not None:
+                progress(len(done), episodes)
+
+        records = evaluate(env, policy, episodes, seed=int(spec["eval_seed"]), progress=report)
         if video:
-            record_gif(env, policy, int(spec["eval_seed"]), Path(video))
+            title = f"{spec['policy']} on {spec['backend']}, {spec['scenario']}"
+            record_gif(env, policy, int(spec["eval_seed"]), Path(video), title=title)
     finally:
         env.close()
     return {
@@ -145,17 +197,76 @@ def compose_frame(obs: dict[str, np.ndarray], scene: np.ndarray) -> np.ndarray:
     return np.concatenate([*panels, scene[: panels[0].shape[0]]], axis=1)
 
 
-def record_gif(env: Any, policy: Any, seed: int, path: Path, fps: int = 10) -> Path:
-    """Play one episode and save it as an animated GIF."""
-    import imageio.v2 as imageio
+def annotate_frame(
+    frame: np.ndarray,
+    titles: tuple[str, ...] = PANEL_TITLES,
+    footer: str = "",
+    header: str = "",
+) -> np.ndarray:
+    """``frame`` (panels of equal width side by side) with a strip above naming each panel
+    (and ``header`` before the names, if any) and a strip below holding ``footer``."""
+    from PIL import Image, ImageDraw
 
-    obs, _ = env.reset(seed=seed)
-    frames = [compose_frame(obs, env.render())]
+    width = frame.shape[1]
+    strip = 16
+    image = Image.new("RGB", (width, frame.shape[0] + 2 * strip), (255, 255, 255))
+    image.paste(Image.fromarray(np.ascontiguousarray(frame[..., :3])), (0, strip))
+    draw = ImageDraw.Draw(image)
+    panel = width // max(1, len(titles))
+    for k, name in enumerate(titles):
+        draw.text((k * panel + 4, 2), name, fill=(0, 0, 0))
+    if header:
+        draw.text((width - 6 * len(header) - 4, 2), header, fill=(90, 90, 90))
+    draw.text((4, frame.shape[0] + strip + 2), footer, fill=(0, 0, 0))
+    return np.asarray(image)
+
+
+def frame_ms(dt_s: float) -> int:
+    """A GIF frame delay in whole milliseconds for ``dt_s`` of simulated time (>= 20 ms)."""
+    return max(MIN_FRAME_MS, round(1000 * dt_s))
+
+
+def save_gif(path: Path, frames: list[np.ndarray], duration_ms: int) -> Path:
+    """An animated, looping GIF whose every frame lasts ``duration_ms`` (Pillow takes
+    milliseconds; imageio's v2 ``mimsave`` took seconds here and wrote 0 ms delays)."""
+    from PIL import Image
+
+    images = [Image.fromarray(np.ascontiguousarray(f)) for f in frames]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images[0].save(
+        path,
+        save_all=True,
+        append_images=images[1:],
+        duration=max(MIN_FRAME_MS, int(duration_ms)),
+        loop=0,
+    )
+    return path
+
+
+def record_gif(env: Any, policy: Any, seed: int, path: Path, title: str = "") -> Path:
+    """Play one episode and save it as an animated GIF at the env's control rate (one frame
+    per step), each panel titled, with the step and, on the last frames, the outcome."""
+    from tactile_core.evaluation import OUTCOMES
+
+    dt_s = float(getattr(getattr(env.unwrapped, "simulation", None), "control_dt_s", 0.05))
+    obs, info = env.reset(seed=seed)
+    raw = [compose_frame(obs, env.render())]
     done = False
     while not done:
-        obs, _, terminated, truncated, _ = env.step(policy(obs))
-        frames.append(compose_frame(obs, env.render()))
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        raw.append(compose_frame(obs, env.render()))
         done = terminated or truncated
-    path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
-    return path
+    outcome = next((k for k in OUTCOMES[:4] if info.get(k)), "truncated")
+    steps = len(raw) - 1
+    frames = [
+        annotate_frame(
+            f,
+            header=title,
+            footer=f"step {k}/{steps}, t = {k * dt_s:.2f} s"
+            + (f"  outcome: {outcome}" if k == steps else ""),
+        )
+        for k, f in enumerate(raw)
+    ]
+    # The last frame held for a second: the outcome can be read before the loop restarts.
+    frames += [frames[-1]] * max(0, round(1.0 / dt_s) - 1)
+    return save_gif(path, frames, frame_ms(dt_s))

@@ -38,12 +38,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tactile_core.sensors.gel_depth import GEL_MODELS
-from tactile_core.validation import require_choice, require_int_range
+from tactile_core.validation import require_choice, require_int_range, require_positive
 from tactile_core.variation import VARIATIONS
 
 METHODS: dict[str, str] = {"DRQ-CMA": "csca", "DRQ-EF": "ef", "DRQ-LF": "lf", "DRQ-SO": "so"}
 """Paper name -> encoder registry name."""
 BASELINE = "scripted"
+DEFAULT_JOB_TIMEOUT_S = 3 * 3600.0
+"""A job's wall-time limit unless its preset sets one: three times the longest job of the
+``cpu`` preset (a DRQ-CMA training run, about an hour on a busy 2-core CPU)."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,13 @@ class SweepPreset:
     """Methods trained on ``train_sets`` (None: every method)."""
     train_set_scenarios: tuple[str, ...] = ("basic",)
     """Scenarios the policies of ``train_sets`` are evaluated on (the transfer table's)."""
+    job_timeout_s: float | None = DEFAULT_JOB_TIMEOUT_S
+    """Wall-time limit of one job in seconds (None: none). A job past it is killed, recorded
+    as failed with the reason, and the sweep goes on (a training run resumes from its last
+    checkpoint when the sweep is run again). The command line's ``--job-timeout-s`` overrides
+    it."""
+    plumbing_check: bool = False
+    """A run whose numbers mean nothing beyond "it runs": results.md says so in a banner."""
     gel_model: str = "indentation"
     """The env's ``gel_model`` in training and evaluation (its ``tactile`` image and reward):
     ``"indentation"``, or ``"proximity"`` (the paper's, that of every sweep before #15)."""
@@ -89,6 +99,8 @@ class SweepPreset:
             raise ValueError("seeds must name at least one seed")
         require_int_range("eval_episodes", self.eval_episodes, 1)
         require_int_range("workers", self.workers, 1)
+        if self.job_timeout_s is not None:
+            require_positive("job_timeout_s", self.job_timeout_s)
         require_choice("gel_model", self.gel_model, GEL_MODELS)
         if "gel_model" in dict(self.train_overrides).get("env_kwargs", {}):
             # Evaluation reads the preset's field: one set here alone would train on another image.
@@ -131,6 +143,9 @@ PRESETS: dict[str, SweepPreset] = {
         seeds=(0,),
         eval_episodes=2,
         cross_engine_episodes=1,
+        # Its jobs take 1-4 min on a busy 2-core CPU: a job still running at 20 is stuck.
+        job_timeout_s=1200.0,
+        plumbing_check=True,
     ),
     # Sized in the module docstring: 3 seeds x 4 methods x 4,000 updates on SAPIEN (7x
     # cheaper per step than PyBullet), 20 varied trials per scenario, ~105 of 150 min.
@@ -187,6 +202,7 @@ PRESETS: dict[str, SweepPreset] = {
         seeds=(0, 1, 2),
         eval_episodes=20,
         workers=1,
+        job_timeout_s=48 * 3600.0,  # 20k random steps then 500k updates at 128x128 on a GPU
     ),
 }
 

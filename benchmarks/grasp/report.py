@@ -3,12 +3,13 @@
     python -m benchmarks.grasp --report-only --out results/smoke
 
 writes ``results.md`` (success rate per method and scenario, mean and spread over seeds, drop
-and break rates, the cross-engine table and a plain statement of whether the paper's order
-holds; then each success rate with its 95% bootstrap interval and the pairwise verdict on the
-paper's order, :mod:`benchmarks.grasp.stats`), ``batch_reward.png`` (the paper's training
-figure), ``success_rate.png`` (the paper's evaluation figure), ``transfer.md`` and
-``transfer.json`` (trained on X, evaluated on Y, with intervals) and ``stats.json`` (the
-intervals and verdicts as numbers).
+and break rates, the cross-engine table; then each success rate with its 95% interval and one
+verdict on the paper's order per scenario, decided by those intervals alone,
+:mod:`benchmarks.grasp.stats`), ``batch_reward.png`` (the paper's training figure),
+``success_rate.png`` (the paper's evaluation figure), ``transfer.md`` and ``transfer.json``
+(trained on X, evaluated on Y, with intervals) and ``stats.json`` (the intervals and verdicts
+as numbers). A preset marked ``plumbing_check`` (``smoke``) gets a banner saying that its
+numbers test the pipeline, not the methods.
 """
 
 from __future__ import annotations
@@ -24,6 +25,14 @@ from .presets import BASELINE, METHODS
 from .stats import Estimate, estimate, order_summary, order_verdict
 
 ORDER = [*METHODS, BASELINE]
+STYLES: list[dict[str, Any]] = [
+    {"marker": "o", "linestyle": "-"},
+    {"marker": "s", "linestyle": "--", "markerfacecolor": "none"},
+    {"marker": "^", "linestyle": "-."},
+    {"marker": "x", "linestyle": ":"},
+]
+"""Line style per method in batch_reward.png (in METHODS order)."""
+HATCHES = ("", "//", "..", "xx", "\\\\")
 
 
 def _main_set(results: dict[str, Any]) -> list[dict[str, Any]]:
@@ -81,37 +90,6 @@ def _cell(values: list[float]) -> str:
     return f"{mean:.0f} ± {100 * float(np.std(values)):.0f}%"
 
 
-def paper_order_verdict(table: dict, backend: str, scenarios: list[str]) -> str:
-    means = {}
-    for method in METHODS:
-        vals = [
-            np.mean(table[(method, backend, s)]["success"])
-            for s in scenarios
-            if table.get((method, backend, s), {}).get("success")
-        ]
-        if vals:
-            means[method] = float(np.mean(vals))
-    needed = ("DRQ-CMA", "DRQ-EF", "DRQ-LF", "DRQ-SO")
-    if not all(m in means for m in needed):
-        return "The paper's order cannot be judged: some methods have no finished evaluation."
-    cma_top = means["DRQ-CMA"] > max(means["DRQ-EF"], means["DRQ-LF"])
-    so_last = means["DRQ-SO"] < min(means["DRQ-CMA"], means["DRQ-EF"], means["DRQ-LF"])
-    summary = ", ".join(f"{m} {100 * v:.0f}%" for m, v in means.items())
-    if cma_top and so_last:
-        verdict = "holds"
-    else:
-        parts = []
-        if not cma_top:
-            parts.append("CMA is not above both EF and LF")
-        if not so_last:
-            parts.append("SO is not below all fusion methods")
-        verdict = "does NOT hold (" + "; ".join(parts) + ")"
-    return (
-        f"Mean success over scenarios on {backend}: {summary}. The paper's order "
-        f"(CMA above EF and LF, all above SO) {verdict} here."
-    )
-
-
 def interval_section(results: dict[str, Any], backend: str) -> tuple[list[str], dict[str, Any]]:
     """Markdown lines and numbers: each method's success with its 95% interval per scenario,
     and the verdict on the paper's order (trials pooled over scenarios within each seed)."""
@@ -121,8 +99,9 @@ def interval_section(results: dict[str, Any], backend: str) -> tuple[list[str], 
     lines = [
         f"### Success with 95% confidence intervals, evaluated on {backend}",
         "",
-        "Hierarchical bootstrap: seeds resampled, then trials within each seed "
-        "(`benchmarks/grasp/stats.py`, fixed RNG).",
+        "Hierarchical bootstrap (seeds resampled, then trials within each seed; fixed RNG), "
+        "never narrower than the exact binomial interval of the pooled trials "
+        "(`benchmarks/grasp/stats.py`).",
         "",
         "| method | " + " | ".join([*scenarios, "all scenarios"]) + " |",
         "|" + "---|" * (len(scenarios) + 2),
@@ -147,15 +126,35 @@ def interval_section(results: dict[str, Any], backend: str) -> tuple[list[str], 
             **{s: c.to_dict() for s, c in zip(scenarios, cells, strict=True) if c},
             "all": total.to_dict(),
         }
+    # One verdict per scenario (and for all pooled), each from the intervals of its own trials.
+    verdicts: dict[str, str] = {}
+    for scenario, groups in [*per_scenario.items(), ("all scenarios", pooled)]:
+        verdicts[scenario] = order_summary(
+            order_verdict(
+                {m: groups[(m, main, backend)] for m in METHODS if (m, main, backend) in groups}
+            )
+        )
     pairs = order_verdict(
         {m: pooled[(m, main, backend)] for m in METHODS if (m, main, backend) in pooled}
     )
-    summary = order_summary(pairs)
-    lines += ["", f"**Verdict on the paper's order (on {backend})**: {summary}", ""]
+    summary = verdicts["all scenarios"]
+    lines += [
+        "",
+        f"**Verdict on the paper's order (on {backend})**, from the intervals above "
+        "(a pair is decided when its difference's 95% interval excludes 0):",
+        "",
+        "| scenario | verdict |",
+        "|---|---|",
+        *[f"| {scenario} | {text} |" for scenario, text in verdicts.items()],
+        "",
+        "Adjacent pairs, all scenarios pooled:",
+        "",
+    ]
     lines += [f"- {c.sentence()}" for c in pairs]
     lines.append("")
     numbers["pairs"] = [c.to_dict() for c in pairs]
     numbers["summary"] = summary
+    numbers["verdicts"] = verdicts
     return lines, numbers
 
 
@@ -188,7 +187,8 @@ def transfer_markdown(results: dict[str, Any], rows: list[dict[str, Any]]) -> st
     lines = [
         f"# Cross-engine transfer: preset `{results['preset']['name']}`",
         "",
-        f"Success on `{scenario}` with 95% bootstrap intervals (seeds, then trials). Rows: the "
+        f"Success on `{scenario}` with 95% intervals (bootstrap over seeds, then trials; never "
+        "narrower than the exact binomial interval). Rows: the "
         "policy and the engine(s) it was trained on (`a+b`: episodes alternating between "
         "engines); columns: the engine it was evaluated on.",
         "",
@@ -211,9 +211,16 @@ def _results_markdown(results: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     table = _rates(_main_set(results))
     stats: dict[str, Any] = {}
     train_backend = results["train_backend"]
-    lines = [
-        f"# Grasp benchmark: preset `{preset['name']}`",
-        "",
+    lines = [f"# Grasp benchmark: preset `{preset['name']}`", ""]
+    if preset.get("plumbing_check", preset["name"] == "smoke"):
+        lines += [
+            f"> **Plumbing check, not a result.** Preset `{preset['name']}` trains each policy "
+            "for a few hundred steps and evaluates one or two trials per cell: its numbers show "
+            "that every stage of the pipeline runs, and say nothing about the methods. The "
+            "intervals below are as wide as so few trials allow.",
+            "",
+        ]
+    lines += [
         f"Trained on **{train_backend}** (scenario `basic`), {len(preset['seeds'])} seed(s) "
         f"{list(preset['seeds'])}, images {results['image_size']}x{results['image_size']}; "
         f"evaluated on {', '.join(results['eval_backends'])}. Cells: success rate, mean ± std "
@@ -242,7 +249,7 @@ def _results_markdown(results: dict[str, Any]) -> tuple[str, dict[str, Any]]:
                 str(int(max((e for c in cells for e in c.get("episodes", [])), default=0))),
             ]
             lines.append("| " + " | ".join(row) + " |")
-        lines += ["", paper_order_verdict(table, backend, scenarios), ""]
+        lines.append("")
         section, stats[backend] = interval_section(results, backend)
         lines += section
     failed = [j for j in results["runs"] + results["evaluations"] if j.get("status") == "failed"]
@@ -283,7 +290,9 @@ def plot_batch_reward(results: dict[str, Any], path: Path) -> None:
         n = min(len(c["step"]) for c in curves)
         steps = np.asarray(curves[0]["step"][:n])
         values = np.stack([np.asarray(c["value"][:n]) for c in curves])
-        ax.plot(steps, values.mean(0), label=method)
+        # Curves of barely trained methods often coincide: marker and dash tell them apart.
+        style = STYLES[list(METHODS).index(method) % len(STYLES)]
+        ax.plot(steps, values.mean(0), label=method, markevery=max(1, n // 12), **style)
         if len(curves) > 1:
             ax.fill_between(steps, values.min(0), values.max(0), alpha=0.2)
     ax.set_xlabel("environment step")
@@ -313,7 +322,7 @@ def plot_success(results: dict[str, Any], path: Path) -> None:
             means = [100 * np.mean(v) if v else 0.0 for v in vals]
             errs = [100 * np.std(v) if len(v) > 1 else 0.0 for v in vals]
             x = np.arange(len(scenarios)) + (i - (len(ORDER) - 1) / 2) * width
-            ax.bar(x, means, width, yerr=errs, capsize=2, label=policy)
+            ax.bar(x, means, width, yerr=errs, capsize=2, label=policy, hatch=HATCHES[i % 5])
         ax.set_xticks(np.arange(len(scenarios)), scenarios)
         ax.set_ylim(0, 105)
         ax.set_ylabel("success rate (%)")
