@@ -38,7 +38,7 @@ def test_gymnasium_env_checker_passes_without_warnings(backend: str) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "pattern"),
     [
-        ({"backend": "mujoco"}, "unknown backend 'mujoco'; valid names: .*pybullet.*sapien"),
+        ({"backend": "gazebo"}, "unknown backend 'gazebo'; valid names: .*mujoco.*sapien"),
         ({"scenario": "zigzag"}, "unknown scenario 'zigzag'; valid names: basic, more_objects"),
         ({"object": "sphere"}, "unknown object 'sphere'; valid names: .*box, box_large"),
         ({"robot": "ur5"}, "unknown robot 'ur5'; valid names: "),

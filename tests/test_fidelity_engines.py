@@ -115,7 +115,7 @@ def test_pad_image_width_with_and_without_the_standoff() -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--backends", "mujoco"], "unknown backend 'mujoco'; valid: "),
+        (["--backends", "gazebo"], "unknown backend 'gazebo'; valid: "),
         (["--forces", "1", "-2"], "--forces must be finite and > 0"),
         (["--objects", "ball"], "no reference for ball"),
         (["--image-size", "33"], "--image-size: image_size_px must be even"),

@@ -195,7 +195,7 @@ def test_sapien_solves_graded_meshes_with_more_iterations() -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--backends", "mujoco"], "unknown backend 'mujoco'; valid: "),
+        (["--backends", "gazebo"], "unknown backend 'gazebo'; valid: "),
         (["--graded", "0.05"], "contact_resolution_m"),
         (["--uniform", "0.0001"], "mesh_resolution_m"),
         (["--objects", "ball"], "no reference for ball"),
