@@ -15,7 +15,8 @@ Main entry points:
 * the CLIs ``python -m agents.train`` / ``python -m agents.evaluate``, thin layers over those.
 
 Importing this package imports neither a simulator nor the encoders (they load when an agent is
-built), so configs and replay buffers are usable anywhere.
+built), nor torch: every name below loads its module on first use, so configs and replay
+buffers are usable anywhere.
 
 Command line::
 
@@ -46,13 +47,55 @@ Library::
     print(evaluate_policy(load_policy("checkpoint:runs/x/checkpoint.pt", env), env, 20))
 """
 
-from agents.augment import random_shift
-from agents.checkpoint import load_checkpoint, save_checkpoint
-from agents.config import PRESETS, TrainConfig, get_preset, resolve_device
-from agents.drq_sac import Actor, DrQSACAgent, TwinQ
-from agents.policies import PolicySpec, evaluate_policy, load_agent, load_policy
-from agents.replay import Batch, ReplayBuffer
-from agents.training import Trainer, make_env
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from agents.augment import random_shift
+    from agents.checkpoint import load_checkpoint, save_checkpoint
+    from agents.config import PRESETS, TrainConfig, get_preset, resolve_device
+    from agents.drq_sac import Actor, DrQSACAgent, TwinQ
+    from agents.policies import PolicySpec, evaluate_policy, load_agent, load_policy
+    from agents.replay import Batch, ReplayBuffer
+    from agents.training import Trainer, make_env
+
+# Each name loads its module on first use (PEP 562), so that `python -m agents.train --help`
+# and a command-line mistake answer without importing torch.
+_HOME: dict[str, str] = {
+    "random_shift": "agents.augment",
+    "load_checkpoint": "agents.checkpoint",
+    "save_checkpoint": "agents.checkpoint",
+    "PRESETS": "agents.config",
+    "TrainConfig": "agents.config",
+    "get_preset": "agents.config",
+    "resolve_device": "agents.config",
+    "Actor": "agents.drq_sac",
+    "DrQSACAgent": "agents.drq_sac",
+    "TwinQ": "agents.drq_sac",
+    "PolicySpec": "agents.policies",
+    "evaluate_policy": "agents.policies",
+    "load_agent": "agents.policies",
+    "load_policy": "agents.policies",
+    "Batch": "agents.replay",
+    "ReplayBuffer": "agents.replay",
+    "Trainer": "agents.training",
+    "make_env": "agents.training",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOME:
+        raise AttributeError(f"module 'agents' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_HOME[name]), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_HOME})
+
 
 __all__ = [
     "PRESETS",

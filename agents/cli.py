@@ -17,6 +17,7 @@ import argparse
 import importlib
 import inspect
 import re
+import sys
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -26,12 +27,14 @@ from typing import Any, NoReturn
 __all__ = [
     "USER_ERRORS",
     "ArgumentParser",
+    "check_checkpoint_path",
     "check_device",
     "check_encoder_kwargs",
     "check_env",
     "check_writable_dir",
     "int_at_least",
     "one_line",
+    "simulation_errors",
     "user_errors",
 ]
 
@@ -74,6 +77,22 @@ def user_errors(parser: argparse.ArgumentParser) -> Iterator[None]:
         parser.error(text)
 
 
+@contextmanager
+def simulation_errors(parser: argparse.ArgumentParser) -> Iterator[None]:
+    """Turn a :class:`tactile_core.SimulationError` raised inside (an engine that failed while
+    an episode started, after the fault contract could not contain it) into one line on
+    stderr and exit code 1: the run stops, its input was not wrong."""
+    try:
+        yield
+    except RuntimeError as exc:
+        # Looked up, not imported: a process that never imported tactile_core cannot have
+        # raised its SimulationError, and importing it here would slow every command line.
+        backend = sys.modules.get("tactile_core.backend")
+        if backend is None or not isinstance(exc, backend.SimulationError):
+            raise
+        parser.exit(1, f"{parser.prog}: error: simulation failed: {one_line(exc)}\n")
+
+
 def int_at_least(low: int) -> Callable[[str], int]:
     """An argparse ``type``: an integer >= ``low``."""
 
@@ -102,6 +121,17 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
             f"{flag} {str(path)!r} is not a writable folder: {exc.strerror or exc}"
         ) from exc
     return folder
+
+
+def check_checkpoint_path(path: str | Path, flag: str) -> Path:
+    """``path`` names an existing file (a directory or a missing path is refused naming
+    ``flag``), checked before torch is imported to read it."""
+    checkpoint = Path(path)
+    if checkpoint.is_dir():
+        raise ValueError(f"{flag}: checkpoint {checkpoint} is a directory, not a checkpoint file")
+    if not checkpoint.is_file():
+        raise ValueError(f"{flag}: checkpoint {checkpoint} does not exist")
+    return checkpoint
 
 
 def check_device(device: str, flag: str = "--device") -> None:
@@ -191,6 +221,8 @@ def _check_tactile_names(kwargs: Mapping[str, Any]) -> None:
 def check_encoder_kwargs(encoder: str, kwargs: Mapping[str, Any]) -> None:
     """Every ``--encoder-kwargs`` key is a constructor argument of ``encoder`` that the agent
     does not set itself."""
+    if not kwargs:
+        return  # nothing to check: no reason to import the encoders (and torch)
     from encoders.registry import ENCODERS, encoder_class
 
     for key in kwargs:

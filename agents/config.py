@@ -49,8 +49,23 @@ class LiveChoices:
         return f"LiveChoices({self._names()})"
 
 
+#: The encoders that ship with the library (encoders.fusion registers them); a test checks
+#: that this list is the registry's.
+BUILTIN_ENCODERS: tuple[str, ...] = ("csca", "ef", "lf", "so")
+
+
 def _encoder_names() -> list[str]:
     # Deferred: `import agents.config` must not import torch through the encoders package.
+    # Until something has imported it (a registered plug-in class means it has), the names are
+    # the built-ins and the installed entry points, read without importing torch: a command
+    # line's --help and its argument errors answer in a fraction of a second.
+    import sys
+
+    if "encoders.registry" not in sys.modules:
+        from importlib.metadata import entry_points
+
+        plugins = {p.name for p in entry_points(group="tactile_grasp.encoders")}
+        return sorted({*BUILTIN_ENCODERS, *plugins})
     from encoders.registry import available_encoders
 
     return available_encoders()

@@ -13,25 +13,48 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
-from agents.checkpoint import load_checkpoint
+# Only what parsing and checking the arguments needs: `--help` and a mistake on the command
+# line answer without importing torch or an engine (the checkpoint, networks and env are
+# imported in _run, after the cheap checks).
 from agents.cli import (
     ArgumentParser,
+    check_checkpoint_path,
     check_device,
     check_env,
     check_writable_dir,
     int_at_least,
+    simulation_errors,
     user_errors,
 )
 from agents.config import TrainConfig, parse_json_dict
 
-# The library lives in agents.policies; these names stay importable from here for callers
-# written before the split.
-from agents.policies import OUTCOME_FLAGS, evaluate_policy, load_agent
-from agents.training import make_env
+if TYPE_CHECKING:
+    from agents.policies import OUTCOME_FLAGS, evaluate_policy, load_agent
 
-__all__ = ["OUTCOME_FLAGS", "build_parser", "evaluate_policy", "load_agent", "main"]
+#: The library lives in agents.policies; these names stay importable from here for callers
+#: written before the split (loaded on first use, see __getattr__).
+_FROM_POLICIES = ("OUTCOME_FLAGS", "evaluate_policy", "load_agent")
+
+__all__ = [
+    "OUTCOME_FLAGS",
+    "build_parser",
+    "console_main",
+    "evaluate_policy",
+    "load_agent",
+    "main",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _FROM_POLICIES:
+        import agents.policies
+
+        return getattr(agents.policies, name)
+    raise AttributeError(f"module 'agents.evaluate' has no attribute {name!r}")
 
 
 def _markdown(rows: dict[str, float], title: str) -> str:
@@ -70,18 +93,28 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     """CLI entry point; prints a Markdown table and optionally writes JSON/MD to ``--out``.
 
-    A user error (ValueError, OSError) is one line and exit code 2.
+    A user error (ValueError, OSError: a bad flag; a missing, damaged or non-finite checkpoint)
+    is one line and exit code 2.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
-    with user_errors(parser):
+    with user_errors(parser), simulation_errors(parser):
         return _run(args)
+
+
+def console_main() -> None:
+    """The ``tactile-evaluate`` console script: :func:`main`, exit code 0 on success."""
+    main()
+    sys.exit(0)
 
 
 def _run(args: argparse.Namespace) -> dict[str, float]:
     # Checked before anything slow (checkpoint, env, networks, episodes).
     out = check_writable_dir(args.out) if args.out else None
     check_device(args.device)
+    check_checkpoint_path(args.checkpoint, "--checkpoint")
+    from agents.checkpoint import load_checkpoint
+
     ckpt = load_checkpoint(args.checkpoint)
     overrides = {
         "scenario": args.scenario,
@@ -94,6 +127,9 @@ def _run(args: argparse.Namespace) -> dict[str, float]:
     data = {**ckpt["config"], **{k: v for k, v in overrides.items() if v is not None}}
     config = TrainConfig.from_dict(data)
     check_env(config.env_id, config.env_module, config.env_make_kwargs())
+    from agents.policies import evaluate_policy, load_agent
+    from agents.training import make_env
+
     env = make_env(config)
     try:
         agent = load_agent(ckpt, env, device=config.device)

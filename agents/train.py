@@ -27,11 +27,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+# Only what parsing and checking the arguments needs: `--help` and a mistake on the command
+# line answer without importing torch or an engine. The checkpoint, the networks and the envs
+# are imported in _run, after the arguments have been checked.
 from agents import cli
-from agents.checkpoint import load_checkpoint
 from agents.config import (
     KEY_FIELDS,
     PRESETS,
@@ -42,19 +45,37 @@ from agents.config import (
 )
 from agents.malloc import tune_malloc
 
-# The library lives in agents.training; these names stay importable from here for callers
-# written before the split.
-from agents.training import CHECKPOINT_NAME, Trainer, episode_seed, keys_from_sensors, make_env
+if TYPE_CHECKING:
+    from agents.training import (
+        CHECKPOINT_NAME,
+        Trainer,
+        episode_seed,
+        keys_from_sensors,
+        make_env,
+    )
+
+#: The library lives in agents.training; these names stay importable from here for callers
+#: written before the split (loaded on first use, see __getattr__).
+_FROM_TRAINING = ("CHECKPOINT_NAME", "Trainer", "episode_seed", "keys_from_sensors", "make_env")
 
 __all__ = [
     "CHECKPOINT_NAME",
     "Trainer",
     "build_parser",
+    "console_main",
     "episode_seed",
     "keys_from_sensors",
     "main",
     "make_env",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _FROM_TRAINING:
+        import agents.training
+
+        return getattr(agents.training, name)
+    raise AttributeError(f"module 'agents.train' has no attribute {name!r}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,16 +102,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """CLI entry point. A user error (ValueError, OSError) is one line and exit code 2."""
+    """CLI entry point. A user error (ValueError, OSError: a bad flag, a missing, damaged or
+    malformed checkpoint, a full disk) is one line and exit code 2; a simulation that fails
+    while an episode starts is one line and exit code 1 (the last checkpoint stays valid)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    with cli.user_errors(parser):
+    with cli.user_errors(parser), cli.simulation_errors(parser):
         return _run(args)
+
+
+def console_main() -> None:
+    """The ``tactile-train`` console script: :func:`main`, exit code 0 on success."""
+    main()
+    sys.exit(0)
 
 
 def _run(args: argparse.Namespace) -> dict[str, Any]:
     if args.resume:
-        base = TrainConfig.from_dict(load_checkpoint(args.resume)["config"])
+        cli.check_checkpoint_path(args.resume, "--resume")
+        from agents.checkpoint import check_resume_state, load_checkpoint
+
+        ckpt = load_checkpoint(args.resume)
+        # Before the config is used: counters and RNG states a resume could not restore.
+        check_resume_state(ckpt, args.resume)
+        base = TrainConfig.from_dict(ckpt["config"])
     else:
         base = get_preset(args.preset)
     config = config_from_args(args, base)
@@ -108,6 +143,8 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
     cli.check_writable_dir(config.out)
     if not args.no_malloc_tuning:
         tune_malloc()  # a command line owns its process; see agents.malloc
+    from agents.training import Trainer
+
     trainer = Trainer(config, resume=args.resume, derive_keys=derive)
     try:
         return trainer.train()
