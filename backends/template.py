@@ -37,8 +37,10 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from tactile_core.backend import BackendState, GripperCommand, SimulationError, require_command
-from tactile_core.specs import SceneSpec
+from tactile_core import BackendState, GripperCommand, SceneSpec, SimulationError, require_command
+
+BACKEND_NAME = "template"
+"""The name it is registered under: the one line a copy must change."""
 
 
 class TemplateBackend:
@@ -46,7 +48,7 @@ class TemplateBackend:
 
     Check ``protocol_methods``: a ``name`` and every method of ``PROTOCOL_METHODS``."""
 
-    name: ClassVar[str] = "template"
+    name: ClassVar[str] = BACKEND_NAME
     """The name it is registered under (``backend="template"``)."""
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base"})
     """What it can run (names from ``tactile_core.backend.CAPABILITIES``): the env refuses a

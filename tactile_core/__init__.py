@@ -4,6 +4,7 @@ Importing it never imports a physics engine: backends load on first use by name.
 """
 
 from . import shapes as shapes  # registers the shipped everyday shapes in OBJECTS
+from . import validation as validation  # public: the require_* helpers that specs use
 from .backend import (
     BACKENDS,
     BackendState,
@@ -14,6 +15,7 @@ from .backend import (
     backend_names,
     make_backend,
     register_backend,
+    require_command,
 )
 from .catalogue import (
     OBJECTS,
@@ -71,6 +73,7 @@ __all__ = [
     "register_backend",
     "register_object",
     "register_robot",
+    "require_command",
     "sensing_surface",
     "tetrahedralize",
 ]

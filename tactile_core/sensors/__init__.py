@@ -14,13 +14,26 @@ Built in, each in its own module:
 - ``pad_force`` (:mod:`.template`): the pad normal forces, and the file to copy for a new
   sensor.
 
+Helpers for a sensor of your own, exported here: the attachments (:data:`PAD_ATTACHMENTS`,
+:data:`WORLD`, :data:`LINK_PREFIX`), the gel-pad spec and render helpers (:class:`GelPadSpec`,
+:func:`pad_depths_m`, :func:`pad_penetration`, :func:`image_side_px`), the grid and contact
+tracking helpers (:class:`TaxelGridSensor`, :class:`TrackedPadSpec`, :class:`CellPenetration`,
+:func:`grid_axes_m`, :func:`cell_centres_m`, :func:`kernel_average`, :func:`shared_tracker`,
+:func:`require_grid`) and the ``gel_rgb`` calibration (:class:`GelCalibration`,
+:func:`fit_calibration`, :func:`load_calibration`, :data:`EXAMPLE_CALIBRATION_FILE`, the
+:func:`digit_like` and :func:`gelsight_mini_like` presets). Field validation helpers are in
+:mod:`tactile_core.validation`.
+
 Lower-level renderers: :class:`TactileSensor` (one pad's depth image from surfaces in the pad
 frame) and :class:`SegmentationCamera` (a label image of world-frame layers). Both take
 ``renderer="auto" | "numpy" | "pyrender" | <registered name>``; see :mod:`tactile_core.render`.
 """
 
 from .base import (
+    LINK_PREFIX,
+    PAD_ATTACHMENTS,
     SENSORS,
+    WORLD,
     SceneGeometry,
     Sensor,
     SensorBase,
@@ -37,32 +50,81 @@ from .camera import BACKGROUND_LABEL, OBJECT_LABEL, ROBOT_LABEL, SegmentationCam
 from .tactile import TactileSensor
 
 # Built-in sensors register themselves on import (after the names above exist).
-from .gel_depth import GelDepthSensor, GelDepthSpec, GelPadSpec  # isort: skip
+from .gel_depth import (  # isort: skip
+    PAD_SIZE_M,
+    GelDepthSensor,
+    GelDepthSpec,
+    GelPadSpec,
+    image_side_px,
+    pad_depths_m,
+    pad_penetration,
+)
+from .tracking import (  # isort: skip
+    CellPenetration,
+    ContactFrame,
+    ContactTracker,
+    PadContact,
+    TrackedPadSpec,
+    cell_centres_m,
+    grid_axes_m,
+    kernel_average,
+    require_grid,
+    shared_tracker,
+)
+from .taxel_grid import TaxelGridSensor  # isort: skip
 from .cameras import CameraSensorBase, CameraSensorSpec, SegmentationSensor, SegmentationSpec  # isort: skip
 from .proprio import PROPRIO_FIELDS, ProprioSensor, ProprioSpec  # isort: skip
 from .camera_rgbd import DepthCameraSensor, DepthCameraSpec, RGBCameraSensor, RGBCameraSpec  # isort: skip
 from .template import PadForceSensor, PadForceSpec  # isort: skip
 from .gel_markers import GelMarkersSensor, GelMarkersSpec  # isort: skip
 from .pad_pressure import PadPressureSensor, PadPressureSpec  # isort: skip
-from .gel_rgb import GelRGBSensor, GelRGBSpec  # isort: skip
+from .gel_rgb import (  # isort: skip
+    DEFAULT_LIGHTS,
+    DIGIT_PAD_SIZE_M,
+    EXAMPLE_CALIBRATION_FILE,
+    GELSIGHT_MINI_PAD_SIZE_M,
+    GelCalibration,
+    GelLight,
+    GelRGBSensor,
+    GelRGBSpec,
+    digit_like,
+    example_calibration,
+    fit_calibration,
+    gelsight_mini_like,
+    load_calibration,
+)
 
 __all__ = [
     "BACKGROUND_LABEL",
+    "DEFAULT_LIGHTS",
+    "DIGIT_PAD_SIZE_M",
+    "EXAMPLE_CALIBRATION_FILE",
+    "GELSIGHT_MINI_PAD_SIZE_M",
+    "LINK_PREFIX",
     "OBJECT_LABEL",
+    "PAD_ATTACHMENTS",
+    "PAD_SIZE_M",
     "PROPRIO_FIELDS",
     "ROBOT_LABEL",
     "SENSORS",
+    "WORLD",
     "CameraSensorBase",
     "CameraSensorSpec",
+    "CellPenetration",
+    "ContactFrame",
+    "ContactTracker",
     "DepthCameraSensor",
     "DepthCameraSpec",
+    "GelCalibration",
     "GelDepthSensor",
     "GelDepthSpec",
+    "GelLight",
     "GelMarkersSensor",
     "GelMarkersSpec",
     "GelPadSpec",
     "GelRGBSensor",
     "GelRGBSpec",
+    "PadContact",
     "PadForceSensor",
     "PadForceSpec",
     "PadPressureSensor",
@@ -81,10 +143,25 @@ __all__ = [
     "SensorEntry",
     "SensorSpec",
     "TactileSensor",
+    "TaxelGridSensor",
+    "TrackedPadSpec",
     "build_sensors",
+    "cell_centres_m",
+    "digit_like",
+    "example_calibration",
+    "fit_calibration",
+    "gelsight_mini_like",
+    "grid_axes_m",
+    "image_side_px",
+    "kernel_average",
+    "load_calibration",
     "look_at",
+    "pad_depths_m",
+    "pad_penetration",
     "register_sensor",
+    "require_grid",
     "resolve_spec",
     "sensor_class_for",
     "sensor_names",
+    "shared_tracker",
 ]

@@ -46,25 +46,10 @@ from numpy.typing import NDArray
 
 from ..backend import BackendState
 from ..validation import require_choice, require_range
-from .base import (
-    PAD_ATTACHMENTS,
-    SceneGeometry,
-    SensorBase,
-    SensorContext,
-    SensorSpec,
-    register_sensor,
-)
+from .base import SensorContext, SensorSpec, register_sensor
 from .gel_depth import image_side_px
-from .tracking import (
-    CellPenetration,
-    ContactTracker,
-    TrackedPadSpec,
-    cell_centres_m,
-    grid_axes_m,
-    kernel_average,
-    require_grid,
-    shared_tracker,
-)
+from .taxel_grid import TaxelGridSensor
+from .tracking import TrackedPadSpec, require_grid
 
 MAX_MARKERS_PER_AXIS = 128
 
@@ -100,11 +85,10 @@ class GelMarkersSpec(TrackedPadSpec):
 
 
 @register_sensor("gel_markers")
-class GelMarkersSensor(SensorBase):
+class GelMarkersSensor(TaxelGridSensor):
     """Marker displacement field (or marker image) of each observed pad."""
 
     spec_type: ClassVar[type[SensorSpec]] = GelMarkersSpec
-    attachments: ClassVar[tuple[str, ...]] = PAD_ATTACHMENTS
     spec: GelMarkersSpec
 
     def __init__(self, spec: SensorSpec, context: SensorContext) -> None:
@@ -113,18 +97,17 @@ class GelMarkersSensor(SensorBase):
         self.side_px = image_side_px(s.image_size_px, context)
         if s.output == "image" and self.side_px % 2:
             raise ValueError(f"gel_markers needs an even image size, got {self.side_px}")
-        self.penetration = CellPenetration(
-            s, s.marker_rows, s.marker_cols, s.samples_per_cell, context.renderer
-        )
-        self.axes = grid_axes_m(s.resolved_pad_size_m, s.marker_rows, s.marker_cols)
-        self.markers_xy = cell_centres_m(s.resolved_pad_size_m, s.marker_rows, s.marker_cols)
+        self.markers_xy = self.cell_xy_m
         """(rows, cols, 2) rest positions (x, y) of the markers in the pad frame (m)."""
-        self.tracker: ContactTracker | None = None
         self.last_field: NDArray[np.float32] | None = None
         """The displacement field of the last ``observe`` (whatever the output)."""
         d, gel = s.max_displacement_m, s.gel_depth_m
         self._low = np.array([-d, -d, -gel], dtype=np.float32)
         self._high = np.array([d, d, 0.0], dtype=np.float32)
+
+    def grid_shape(self) -> tuple[int, int, int]:
+        s = self.spec
+        return s.marker_rows, s.marker_cols, s.samples_per_cell
 
     @property
     def observation_space(self) -> gym.spaces.Box:
@@ -136,31 +119,19 @@ class GelMarkersSensor(SensorBase):
             np.broadcast_to(self._low, shape), np.broadcast_to(self._high, shape), dtype=np.float32
         )
 
-    def bind(self, scene: SceneGeometry) -> None:
-        super().bind(scene)
-        self.tracker = shared_tracker(scene, self.spec.tracking)
-
     def reset(self) -> None:
-        if self.tracker is not None:
-            self.tracker.reset()
+        super().reset()
         self.last_field = None
 
     def displacement_field(self, state: BackendState) -> NDArray[np.float32]:
         """(P, rows, cols, 3) float32 marker displacements (m), clipped to the bounds."""
+        frame = self.contact_frame(state)
         scene = self._bound()
-        assert self.tracker is not None
         s = self.spec
-        frame = self.tracker.update(state)
         out = np.zeros((len(s.pads), s.marker_rows, s.marker_cols, 3))
         if frame.finite:
             for k, pad in enumerate(s.pads):
-                contact = frame.pads[pad]
-                out[k, ..., :2] = kernel_average(
-                    *self.axes,
-                    contact.position_m[:, :2],
-                    contact.displacement_m[:, :2],
-                    s.interpolation_radius_m,
-                )
+                out[k, ..., :2] = self.in_plane_displacement_m(frame, pad)
                 penetration, _ = self.penetration(scene, state, pad)
                 out[k, ..., 2] = -penetration
         return np.clip(out, self._low, self._high).astype(np.float32)
@@ -200,6 +171,3 @@ class GelMarkersSensor(SensorBase):
             np.maximum.at(image, (r * cols + c)[ok], value[ok])
             pads.append(image.reshape(rows, cols))
         return np.round(np.hstack(pads) * 255.0).astype(np.uint8)[None]
-
-    def close(self) -> None:
-        self.penetration.close()

@@ -48,24 +48,9 @@ from numpy.typing import NDArray
 
 from ..backend import BackendState
 from ..validation import require_positive
-from .base import (
-    PAD_ATTACHMENTS,
-    SceneGeometry,
-    SensorBase,
-    SensorContext,
-    SensorSpec,
-    register_sensor,
-)
-from .tracking import (
-    CellPenetration,
-    ContactTracker,
-    TrackedPadSpec,
-    cell_centres_m,
-    grid_axes_m,
-    kernel_average,
-    require_grid,
-    shared_tracker,
-)
+from .base import SensorContext, SensorSpec, register_sensor
+from .taxel_grid import TaxelGridSensor
+from .tracking import TrackedPadSpec, require_grid
 
 MAX_TAXELS_PER_AXIS = 128
 
@@ -113,26 +98,24 @@ class PadPressureSpec(TrackedPadSpec):
 
 
 @register_sensor("pad_pressure")
-class PadPressureSensor(SensorBase):
+class PadPressureSensor(TaxelGridSensor):
     """Normal pressure and shear stress per taxel of each observed pad."""
 
     spec_type: ClassVar[type[SensorSpec]] = PadPressureSpec
-    attachments: ClassVar[tuple[str, ...]] = PAD_ATTACHMENTS
     spec: PadPressureSpec
 
     def __init__(self, spec: SensorSpec, context: SensorContext) -> None:
         super().__init__(spec, context)
         s = self.spec
-        self.penetration = CellPenetration(
-            s, s.taxel_rows, s.taxel_cols, s.samples_per_taxel, context.renderer
-        )
-        self.axes = grid_axes_m(s.resolved_pad_size_m, s.taxel_rows, s.taxel_cols)
-        self.taxels_xy = cell_centres_m(s.resolved_pad_size_m, s.taxel_rows, s.taxel_cols)
+        self.taxels_xy = self.cell_xy_m
         """(rows, cols, 2) taxel centres (x, y) in the pad frame (m)."""
-        self.tracker: ContactTracker | None = None
         g = s.gel_shear_modulus_pa
         self._low = np.array([0.0, -g, -g])
         self._high = np.array([s.max_pressure_pa, g, g])
+
+    def grid_shape(self) -> tuple[int, int, int]:
+        s = self.spec
+        return s.taxel_rows, s.taxel_cols, s.samples_per_taxel
 
     @property
     def observation_space(self) -> gym.spaces.Box:
@@ -144,19 +127,10 @@ class PadPressureSensor(SensorBase):
             dtype=np.float32,
         )
 
-    def bind(self, scene: SceneGeometry) -> None:
-        super().bind(scene)
-        self.tracker = shared_tracker(scene, self.spec.tracking)
-
-    def reset(self) -> None:
-        if self.tracker is not None:
-            self.tracker.reset()
-
     def observe(self, state: BackendState) -> NDArray[np.float32]:
+        frame = self.contact_frame(state)
         scene = self._bound()
-        assert self.tracker is not None
         s = self.spec
-        frame = self.tracker.update(state)
         out = np.zeros((len(s.pads), s.taxel_rows, s.taxel_cols, 3))
         forces = np.asarray(state.pad_forces_n, dtype=np.float64)
         if not (frame.finite and np.isfinite(forces).all()):
@@ -171,16 +145,7 @@ class PadPressureSensor(SensorBase):
                     out[k, ..., 0] = force * penetration / (total * area)
                 else:  # force with nothing over the pad: spread it evenly
                     out[k, ..., 0] = force / (s.taxel_rows * s.taxel_cols * area)
-            contact = frame.pads[pad]
-            u = kernel_average(
-                *self.axes,
-                contact.position_m[:, :2],
-                contact.displacement_m[:, :2],
-                s.interpolation_radius_m,
-            )
+            u = self.in_plane_displacement_m(frame, pad)
             out[k, ..., 1:] = s.shear_stiffness_pa_per_m * touched[..., None] * u
         # The pressure channel is inside its bound by construction (force <= max_force_n).
         return np.clip(out, self._low, self._high).astype(np.float32)
-
-    def close(self) -> None:
-        self.penetration.close()

@@ -5,8 +5,10 @@ A sensor is three things: a frozen spec (its parameters, validated, units in the
 class that turns a :class:`~tactile_core.backend.BackendState` into one array inside its
 ``observation_space``, and a registration. It reads only what every backend reports, so it runs
 on every engine unchanged. To write yours: copy this file anywhere (it need not live in this
-package), rename, change the spec fields and ``observe``, import it before building the env,
-and pass ``sensors=("your_name", ...)`` to ``gym.make("TactileGrasp-v0", ...)``.
+package: it imports only public names), set ``SENSOR_NAME`` to your sensor's name, then change
+the spec fields and ``observe``. Import it before building the env and pass
+``sensors=("your_name", ...)`` to ``gym.make("TactileGrasp-v0", ...)``; check it with
+``tactile_core.testing.check_sensor("your_name")``.
 """
 
 from __future__ import annotations
@@ -18,14 +20,17 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..validation import require_positive
-from .base import WORLD, SensorBase, SensorSpec, register_sensor
+from tactile_core import BackendState
+from tactile_core.sensors import WORLD, SensorBase, SensorSpec, register_sensor
+from tactile_core.validation import require_positive
+
+SENSOR_NAME = "pad_force"
+"""The registered name and the observation key: the one line a copy must change."""
 
 
 @dataclass(frozen=True)
 class PadForceSpec(SensorSpec):
-    key: str = "pad_force"
+    key: str = SENSOR_NAME
     attach_to: str = WORLD
     max_force_n: float = 200.0
     """Upper bound of the space (N), > 0; readings are clipped to it."""
@@ -35,7 +40,7 @@ class PadForceSpec(SensorSpec):
         require_positive("max_force_n", self.max_force_n)
 
 
-@register_sensor("pad_force")
+@register_sensor(SENSOR_NAME)
 class PadForceSensor(SensorBase):
     """Left and right pad normal force (N), as the backend reports it."""
 
