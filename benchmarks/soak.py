@@ -41,9 +41,11 @@ LONG_SOAKS: dict[str, tuple[int, int, float]] = {
 }
 
 
-def resources() -> dict[str, float]:
-    """Resident memory (MB), open file descriptors and threads of this process."""
-    gc.collect()
+def resources(collect: bool = True) -> dict[str, float]:
+    """Resident memory (MB), open file descriptors and threads of this process, after a
+    garbage collection unless ``collect`` is false (progress lines must not change the run)."""
+    if collect:
+        gc.collect()
     rss_kb = 0.0
     threads = float(threading.active_count())
     with open("/proc/self/status") as fh:
@@ -83,7 +85,16 @@ def run_episode(env: gym.Env, policy: str, seed: int) -> dict[str, Any]:
     return {"steps": steps, "bad_observations": bad, "outcome": outcome}
 
 
-def soak(backend: str, episodes: int, cycles: int, image_size: int, warmup: int) -> dict[str, Any]:
+def soak(
+    backend: str,
+    episodes: int,
+    cycles: int,
+    image_size: int,
+    warmup: int,
+    progress_every: int = 0,
+) -> dict[str, Any]:
+    """Run the soak; ``progress_every`` > 0 prints a line (episodes, env steps, seconds,
+    resident memory) every that many episodes, for logs of long runs."""
     env = gym.make(tc.ENV_ID, backend=backend, image_size=image_size, scenario="more_objects")
     outcomes: dict[str, int] = {}
     bad, steps = 0, 0
@@ -96,6 +107,12 @@ def soak(backend: str, episodes: int, cycles: int, image_size: int, warmup: int)
         outcomes[result["outcome"]] = outcomes.get(result["outcome"], 0) + 1
         bad += result["bad_observations"]
         steps += result["steps"]
+        if progress_every > 0 and (ep + 1) % progress_every == 0:
+            print(
+                f"{backend}: {ep + 1}/{episodes} episodes, {steps} env steps, "
+                f"{time.perf_counter() - start:.0f} s, {resources(collect=False)['rss_mb']:.0f} MB",
+                flush=True,
+            )
     after = resources()
     env.close()
     episode_s = time.perf_counter() - start
@@ -168,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cycles", type=int, default=200)
     parser.add_argument("--warmup", type=int, default=30, help="episodes before measuring")
     parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--progress-every", type=int, default=0, help="print every N episodes")
     parser.add_argument("--out", default="benchmarks/out")
     parser.add_argument(
         "--max-growth-mb-per-1000",
@@ -182,7 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--episodes must exceed --warmup >= 0, and --cycles must be >= 0")
     if args.max_growth_mb_per_1000 is not None and not args.max_growth_mb_per_1000 > 0:
         parser.error(f"--max-growth-mb-per-1000 must be > 0, got {args.max_growth_mb_per_1000}")
-    row = soak(args.backend, args.episodes, args.cycles, args.image_size, args.warmup)
+    row = soak(
+        args.backend, args.episodes, args.cycles, args.image_size, args.warmup, args.progress_every
+    )
     table = markdown_table(
         [
             "backend",

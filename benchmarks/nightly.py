@@ -1,0 +1,324 @@
+"""The nightly tier: the long runs that CI leaves out, in one command.
+
+    python -m benchmarks.nightly             # everything; results in benchmarks/results/nightly
+    python -m benchmarks.nightly --resume    # skip the steps already done there
+    python -m benchmarks.nightly --list      # the steps, without running them
+
+Steps, each in its own process:
+
+* ``soak_<backend>``: the long soaks of ``benchmarks.soak.LONG_SOAKS`` (1,000 SAPIEN and 100
+  PyBullet episodes, then make/close cycles) with every check of the CI soak plus the bound on the
+  resident memory's growth per 1,000 episodes, which only a long run measures;
+* ``tests_<file>``: the full-budget versions of the slow tests (``-m nightly``), one pytest
+  session per test file that holds some.
+
+Each finished step writes ``steps/<step>.json`` (its command, exit code, start, wall time and,
+for tests, each test's outcome and duration) and its log under ``logs/``; after every step
+``nightly.md`` and ``nightly.json`` are written again from all the steps there, so an interrupted
+run shows what it had done, and ``--resume`` carries on from it. The exit code is 1 when a step
+failed, 0 when every step passed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .common import markdown_table
+from .soak import LONG_SOAKS
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = REPO / "benchmarks" / "results" / "nightly"
+
+
+@dataclass(frozen=True)
+class Step:
+    """One nightly step: a name (file-safe) and the command that runs it from the repository."""
+
+    name: str
+    command: tuple[str, ...]
+    kind: str  # "soak" or "tests"
+
+
+def nightly_test_files() -> list[str]:
+    """The test files that hold nightly-marked tests, as pytest collects them."""
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "--collect-only",
+            "-q",
+            "-m",
+            "nightly",
+            "-p",
+            "no:cacheprovider",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if done.returncode not in (0, 5):  # 5: nothing collected
+        raise RuntimeError(f"collecting the nightly tests failed:\n{done.stdout}\n{done.stderr}")
+    files = {line.split("::")[0] for line in done.stdout.splitlines() if "::" in line}
+    return sorted(files)
+
+
+def steps(out: Path, test_files: list[str]) -> list[Step]:
+    """Every nightly step, in the order they run (the shorter test sessions first)."""
+    python = sys.executable
+    found = [
+        Step(
+            f"tests_{Path(path).stem}",
+            (python, "-m", "pytest", "-q", "-m", "nightly", "-p", "no:cacheprovider", "-rA",
+             f"--junitxml={out / 'junit' / (Path(path).stem + '.xml')}", path),
+            "tests",
+        )
+        for path in test_files
+    ]  # fmt: skip
+    for backend, (episodes, cycles, growth) in LONG_SOAKS.items():
+        found.append(
+            Step(
+                f"soak_{backend}",
+                (python, "-m", "benchmarks.soak", "--backend", backend,
+                 "--episodes", str(episodes), "--cycles", str(cycles), "--warmup", "30",
+                 "--max-growth-mb-per-1000", str(growth), "--progress-every", "25",
+                 "--out", str(out / "soak")),
+                "soak",
+            )
+        )  # fmt: skip
+    return found
+
+
+def junit_tests(path: Path) -> list[dict[str, Any]]:
+    """Each test case of a JUnit XML report: its id, outcome and duration in seconds."""
+    if not path.is_file():
+        return []
+    cases = []
+    for case in ET.parse(path).getroot().iter("testcase"):
+        outcome = "passed"
+        for child in case:
+            if child.tag in ("failure", "error"):
+                outcome = "failed" if child.tag == "failure" else "error"
+            elif child.tag == "skipped":
+                outcome = "skipped"
+        cases.append(
+            {
+                "test": f"{case.get('classname', '')}::{case.get('name', '')}",
+                "outcome": outcome,
+                "duration_s": round(float(case.get("time", 0.0)), 1),
+            }
+        )
+    return cases
+
+
+def git_commit() -> str:
+    done = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True
+    )
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--untracked-files=no"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    return done.stdout.strip() + (" (with uncommitted edits)" if dirty else "")
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            names = [ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return f"{os.cpu_count()} CPUs ({cpu}), {platform.system()} {platform.release()}"
+
+
+def run_step(step: Step, out: Path) -> dict[str, Any]:
+    """Run one step with its output in ``logs/<step>.log``; return its record."""
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    (out / "junit").mkdir(parents=True, exist_ok=True)
+    log = out / "logs" / f"{step.name}.log"
+    started = dt.datetime.now(dt.timezone.utc)
+    t0 = time.perf_counter()
+    with open(log, "w") as fh:
+        code = subprocess.run(
+            step.command, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT
+        ).returncode
+    record: dict[str, Any] = {
+        "step": step.name,
+        "kind": step.kind,
+        "command": " ".join(_relative(part) for part in step.command),
+        "started_utc": started.strftime("%Y-%m-%d %H:%M:%S"),
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "returncode": code,
+        "passed": code == 0,
+        "load_average": list(os.getloadavg()),
+        "log": str(log.relative_to(out)),
+    }
+    if step.kind == "tests":
+        record["tests"] = junit_tests(out / "junit" / f"{step.name.removeprefix('tests_')}.xml")
+    else:
+        backend = step.name.removeprefix("soak_")
+        soak_json = out / "soak" / f"soak_{backend}.json"
+        if soak_json.is_file():
+            record["soak"] = json.loads(soak_json.read_text())
+    return record
+
+
+def _relative(part: str) -> str:
+    """A command part as a reader would type it from the repository root."""
+    if part == sys.executable:
+        return "python"
+    return os.path.relpath(part, REPO) if part.startswith(str(REPO)) else part
+
+
+def report(out: Path, records: list[dict[str, Any]], command: str, pending: list[str]) -> None:
+    """Write ``nightly.json`` and ``nightly.md`` from the finished steps."""
+    total = sum(r["wall_s"] for r in records)
+    summary = {
+        "command": command,
+        "written_utc": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
+        "commit": git_commit(),
+        "machine": machine(),
+        "complete": not pending,
+        "pending_steps": pending,
+        "passed": all(r["passed"] for r in records) and not pending,
+        "total_wall_s": round(total, 1),
+        "steps": records,
+    }
+    (out / "nightly.json").write_text(json.dumps(summary, indent=2) + "\n")
+    status = "complete" if not pending else f"INCOMPLETE: {len(pending)} step(s) not run yet"
+    lines = [
+        "# Nightly tier",
+        "",
+        f"`{command}` on {summary['machine']}, commit {summary['commit']}; "
+        f"written {summary['written_utc']} UTC; {status}; "
+        f"{'every step passed' if summary['passed'] else 'NOT all passed'}; "
+        f"{total / 60:.1f} min of step wall time.",
+        "",
+        markdown_table(
+            ["step", "started (UTC)", "wall min", "load avg (1/5/15 min, at the end)", "result"],
+            [
+                [
+                    r["step"],
+                    r["started_utc"],
+                    f"{r['wall_s'] / 60:.1f}",
+                    " / ".join(f"{x:.1f}" for x in r["load_average"]),
+                    "passed" if r["passed"] else f"FAILED (exit {r['returncode']}, {r['log']})",
+                ]
+                for r in records
+            ],
+        ),
+    ]
+    soaks = [r["soak"] for r in records if "soak" in r]
+    if soaks:
+        lines += [
+            "",
+            "## Long soaks",
+            "",
+            markdown_table(
+                ["backend", "episodes", "env steps", "bad obs", "outcomes", "RSS MB (start, end)",
+                 "growth MB / 1000 ep (bound)", "fds", "threads", "cycles: RSS, fds, threads",
+                 "episodes wall s"],
+                [
+                    [
+                        s["backend"], s["episodes"], s["env_steps"], s["bad_observations"],
+                        ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items())),
+                        f"{s['rss_mb'][0]:.0f}, {s['rss_mb'][1]:.0f}",
+                        f"{s['rss_growth_mb_per_1000_episodes']:.2f} "
+                        f"({s.get('checked', {}).get('max_growth_mb_per_1000')})",
+                        f"{s['fds'][0]:.0f} -> {s['fds'][1]:.0f}",
+                        f"{s['threads'][0]:.0f} -> {s['threads'][1]:.0f}",
+                        f"{s['cycle_rss_growth_mb']:+.1f} MB, {s['cycle_fd_growth']:+.0f}, "
+                        f"{s['cycle_thread_growth']:+.0f} ({s['cycles']})",
+                        f"{s['episode_seconds']:.0f}",
+                    ]
+                    for s in soaks
+                ],
+            ),
+        ]  # fmt: skip
+    tests = [t for r in records for t in r.get("tests", [])]
+    if tests:
+        lines += [
+            "",
+            "## Full-budget tests",
+            "",
+            markdown_table(
+                ["test", "outcome", "s"],
+                [[t["test"], t["outcome"], t["duration_s"]] for t in tests],
+            ),
+        ]
+    if pending:
+        lines += ["", "Not run yet: " + ", ".join(pending) + f" (`{command} --resume`)."]
+    (out / "nightly.md").write_text("\n".join(lines) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help="results folder")
+    parser.add_argument("--resume", action="store_true", help="skip the steps already done")
+    parser.add_argument("--list", action="store_true", help="print the steps and exit")
+    parser.add_argument(
+        "--only", nargs="+", default=None, metavar="STEP", help="run only these steps"
+    )
+    args = parser.parse_args(argv)
+    out = Path(args.out).resolve()
+    plan = steps(out, nightly_test_files())
+    names = [s.name for s in plan]
+    if args.only:
+        unknown = sorted(set(args.only) - set(names))
+        if unknown:
+            parser.error(f"--only: unknown step(s) {unknown}; valid steps: {', '.join(names)}")
+        plan = [s for s in plan if s.name in args.only]
+    if args.list:
+        for step in plan:
+            print(f"{step.name}: {' '.join(_relative(p) for p in step.command)}")
+        return 0
+    given = sys.argv[1:] if argv is None else argv
+    command = " ".join(["python -m benchmarks.nightly", *given])
+    (out / "steps").mkdir(parents=True, exist_ok=True)
+    if not args.resume:
+        for old in (out / "steps").glob("*.json"):
+            old.unlink()
+    records: dict[str, dict[str, Any]] = {
+        p.stem: json.loads(p.read_text()) for p in sorted((out / "steps").glob("*.json"))
+    }
+    for step in plan:
+        if step.name in records and args.resume:
+            print(
+                f"{step.name}: done before ({records[step.name]['wall_s'] / 60:.1f} min), skipped"
+            )
+            continue
+        print(f"{step.name}: running ({' '.join(_relative(p) for p in step.command)})", flush=True)
+        record = run_step(step, out)
+        records[step.name] = record
+        (out / "steps" / f"{step.name}.json").write_text(json.dumps(record, indent=2) + "\n")
+        ordered = [records[n] for n in names if n in records]
+        report(out, ordered, command, [n for n in names if n not in records])
+        print(
+            f"{step.name}: {'passed' if record['passed'] else 'FAILED'} "
+            f"in {record['wall_s'] / 60:.1f} min",
+            flush=True,
+        )
+    ordered = [records[n] for n in names if n in records]
+    report(out, ordered, command, [n for n in names if n not in records])
+    print(f"results: {out / 'nightly.md'}")
+    return 0 if all(r["passed"] for r in ordered) and len(ordered) == len(names) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
