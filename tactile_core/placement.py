@@ -14,12 +14,13 @@ mesh, a copy whose ``mesh_file`` holds the turned mesh and whose ``size_m`` is t
 bounding box, so the core's tetrahedral mesh and every backend's body are already in the rest
 pose and backends need nothing.
 
-Reach. :class:`GraspLimits` reads from the robot's URDF how far the finger and pad geometry
-reaches below the TCP (engine-free, fingers open) and decides the grasp height and whether an
-object can be grasped at all (:meth:`GraspLimits.refusal`): at the grasp height the pads must
-press deep enough on its side, with the fingertips clear of the floor (an object can be too
-low for that) and the palm clear of its top (too tall, for a palm close to the TCP), and it
-must be narrower than the open stroke.
+Reach. :class:`GraspLimits` reads from the robot's URDF (through :mod:`tactile_core.urdf`, the
+one reader) how far the finger and pad geometry reaches below the TCP (engine-free, fingers
+open) and decides the grasp height and whether an object can be grasped at all
+(:meth:`GraspLimits.refusal`): at the grasp height the pads must press deep enough on its side,
+with the fingertips clear of the floor (an object can be too low for that) and the palm clear
+of its top (too tall, for a palm close to the TCP), and it must be narrower than the open
+stroke.
 """
 
 from __future__ import annotations
@@ -29,10 +30,8 @@ import hashlib
 import math
 import re
 import tempfile
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 import trimesh
@@ -40,10 +39,17 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from .atomic import atomic_write
-from .geometry import pose_from_rpy, transform_points
+from .geometry import transform_points
 from .meshing import object_surface
 from .specs import ObjectSpec, RobotSpec
-from .urdf import finger_link_names, read_urdf, robot_file, tcp_link
+from .urdf import (
+    finger_link_names,
+    link_geometry_points,
+    robot_file,
+    tcp_link,
+    urdf_link_names,
+    urdf_link_poses,
+)
 
 FLOOR_CLEARANCE_M = 0.003
 """Least height of the open fingertips above the floor at the grasp pose (m)."""
@@ -206,47 +212,6 @@ def rest_size_m(obj: ObjectSpec) -> tuple[float, float, float]:
 # -- reach -----------------------------------------------------------------------------------
 
 
-def _floats(text: str | None, default: tuple[float, ...]) -> NDArray[np.float64]:
-    return np.array([float(v) for v in text.split()]) if text else np.array(default)
-
-
-def _origin(element: ET.Element | None) -> NDArray[np.float64]:
-    origin = None if element is None else element.find("origin")
-    if origin is None:
-        return np.eye(4)
-    return pose_from_rpy(
-        _floats(origin.get("xyz"), (0.0, 0.0, 0.0)), _floats(origin.get("rpy"), (0.0, 0.0, 0.0))
-    )
-
-
-def _geometry_points(shape: ET.Element, folder: Path) -> NDArray[np.float64]:
-    """Points bounding one URDF geometry in its own frame (a sphere: its 6 poles)."""
-    if shape.tag == "box":
-        half = _floats(shape.get("size"), (0.0, 0.0, 0.0)) / 2.0
-        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
-        return signs * half
-    if shape.tag == "cylinder":
-        r, half_length = float(shape.get("radius", 0)), float(shape.get("length", 0)) / 2.0
-        t = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
-        ring = np.stack([r * np.cos(t), r * np.sin(t)], -1)
-        return np.vstack(
-            [np.column_stack([ring, np.full(64, z)]) for z in (-half_length, half_length)]
-        )
-    if shape.tag == "sphere":
-        r = float(shape.get("radius", 0))
-        return np.vstack([np.eye(3) * r, -np.eye(3) * r])
-    if shape.tag == "mesh":
-        name = str(shape.get("filename", ""))
-        file = Path(name.removeprefix("file://"))
-        file = file if file.is_absolute() else folder / file
-        try:
-            mesh = cast(trimesh.Trimesh, trimesh.load(str(file), force="mesh"))
-        except Exception as err:
-            raise ValueError(f"mesh {name!r} of the robot file cannot be read: {err}") from None
-        return np.asarray(mesh.vertices) * _floats(shape.get("scale"), (1.0, 1.0, 1.0))
-    return np.zeros((0, 3))
-
-
 @dataclass(frozen=True)
 class GripperReach:
     """How far the open gripper's fingers reach below its TCP, read from its URDF (m)."""
@@ -263,41 +228,22 @@ def gripper_reach(robot: RobotSpec) -> GripperReach:
     link has none) of the finger links and pad links, fingers open (joints at 0)."""
     tcp = tcp_link(robot)
     file = robot_file(robot)
-    root = read_urdf(file)
-    parent: dict[str, tuple[str, NDArray[np.float64]]] = {}
-    for joint in root.iter("joint"):
-        p, c = joint.find("parent"), joint.find("child")
-        if p is not None and c is not None:
-            parent[str(c.get("link"))] = (str(p.get("link")), _origin(joint))
-
-    def in_root(link: str) -> NDArray[np.float64]:
-        pose, seen = np.eye(4), set()
-        while link in parent and link not in seen:
-            seen.add(link)
-            link, joint_pose = parent[link]
-            pose = joint_pose @ pose
-        return pose
-
-    links = {str(link.get("name")): link for link in root.iter("link")}
+    links = urdf_link_names(file)
     if tcp not in links:
         raise ValueError(f"robot {robot.name!r}: TCP link {tcp!r} is not in {str(file)!r}")
-    to_tcp = np.linalg.inv(in_root(tcp))
+    poses = urdf_link_poses(file)
+    to_tcp = np.linalg.inv(poses[tcp])
 
     def lowest(names: tuple[str, ...]) -> float:
         depth = -math.inf
         for name in names:
-            link = links.get(name)
-            if link is None:
+            if name not in links:
                 continue
-            shapes = link.findall("collision") or link.findall("visual")
-            pose = to_tcp @ in_root(name)
-            for element in shapes:
-                geometry = element.find("geometry")
-                for shape in [] if geometry is None else list(geometry):
-                    points = _geometry_points(shape, file.parent)
-                    if len(points):
-                        world = transform_points(pose @ _origin(element), points)
-                        depth = max(depth, float(-world[:, 2].min()))
+            pose = to_tcp @ poses[name]
+            for origin, points in link_geometry_points(file, name):
+                if len(points):
+                    world = transform_points(pose @ origin, points)
+                    depth = max(depth, float(-world[:, 2].min()))
         if depth == -math.inf:
             raise ValueError(
                 f"robot {robot.name!r}: no geometry found on links {list(names)} of "

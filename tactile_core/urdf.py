@@ -1,4 +1,23 @@
-"""Engine-free reading of robot description files (what the core needs before any engine)."""
+"""The library's one URDF reader: engine-free reading of robot description files.
+
+Every module that needs something from a URDF (the core's pad checks and visuals, the
+placement code's finger reach, the engines' joint limits and physics-only copies) asks this
+module; no other library module parses XML. The public functions:
+
+* names: :func:`urdf_link_names`, :func:`robot_link_names`, :func:`finger_link_names`;
+* frames: :func:`urdf_link_poses` (every link in the root frame, joints at 0),
+  :func:`robot_file`, :func:`tcp_link`;
+* geometry: :func:`pad_geometry`, :func:`urdf_pad_size`, :func:`link_geometry_points`
+  (points bounding a link's collision or visual shapes), :func:`urdf_visuals` /
+  :func:`robot_visuals` (triangles);
+* joints: :func:`urdf_joint_limits`, :func:`finger_joint_limits`;
+* checks: :func:`check_robot_urdf`, :func:`check_pad_spec`, :func:`sensor_pad_size`;
+* copies for an engine's loader: :func:`write_urdf_without_visuals`.
+
+Mesh paths (``<mesh filename>``) may be absolute, ``file://``, relative to the URDF's folder or
+``package://PKG/...`` (looked up under the URDF's folder and its parents), the same for every
+caller; a mesh file with no triangles is refused. Errors are ``ValueError`` naming the file.
+"""
 
 from __future__ import annotations
 
@@ -74,15 +93,20 @@ class PadGeometry:
     """Pad frame in the TCP frame with the jaws fully open (4x4)."""
 
 
+def _floats(text: str | None, default: tuple[float, ...]) -> NDArray[np.float64]:
+    """The numbers of a URDF attribute (``default`` when it is absent or empty)."""
+    return np.array([float(v) for v in text.split()]) if text else np.array(default)
+
+
 def _origin(element: ET.Element | None) -> NDArray[np.float64]:
     """4x4 transform of a URDF ``<origin xyz rpy>`` (identity when absent)."""
     m = np.eye(4)
     if element is None:
         return m
-    xyz = [float(s) for s in element.get("xyz", "0 0 0").split()]
-    rpy = [float(s) for s in element.get("rpy", "0 0 0").split()]
-    m[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
-    m[:3, 3] = xyz
+    m[:3, :3] = Rotation.from_euler(
+        "xyz", _floats(element.get("rpy"), (0.0, 0.0, 0.0))
+    ).as_matrix()
+    m[:3, 3] = _floats(element.get("xyz"), (0.0, 0.0, 0.0))
     return m
 
 
@@ -386,7 +410,9 @@ def _visual_geometry(element: ET.Element, file: Path, link: str) -> trimesh.Trim
     if element.tag == "capsule":
         return trimesh.creation.capsule(height=number("length"), radius=number("radius"))
     if element.tag == "mesh":
-        mesh = _mesh_file(_visual_mesh_path(element.get("filename", ""), file, where)).copy()
+        mesh = _mesh_file(
+            _mesh_path(element.get("filename", ""), file, f"the visual of {where}")
+        ).copy()
         scale = [float(v) for v in element.get("scale", "1 1 1").split()]
         if len(scale) == 1:
             scale *= 3
@@ -401,7 +427,7 @@ def _visual_geometry(element: ET.Element, file: Path, link: str) -> trimesh.Trim
     )
 
 
-def _visual_mesh_path(name: str, file: Path, where: str) -> Path:
+def _mesh_path(name: str, file: Path, where: str) -> Path:
     """A ``<mesh filename>``: absolute, ``file://``, relative to the URDF's folder, or
     ``package://PKG/...`` looked up under the URDF's folder and its parents."""
     if name.startswith("file://"):
@@ -415,7 +441,7 @@ def _visual_mesh_path(name: str, file: Path, where: str) -> Path:
         if candidate.is_file():
             return candidate
     raise ValueError(
-        f"mesh file {name!r} of the visual of {where} does not exist (looked in "
+        f"mesh file {name!r} of {where} does not exist (looked in "
         f"{', '.join(str(c) for c in candidates[:3])})"
     )
 
@@ -431,18 +457,87 @@ def _mesh_file(path: Path) -> trimesh.Trimesh:
     return mesh
 
 
-def finger_joint_limits(robot: RobotSpec) -> dict[str, dict[str, float]]:
-    """``{joint: {"lower", "upper", "effort", "velocity"}}`` of the finger joints, from the
-    robot's file (``nan`` where the URDF leaves one out)."""
-    file = robot_file(robot)
+def urdf_joint_limits(path: str | Path) -> dict[str, dict[str, float]]:
+    """``{joint: {"lower", "upper", "effort", "velocity"}}`` of every joint of a URDF, in file
+    order (``nan`` where the URDF leaves one out)."""
     out = {}
-    for joint in read_urdf(file).iter("joint"):
-        name = str(joint.get("name"))
-        if name not in robot.gripper.finger_joints:
-            continue
+    for joint in read_urdf(Path(path)).iter("joint"):
         limit = joint.find("limit")
-        out[name] = {
+        out[str(joint.get("name"))] = {
             key: float(limit.get(key, "nan")) if limit is not None else float("nan")
             for key in ("lower", "upper", "effort", "velocity")
         }
+    return out
+
+
+def finger_joint_limits(robot: RobotSpec) -> dict[str, dict[str, float]]:
+    """``{joint: {"lower", "upper", "effort", "velocity"}}`` of the finger joints, from the
+    robot's file (``nan`` where the URDF leaves one out)."""
+    limits = urdf_joint_limits(robot_file(robot))
+    return {name: v for name, v in limits.items() if name in robot.gripper.finger_joints}
+
+
+# ---------------------------------------------------------------------------- shape bounds
+def link_geometry_points(
+    path: str | Path, link: str
+) -> tuple[tuple[NDArray[np.float64], NDArray[np.float64]], ...]:
+    """Points bounding the shapes of one link: its ``<collision>`` elements, or its
+    ``<visual>`` ones where it has no collision, as ``(origin, points)`` pairs, ``origin``
+    the element's frame in the link frame (4x4) and ``points`` (N, 3) in that frame.
+
+    A box gives its 8 corners, a cylinder 64 points on each rim, a sphere its 6 poles, a mesh
+    its vertices (``<mesh scale>`` applied); other shapes give no points. An unknown link
+    gives ``()``."""
+    file = Path(path)
+    element = next((e for e in read_urdf(file).iter("link") if e.get("name") == link), None)
+    if element is None:
+        return ()
+    out = []
+    for shape_element in element.findall("collision") or element.findall("visual"):
+        origin = _origin(shape_element.find("origin"))
+        geometry = shape_element.find("geometry")
+        where = f"the {shape_element.tag} of link {link!r} of robot file {str(file)!r}"
+        for shape in [] if geometry is None else list(geometry):
+            out.append((origin, _shape_points(shape, file, where)))
+    return tuple(out)
+
+
+def _shape_points(shape: ET.Element, file: Path, where: str) -> NDArray[np.float64]:
+    """Points bounding one URDF geometry in its own frame (see :func:`link_geometry_points`)."""
+    if shape.tag == "box":
+        half = _floats(shape.get("size"), (0.0, 0.0, 0.0)) / 2.0
+        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
+        return signs * half
+    if shape.tag == "cylinder":
+        r, half_length = float(shape.get("radius", 0)), float(shape.get("length", 0)) / 2.0
+        t = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+        ring = np.stack([r * np.cos(t), r * np.sin(t)], -1)
+        return np.vstack(
+            [np.column_stack([ring, np.full(64, z)]) for z in (-half_length, half_length)]
+        )
+    if shape.tag == "sphere":
+        r = float(shape.get("radius", 0))
+        return np.vstack([np.eye(3) * r, -np.eye(3) * r])
+    if shape.tag == "mesh":
+        mesh = _mesh_file(_mesh_path(shape.get("filename", ""), file, where))
+        return np.asarray(mesh.vertices) * _floats(shape.get("scale"), (1.0, 1.0, 1.0))
+    return np.zeros((0, 3))
+
+
+# ---------------------------------------------------------------------------- engine copies
+def write_urdf_without_visuals(path: str | Path, folder: str | Path) -> Path:
+    """Write a copy of the URDF without its ``<visual>`` elements into ``folder`` (same file
+    name) and return its path; relative mesh paths are made absolute so that the copy loads
+    from anywhere (``package://`` paths are left to the engine's loader)."""
+    file = Path(path)
+    root = read_urdf(file)
+    for link in root.iter("link"):
+        for visual in link.findall("visual"):
+            link.remove(visual)
+        for mesh in link.iter("mesh"):
+            name = mesh.get("filename", "")
+            if name and not name.startswith("package://") and not Path(name).is_absolute():
+                mesh.set("filename", str((file.parent / name).resolve()))
+    out = Path(folder) / file.name
+    ET.ElementTree(root).write(out)
     return out

@@ -18,7 +18,6 @@ reach is refused with ``ValueError``. The jaws are those of the floating gripper
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +28,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from tactile_core.specs import RobotSpec
+from tactile_core.urdf import urdf_joint_limits
 
 from .gripper import DriveGains, GripperArticulation, finger_drive_gains, load_urdf_builder
 
@@ -53,13 +53,10 @@ class ArmGains:
 
 
 def urdf_joint_efforts(urdf_path: Path) -> dict[str, float]:
-    """``{joint: effort limit}`` of the joints of a URDF that declare one."""
-    out = {}
-    for joint in ET.parse(urdf_path).getroot().iter("joint"):
-        limit = joint.find("limit")
-        if limit is not None and float(limit.get("effort", "0")) > 0:
-            out[str(joint.get("name"))] = float(limit.get("effort", "0"))
-    return out
+    """``{joint: effort limit}`` of the joints of a URDF that declare a positive one."""
+    limits = urdf_joint_limits(urdf_path)
+    # nan (no limit or no effort given) compares False: those joints are left out.
+    return {name: v["effort"] for name, v in limits.items() if v["effort"] > 0}
 
 
 class ArmGripper(GripperArticulation):

@@ -21,7 +21,6 @@ rendering device; physics must not, so the loader is given a copy of the URDF wi
 from __future__ import annotations
 
 import tempfile
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from tactile_core.specs import GripperSpec
+from tactile_core.urdf import write_urdf_without_visuals
 
 # Virtual base joints: (name, type, unit axis in the world frame).
 _BASE_JOINTS = (
@@ -75,21 +75,6 @@ def _axis_frame(axis: tuple[float, float, float]) -> sapien.Pose:
     return sapien.Pose(m.astype(np.float32))
 
 
-def _physics_only_urdf(urdf_path: Path, folder: Path) -> Path:
-    """A copy of the URDF without ``<visual>`` elements, mesh paths made absolute."""
-    tree = ET.parse(urdf_path)
-    for link in tree.getroot().iter("link"):
-        for vis in link.findall("visual"):
-            link.remove(vis)
-        for mesh in link.iter("mesh"):
-            name = mesh.get("filename", "")
-            if name and not name.startswith("package://") and not Path(name).is_absolute():
-                mesh.set("filename", str((urdf_path.parent / name).resolve()))
-    out = folder / urdf_path.name
-    tree.write(out)
-    return out
-
-
 def load_urdf_builder(
     scene: sapien.Scene, urdf_path: Path, material: physx.PhysxMaterial
 ) -> sapien.wrapper.articulation_builder.ArticulationBuilder:
@@ -98,7 +83,7 @@ def load_urdf_builder(
     loader.set_material(material.static_friction, material.dynamic_friction, material.restitution)
     with tempfile.TemporaryDirectory(prefix="sapien_urdf_") as tmp:
         return loader.load_file_as_articulation_builder(
-            str(_physics_only_urdf(urdf_path, Path(tmp)))
+            str(write_urdf_without_visuals(urdf_path, tmp))
         )
 
 
