@@ -166,6 +166,7 @@ def run_step(step: Step, out: Path) -> dict[str, Any]:
         "wall_s": round(time.perf_counter() - t0, 1),
         "returncode": code,
         "passed": code == 0,
+        "commit": git_commit(),
         "load_average": list(os.getloadavg()),
         "log": str(log.relative_to(out)),
     }
@@ -211,10 +212,18 @@ def report(out: Path, records: list[dict[str, Any]], command: str, pending: list
         f"{total / 60:.1f} min of step wall time.",
         "",
         markdown_table(
-            ["step", "started (UTC)", "wall min", "load avg (1/5/15 min, at the end)", "result"],
+            [
+                "step",
+                "commit",
+                "started (UTC)",
+                "wall min",
+                "load avg (1/5/15 min, at end)",
+                "result",
+            ],
             [
                 [
                     r["step"],
+                    r.get("commit", ""),
                     r["started_utc"],
                     f"{r['wall_s'] / 60:.1f}",
                     " / ".join(f"{x:.1f}" for x in r["load_average"]),

@@ -130,12 +130,13 @@ def test_the_nightly_report_shows_partial_results(tmp_path: Path) -> None:
         "passed": False,
         "load_average": [2.0, 2.0, 2.0],
         "log": "logs/tests_test_x.log",
+        "commit": "abc1234",
         "tests": tests,
     }
     nightly.report(tmp_path, [record], "python -m benchmarks.nightly", ["soak_sapien"])
     md = (tmp_path / "nightly.md").read_text()
     assert "INCOMPLETE: 1 step(s) not run yet" in md and "NOT all passed" in md
-    assert re.search(r"\| tests_test_x \| 2026-12-23 23:00:00 \| 1\.5 \|", md), md
+    assert re.search(r"\| tests_test_x \| abc1234 \| 2026-12-23 23:00:00 \| 1\.5 \|", md), md
     assert "FAILED (exit 1, logs/tests_test_x.log)" in md and "soak_sapien" in md
     data = json.loads((tmp_path / "nightly.json").read_text())
     assert data["complete"] is False and data["passed"] is False
