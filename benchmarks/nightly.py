@@ -87,7 +87,10 @@ def steps(out: Path, test_files: list[str]) -> list[Step]:
         )
         for path in test_files
     ]  # fmt: skip
-    for backend, (episodes, cycles, growth) in LONG_SOAKS.items():
+    # The shorter soak first (PyBullet's 100 episodes), so an interrupted night has results.
+    for backend, (episodes, cycles, growth) in sorted(
+        LONG_SOAKS.items(), key=lambda item: item[0] != "pybullet"
+    ):
         found.append(
             Step(
                 f"soak_{backend}",

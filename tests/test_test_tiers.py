@@ -146,7 +146,7 @@ def test_the_nightly_report_shows_partial_results(tmp_path: Path) -> None:
 def test_the_nightly_tier_runs_the_long_soaks_and_the_nightly_tests(tmp_path: Path) -> None:
     plan = nightly.steps(tmp_path, ["tests/test_x.py"])
     names = [s.name for s in plan]
-    assert names == ["tests_test_x", "soak_sapien", "soak_pybullet"]
-    sapien = " ".join(plan[1].command)
+    assert names == ["tests_test_x", "soak_pybullet", "soak_sapien"]
+    sapien = " ".join(plan[2].command)
     assert "--episodes 1000 --cycles 200" in sapien and "--max-growth-mb-per-1000 20.0" in sapien
     assert "-m nightly" in " ".join(plan[0].command)
