@@ -37,9 +37,9 @@ from .observation import SensorSuite, scene_geometry
 from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
 from .placement import GraspLimits, rest_object
 from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, SegmentationSpec, SensorSpec
-from .sensors.base import SensorContext
+from .sensors.base import SensorContext, resolve_spec
 from .sensors.gel_depth import GEL_MODELS
-from .specs import CameraSpec, ObjectSpec, SceneSpec, SimulationSpec, TactileSensorSpec
+from .specs import CameraSpec, ObjectSpec, RobotSpec, SceneSpec, SimulationSpec, TactileSensorSpec
 from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, step_reward
 from .task.grasp import Outcome
 from .task.state_check import state_fault
@@ -84,6 +84,22 @@ def check_reset_options(options: object) -> dict[str, Any]:
             f"unknown reset option(s) {unknown}; valid options: {', '.join(RESET_OPTIONS)}"
         )
     return dict(options)
+
+
+def _robot_spec(robot: object) -> RobotSpec:
+    """The env's ``robot`` argument as a spec: a registered name, or a spec used as given."""
+    if isinstance(robot, RobotSpec):
+        return robot
+    if not isinstance(robot, str):
+        raise ValueError(
+            f"robot must be a registered robot name or a tactile_core.RobotSpec, got {robot!r}"
+        )
+    if robot not in ROBOTS.names():
+        raise ValueError(
+            f"unknown robot {robot!r}; valid names: {', '.join(ROBOTS.names())} "
+            "(or pass a tactile_core.RobotSpec)"
+        )
+    return ROBOTS.get(robot)
 
 
 class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
@@ -206,7 +222,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     - ``scenario="basic"``: a registered scenario, its objects and lift path (``basic``,
       ``random_move``, ``more_objects``, ``novel_shapes`` and plug-ins).
     - ``object=None``: a registered object name to use in every episode instead of the draw.
-    - ``robot="floating_2f85"``: a registered robot (``floating_2f85``, ``arm6_2f85``, ``panda``).
+    - ``robot="floating_2f85"``: a registered robot (``floating_2f85``, ``arm6_2f85``, ``panda``)
+      or a :class:`~tactile_core.RobotSpec`, checked as a registered one is.
     - ``image_size=128``: S, the side of every image in pixels, even, in [16, 512].
     - ``seed=None``: None or an int >= 0; seeds the first ``reset()`` that gives no seed, and
       the sensors' noise.
@@ -286,7 +303,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         backend: str = "pybullet",
         scenario: str = "basic",
         object: str | None = None,
-        robot: str = "floating_2f85",
+        robot: str | RobotSpec = "floating_2f85",
         image_size: int = 128,
         seed: int | None = None,
         renderer: str = "numpy",
@@ -305,7 +322,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.variation = resolve_variation("variation", variation)
         check_seed("seed", seed)
         self.scenario = SCENARIOS.get(scenario)
-        self.robot = ROBOTS.get(robot)
+        self.robot = _robot_spec(robot)
         self.backend_name = backend
         self.grasp_limits = GraspLimits.for_robot(self.robot)
         if isinstance(simulation, Mapping):  # e.g. from JSON env kwargs
@@ -357,7 +374,6 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             if isinstance(sensors, str | SensorSpec):
                 sensors = (sensors,)
             sensors = tuple(sensors)
-        self.sensor_specs = tuple(sensors)
         context = SensorContext(
             image_size_px=image_size,
             renderer=renderer,
@@ -365,6 +381,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             link_names=robot_link_names(self.robot),
             seed=seed,
         )
+        # The specs as the sensors use them: names made specs, pad sizes read from the robot.
+        self.sensor_specs = tuple(resolve_spec(s).resolved(context) for s in sensors)
         self.sensors = SensorSuite(sensors, context, contact=contact)
         self._scene_camera = (
             SegmentationCamera(
