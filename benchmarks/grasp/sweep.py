@@ -53,6 +53,8 @@ JOB_FUNCTIONS: dict[str, str] = {
     "eval": "benchmarks.grasp.jobs:eval_job",
 }
 """``module:function`` run by a worker for each job kind (importable in a fresh process)."""
+WORKER_START_S = 300.0
+"""Time a fresh worker has to start (imports) before a job's own wall-time limit runs."""
 PROGRESS_INTERVAL_S = 0.5
 """A worker reports a job's progress at most this often."""
 
@@ -129,22 +131,25 @@ def _die_with_parent() -> None:
 
 
 def _silence_engine_banners() -> None:
-    """Import PyBullet with the C-level stdout pointed at /dev/null: its "pybullet build time"
-    line would otherwise be printed once per worker process."""
+    """Import PyBullet with the C-level stdout and stderr pointed at /dev/null: its "pybullet
+    build time" line would otherwise be printed once per worker process."""
     if importlib.util.find_spec("pybullet") is None:
         return
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
             import pybullet  # noqa: F401
 
             with contextlib.suppress(OSError, AttributeError):
-                ctypes.CDLL(None).fflush(None)  # the banner sits in C's stdio buffer
+                ctypes.CDLL(None).fflush(None)  # anything left in C's stdio buffers
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip((1, 2), saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
 
 
 def _worker_main(conn: Connection, functions: dict[str, str]) -> None:
@@ -169,6 +174,7 @@ def _worker_main(conn: Connection, functions: dict[str, str]) -> None:
             return
         kind, spec = message
         last[0] = 0.0
+        conn.send(("started",))  # the job's clock starts now, not at the worker's start-up
         conn.send(("done", run_job(kind, spec, resolve_function(functions[kind]), progress)))
 
 
@@ -193,12 +199,16 @@ class _Worker:
         child.close()
         self.position = position
         self.job: dict[str, Any] | None = None
+        self.timeout_s: float | None = None
         self.deadline = float("inf")
         self.bar: Any = None
 
     def start(self, kind: str, job: dict[str, Any], timeout_s: float | None) -> None:
         self.job = job
-        self.deadline = time.monotonic() + timeout_s if timeout_s else float("inf")
+        self.timeout_s = timeout_s
+        # Until the worker says it started, the clock runs from now, with time for a fresh
+        # worker's imports (a busy CPU can take a minute over torch and an engine).
+        self.deadline = time.monotonic() + WORKER_START_S + timeout_s if timeout_s else float("inf")
         with contextlib.suppress(OSError):  # a worker that died at start: seen by the poll
             self.conn.send((kind, job))
         self.bar = tqdm(desc=job["id"][-40:], position=self.position, leave=False, mininterval=1.0)
@@ -543,7 +553,10 @@ class Sweep:
         try:
             while worker.conn.poll():
                 message = worker.conn.recv()
-                if message[0] == "progress":
+                if message[0] == "started":
+                    if worker.timeout_s:
+                        worker.deadline = time.monotonic() + worker.timeout_s
+                elif message[0] == "progress":
                     _, done, total = message
                     worker.bar.total = total
                     worker.bar.n = done
