@@ -2,10 +2,10 @@
 (``Sweep(job_functions={"train": "sweep_fake_jobs:train", "eval": "sweep_fake_jobs:evaluate"})``).
 
 Each job appends its id to the file ``SWEEP_FAKE_LOG`` names, if any (one line per run, so a
-job run twice shows twice), and behaves as the ``SWEEP_FAKE`` environment variable tells it (read in the worker,
-which inherits the environment): ``SWEEP_FAKE=segv:<job id part>`` kills the worker running a
-matching job with SIGSEGV, ``hang:<part>`` sleeps for an hour, ``raise:<part>`` raises
-``RuntimeError``; ``SWEEP_FAKE_SLEEP_S`` makes every job sleep first.
+job run twice shows twice), and behaves as the ``SWEEP_FAKE`` environment variable tells it
+(read in the worker, which inherits the environment): ``SWEEP_FAKE=segv:<job id part>`` kills
+the worker running a matching job with SIGSEGV, ``hang:<part>`` sleeps for an hour,
+``raise:<part>`` raises ``RuntimeError``; ``SWEEP_FAKE_SLEEP_S`` makes every job sleep first.
 
 Run as a script, ``python tests/sweep_fake_jobs.py OUT`` runs the tiny fake sweep into OUT and
 exits as the command line does (2 and one line when the folder is locked).
