@@ -36,6 +36,7 @@ from .meshing import TetMesh, object_mesh
 from .observation import SensorSuite, scene_geometry
 from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
 from .placement import GraspLimits, rest_object
+from .resolve import resolve_object, resolve_robot
 from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, SegmentationSpec, SensorSpec
 from .sensors.base import SensorContext, resolve_spec
 from .sensors.gel_depth import GEL_MODELS
@@ -322,7 +323,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.variation = resolve_variation("variation", variation)
         check_seed("seed", seed)
         self.scenario = SCENARIOS.get(scenario)
-        self.robot = _robot_spec(robot)
+        self.robot = resolve_robot(_robot_spec(robot))  # its pad size read from the URDF
         self.backend_name = backend
         self.grasp_limits = GraspLimits.for_robot(self.robot)
         if isinstance(simulation, Mapping):  # e.g. from JSON env kwargs
@@ -421,10 +422,12 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         """Registered object ``name`` in its rest pose (meshed graded under the pads when
         ``simulation.object_contact_resolution_m`` is set), refused (ValueError with the
         numbers) if the backend cannot run it or the gripper cannot grasp it."""
-        spec = OBJECTS.get(name)
+        spec = resolve_object(OBJECTS.get(name))
         check_capabilities(self.backend_name, self.robot, (spec,))
         spec = graded_object(
-            spec, self.simulation.object_contact_resolution_m, self.robot.gripper.pad_size_m
+            spec,
+            self.simulation.object_contact_resolution_m,
+            self.robot.gripper.resolved_pad_size_m,
         )
         obj = rest_object(spec)
         self.grasp_limits.check(obj)

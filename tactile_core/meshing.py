@@ -37,7 +37,8 @@ import os
 import time
 import warnings
 from collections import OrderedDict
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -49,7 +50,29 @@ from scipy.spatial import Delaunay
 
 from . import grading
 from .atomic import atomic_path
+from .registry import Registry
 from .specs import MESH_EXTENT_RANGE_M, ObjectSpec
+
+SurfaceGenerator = Callable[[], trimesh.Trimesh]
+"""``() -> trimesh.Trimesh``: a closed surface in metres, the same every call."""
+
+SURFACES: Registry[SurfaceGenerator] = Registry("mesh_generator", group="tactile_grasp.surfaces")
+"""Closed surfaces built by code, by name: ``ObjectSpec.mesh_generator`` names one
+(:mod:`tactile_core.shapes` registers the shipped ones)."""
+
+
+def register_surface(
+    name: str, *, overwrite: bool = False
+) -> Callable[[SurfaceGenerator], SurfaceGenerator]:
+    """Decorator: ``@register_surface("pear")`` on a ``() -> trimesh.Trimesh`` function."""
+
+    def decorator(fn: SurfaceGenerator) -> SurfaceGenerator:
+        if not callable(fn):
+            raise ValueError(f"mesh_generator {name!r} must be a callable, got {fn!r}")
+        SURFACES.add(name, fn, overwrite=overwrite)
+        return fn
+
+    return decorator
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,9 +119,10 @@ def tetrahedralize(spec: ObjectSpec) -> TetMesh:
     ``spec.node_budget``, cached by the hash of its input, so the same spec gives the same
     nodes in the same order in every call and every process (see the module docstring);
     ``ValueError`` naming the file or generator when its surface cannot be used. Callers get
-    their own copies of the arrays."""
+    their own copies of the arrays. A mesh spec of ``size_m=None`` is resolved first
+    (:func:`resolve_object`)."""
     if spec.shape == "mesh":
-        return _mesh_object(spec)
+        return _mesh_object(resolve_object(spec))
     sx, sy, sz = spec.resolved_size_m
     h, fine, patch = spec.mesh_resolution_m, spec.contact_resolution_m, spec.contact_patch_m
     uniform_zs = np.linspace(0.0, sz, max(2, math.ceil(sz / h)) + 1)
@@ -129,6 +153,7 @@ def object_mesh(spec: ObjectSpec) -> TetMesh:
     arrays. Its node order is the contract: backends report
     :attr:`tactile_core.backend.BackendState.object_vertices` row i as node i of its
     ``vertices``. Use :func:`tetrahedralize` for a private, writable copy."""
+    spec = resolve_object(spec)
     key = geometry_key(spec)
     mesh = _SHARED_MESHES.get(key)
     if mesh is not None:
@@ -409,18 +434,23 @@ def mesh_source(spec: ObjectSpec) -> str:
 
 
 def check_mesh_source(spec: ObjectSpec) -> None:
-    """The checks :class:`ObjectSpec` makes on a ``shape="mesh"`` spec: exactly one of
-    ``mesh_file`` (an existing file) and ``mesh_generator`` (a registered name), and every
-    ``size_m`` extent in :data:`~tactile_core.specs.MESH_EXTENT_RANGE_M`."""
+    """The file checks of a ``shape="mesh"`` spec: its ``mesh_file`` is an existing file
+    (a directory is named as one) or its ``mesh_generator`` a registered name. The spec
+    itself checks that it has exactly one of them and its ``size_m`` extents."""
     _check_source_exists(spec)
-    low, high = MESH_EXTENT_RANGE_M
-    for axis, extent in zip("xyz", spec.resolved_size_m, strict=True):
-        if not low <= extent <= high:
-            raise ValueError(
-                f"size_m.{axis} of mesh object {spec.name!r} ({mesh_source(spec)}) must be in "
-                f"[{low}, {high}] m, got {extent!r}: "
-                + ("too small to mesh and to grasp" if extent < low else "absurdly large")
-            )
+
+
+def resolve_object(spec: ObjectSpec) -> ObjectSpec:
+    """``spec`` with what needs its file checked and filled in: a ``shape="mesh"`` object's
+    source exists (:func:`check_mesh_source`) and ``size_m=None`` becomes its surface's own
+    size (:func:`native_size_m`, which reads and checks the surface). Other specs are
+    returned as they are. ``ValueError`` naming the file or generator otherwise."""
+    if spec.shape != "mesh":
+        return spec
+    check_mesh_source(spec)
+    if spec.size_m is None:
+        spec = replace(spec, size_m=native_size_m(spec))
+    return spec
 
 
 def native_size_m(spec: ObjectSpec) -> tuple[float, float, float]:
@@ -470,15 +500,22 @@ def _check_source_exists(spec: ObjectSpec) -> None:
             "mesh_generator (a surface registered in tactile_core.shapes.SURFACES), got "
             f"mesh_file={spec.mesh_file!r}, mesh_generator={spec.mesh_generator!r}"
         )
-    if has_file and not Path(spec.mesh_file).is_file():  # type: ignore[arg-type]
-        raise ValueError(f"mesh_file {str(spec.mesh_file)!r} does not exist")
+    if has_file:
+        _check_is_file(str(spec.mesh_file))
     if has_generator:
-        from .shapes import SURFACES  # shapes registers its specs, which call this
-
         SURFACES.get(spec.mesh_generator)  # type: ignore[arg-type]
 
 
+def _check_is_file(path: str) -> None:
+    where = f"mesh_file {path!r}"
+    if Path(path).is_dir():
+        raise ValueError(f"{where} is a directory, not a mesh file: name the file inside it")
+    if not Path(path).is_file():
+        raise ValueError(f"{where} does not exist")
+
+
 def _file_stamp(path: str | Path) -> tuple[int, int]:
+    _check_is_file(str(path))
     try:
         st = Path(path).stat()
     except OSError:
@@ -512,8 +549,6 @@ def _file_surface(
 
 
 def _generated_surface(name: str) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    from .shapes import SURFACES
-
     return _generated_surface_of(name, SURFACES.get(name))
 
 

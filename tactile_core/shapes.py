@@ -29,7 +29,6 @@ Add your own surface with::
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -37,28 +36,10 @@ import trimesh
 from numpy.typing import NDArray
 
 from .catalogue import OBJECTS, SOFT_SHELL
-from .registry import Registry
+from .meshing import SURFACES as SURFACES
+from .meshing import SurfaceGenerator as SurfaceGenerator
+from .meshing import register_surface as register_surface
 from .specs import ObjectSpec
-
-SurfaceGenerator = Callable[[], trimesh.Trimesh]
-"""``() -> trimesh.Trimesh``: a closed surface in metres, the same every call."""
-
-SURFACES: Registry[SurfaceGenerator] = Registry("mesh_generator", group="tactile_grasp.surfaces")
-"""Closed surfaces built by code, by name: ``ObjectSpec.mesh_generator`` names one."""
-
-
-def register_surface(
-    name: str, *, overwrite: bool = False
-) -> Callable[[SurfaceGenerator], SurfaceGenerator]:
-    """Decorator: ``@register_surface("pear")`` on a ``() -> trimesh.Trimesh`` function."""
-
-    def decorator(fn: SurfaceGenerator) -> SurfaceGenerator:
-        if not callable(fn):
-            raise ValueError(f"mesh_generator {name!r} must be a callable, got {fn!r}")
-        SURFACES.add(name, fn, overwrite=overwrite)
-        return fn
-
-    return decorator
 
 
 def prism(

@@ -4,6 +4,12 @@ Units are SI throughout: metres, kilograms, pascals, newtons, seconds, radians. 
 itself at construction and raises ``ValueError`` naming the field and the allowed range, so a bad
 number never reaches a physics engine. Specs are immutable: derive variants with
 ``dataclasses.replace``.
+
+Specs are pure data: constructing one reads no file. What needs a file (a mesh object's own
+size and closed surface, a gripper's pad size in its URDF) is filled in and checked by
+:func:`tactile_core.resolve.resolve_object` and :func:`tactile_core.resolve.resolve_robot`,
+which the env calls once at construction (``gym.make``) and ``register_object`` calls when it
+registers.
 """
 
 from __future__ import annotations
@@ -39,6 +45,9 @@ MESH_EXTENT_RANGE_M: tuple[float, float] = (0.005, 2.0)
 to grasp; above, most likely a file in millimetres read as metres."""
 NODE_BUDGET_RANGE: tuple[int, int] = (20, 1000)
 """Allowed ``ObjectSpec.node_budget`` (FEM nodes): PyBullet's step cost grows with it."""
+MESH_RESOLUTION_M = 0.02
+"""Default ``ObjectSpec.mesh_resolution_m`` (m); an object whose smallest extent is smaller
+gets that extent instead (the field's upper limit)."""
 SENSING_RESOLUTION_M = 0.0015
 """Default ``ObjectSpec.sensing_resolution_m`` (m): about five pixels of a 20 x 40 mm pad at
 128 px (0.31 mm pixels). A round side at this spacing deviates from its circle by
@@ -116,9 +125,12 @@ class ObjectSpec:
     """Display colour, each channel in [0, 1]."""
     mesh_file: str | None = None
     """Watertight triangle mesh (any trimesh format) for ``shape="mesh"``; scaled to size_m."""
-    mesh_resolution_m: float = 0.02
-    """Target tetrahedral edge length (m), > 0: smaller is more accurate and slower. With
-    ``contact_resolution_m`` set, the largest edge length, away from the pads."""
+    mesh_resolution_m: float = MESH_RESOLUTION_M
+    """Target tetrahedral edge length (m) of a box or cylinder, in [0.001, smallest extent of
+    ``size_m``]: smaller is more accurate and slower. With ``contact_resolution_m`` set, the
+    largest edge length, away from the pads. The default, :data:`MESH_RESOLUTION_M`, is
+    lowered to the object's smallest extent when that is smaller (and a ``shape="mesh"``
+    object's value, unused by its meshing, is capped there too)."""
     contact_resolution_m: float | None = None
     """A box's or cylinder's tetrahedral edge length (m) where the pads press it, in
     [0.001, ``mesh_resolution_m``]: on the faces normal to the closing axis x (a cylinder's
@@ -164,16 +176,20 @@ class ObjectSpec:
         require_choice("shape", self.shape, OBJECT_SHAPES)
         if self.mesh_generator is not None:
             require_name("mesh_generator", self.mesh_generator)
-        if self.shape == "mesh" and self.size_m is None:
-            from .meshing import native_size_m  # meshing imports this module
-
-            object.__setattr__(self, "size_m", native_size_m(self))
-        size = require_vector("size_m", self.size_m, 3)  # type: ignore[arg-type]
-        for axis, extent in zip("xyz", size, strict=True):
-            require_positive(f"size_m.{axis}", extent)
-        object.__setattr__(self, "size_m", size)
-        if self.shape == "cylinder" and abs(size[0] - size[1]) > 1e-9:
-            raise ValueError(f"size_m of a cylinder needs x == y (its diameter), got {size}")
+        if self.shape == "mesh":
+            self._check_mesh_source()
+        # A mesh object's size_m=None stays None here: the surface's own size needs its file,
+        # read by tactile_core.resolve.resolve_object.
+        size: tuple[float, ...] | None = None
+        if self.size_m is not None or self.shape != "mesh":
+            size = require_vector("size_m", self.size_m, 3)  # type: ignore[arg-type]
+            for axis, extent in zip("xyz", size, strict=True):
+                require_positive(f"size_m.{axis}", extent)
+            object.__setattr__(self, "size_m", size)
+            if self.shape == "cylinder" and abs(size[0] - size[1]) > 1e-9:
+                raise ValueError(f"size_m of a cylinder needs x == y (its diameter), got {size}")
+            if self.shape == "mesh":
+                self._check_mesh_extents(size)
         require_positive("mass_kg", self.mass_kg)
         require_instance("material", self.material, MaterialSpec)
         rgba = require_vector("color_rgba", self.color_rgba, 4)
@@ -182,12 +198,12 @@ class ObjectSpec:
         object.__setattr__(self, "color_rgba", rgba)
         if self.mesh_file is not None:
             require_path("mesh_file", self.mesh_file)
-        if self.shape == "mesh":
-            from .meshing import check_mesh_source  # meshing imports this module
-
-            check_mesh_source(self)
         require_int_range("node_budget", self.node_budget, *NODE_BUDGET_RANGE)
-        require_range("mesh_resolution_m", self.mesh_resolution_m, 1e-3, min(size))
+        if size is not None:
+            self._check_mesh_resolution(min(size))
+        else:
+            # A mesh object of its own size: capped at its smallest extent once resolved.
+            require_range("mesh_resolution_m", self.mesh_resolution_m, 1e-3, math.inf)
         patch = require_vector("contact_patch_m", self.contact_patch_m, 2)
         for axis, extent in zip("yz", patch, strict=True):
             require_positive(f"contact_patch_m.{axis}", extent)
@@ -214,12 +230,54 @@ class ObjectSpec:
         if self.group is not None:
             require_name("group", self.group)
 
+    def _check_mesh_source(self) -> None:
+        if (self.mesh_file is None) == (self.mesh_generator is None):
+            raise ValueError(
+                'shape="mesh" needs exactly one of mesh_file (a closed triangle mesh file) and '
+                "mesh_generator (a surface registered in tactile_core.shapes.SURFACES), got "
+                f"mesh_file={self.mesh_file!r}, mesh_generator={self.mesh_generator!r}"
+            )
+
+    def _check_mesh_extents(self, size: tuple[float, ...]) -> None:
+        source = (
+            f"mesh_generator {self.mesh_generator!r}"
+            if self.mesh_generator is not None
+            else f"mesh_file {str(self.mesh_file)!r}"
+        )
+        low, high = MESH_EXTENT_RANGE_M
+        for axis, extent in zip("xyz", size, strict=True):
+            if not low <= extent <= high:
+                raise ValueError(
+                    f"size_m.{axis} of mesh object {self.name!r} ({source}) must be in "
+                    f"[{low}, {high}] m, got {extent!r}: "
+                    + ("too small to mesh and to grasp" if extent < low else "absurdly large")
+                )
+
+    def _check_mesh_resolution(self, smallest_m: float) -> None:
+        # The default (and any value of a mesh object, whose meshing does not use it) follows
+        # a small object down to its smallest extent instead of refusing it.
+        value = require_finite("mesh_resolution_m", self.mesh_resolution_m)
+        if value > smallest_m and (self.shape == "mesh" or value == MESH_RESOLUTION_M):
+            value = float(smallest_m)
+            object.__setattr__(self, "mesh_resolution_m", value)
+        if not 1e-3 <= value <= smallest_m:
+            require_range(
+                f"mesh_resolution_m (m, at most the smallest extent of size_m, e.g. "
+                f"{max(1e-3, round(smallest_m / 2, 4)):g} for this object)",
+                value,
+                1e-3,
+                smallest_m,
+            )
+
     @property
     def resolved_size_m(self) -> tuple[float, float, float]:
-        """``size_m`` of a built spec: ``__post_init__`` always sets it (a ``None`` is
-        replaced by the surface's own size), so this only narrows its type."""
+        """``size_m`` of a resolved spec (:func:`tactile_core.resolve.resolve_object` fills a
+        mesh object's ``None`` with its surface's own size); this narrows its type."""
         if self.size_m is None:
-            raise ValueError(f"object {self.name!r}: size_m is unset")
+            raise ValueError(
+                f"object {self.name!r}: size_m is unset (None: the surface's own size); "
+                "resolve the spec first with tactile_core.resolve.resolve_object(spec)"
+            )
         return self.size_m
 
     @property
@@ -336,6 +394,11 @@ class GripperSpec:
     palm_height_m: float = 0.045
     """Height of the palm's underside above the TCP (m), > 0: the task keeps the object's top
     below it."""
+    pad_size_m: tuple[float, float] | None = None
+    """(width along x, length along y) of the left pad link's box in :attr:`urdf`, in the pad
+    frame (m), each > 0; a gel sensor may not exceed it. ``None`` (the default): read from
+    the file by :func:`tactile_core.resolve.resolve_robot`, which also refuses a given value
+    that differs from the file's."""
 
     def __post_init__(self) -> None:
         require_path("urdf", self.urdf)
@@ -352,19 +415,26 @@ class GripperSpec:
         require_positive("palm_height_m", self.palm_height_m)
         require_positive("max_closing_speed_mps", self.max_closing_speed_mps)
         require_positive("force_limit_n", self.force_limit_n)
+        if self.pad_size_m is not None:
+            pad = require_vector("pad_size_m", self.pad_size_m, 2)
+            for name, v in zip(("width", "length"), pad, strict=True):
+                require_positive(f"pad_size_m.{name}", v)
+            object.__setattr__(self, "pad_size_m", pad)
 
     @property
     def max_finger_travel_m(self) -> float:
         return self.stroke_m / 2.0
 
     @property
-    def pad_size_m(self) -> tuple[float, float]:
-        """(width along x, length along y) of the left pad link's box in :attr:`urdf`, in
-        the pad frame (m); read from the file (``ValueError`` naming the file and its links
-        when the pad links or their boxes are missing). A gel sensor may not exceed it."""
-        from .urdf import urdf_pad_size  # the URDF reader imports this module
-
-        return urdf_pad_size(self.urdf, self.pad_links)
+    def resolved_pad_size_m(self) -> tuple[float, float]:
+        """``pad_size_m`` of a resolved gripper (:func:`tactile_core.resolve.resolve_robot`
+        reads it from the URDF); this narrows its type."""
+        if self.pad_size_m is None:
+            raise ValueError(
+                f"gripper {self.urdf!r}: pad_size_m is unset (None: the URDF's pad box); "
+                "resolve the robot first with tactile_core.resolve.resolve_robot(robot)"
+            )
+        return self.pad_size_m
 
 
 @dataclass(frozen=True)

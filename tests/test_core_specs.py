@@ -13,6 +13,7 @@ import trimesh
 import tactile_core as tc
 from tactile_core.backend import pad_gap
 from tactile_core.meshing import object_mesh, tetrahedralize, write_vtk
+from tactile_core.resolve import resolve_object, resolve_robot
 from tactile_core.task import (
     SCENARIOS,
     EpisodeMonitor,
@@ -228,8 +229,12 @@ def test_watertight_mesh_file_is_meshed(tmp_path) -> None:
 
 
 def test_mesh_file_must_exist_and_be_watertight(tmp_path) -> None:
-    with pytest.raises(ValueError, match="mesh_file"):
-        replace(tc.get_object("box"), shape="mesh", mesh_file=str(tmp_path / "missing.obj"))
+    missing = replace(tc.get_object("box"), shape="mesh", mesh_file=str(tmp_path / "missing.obj"))
+    with pytest.raises(ValueError, match=r"mesh_file .*missing\.obj' does not exist"):
+        resolve_object(missing)
+    with pytest.raises(ValueError, match=r"mesh_file .*missing\.obj' does not exist"):
+        tc.register_object(replace(missing, name="missing_mesh"))
+    assert "missing_mesh" not in tc.OBJECTS.names()
     box = trimesh.creation.box()
     open_mesh = trimesh.Trimesh(box.vertices, box.faces[:-2])  # one side missing
     path = tmp_path / "open.stl"
@@ -404,3 +409,58 @@ def test_the_scripted_baseline_follows_the_gel_model_of_the_observed_tactile_ima
     assert vars(default) == vars(on_robot)
     with pytest.raises(ValueError, match="squeeze_gain"):
         tc.ScriptedGraspPolicy(squeeze_gain=-1)
+
+
+def test_specs_are_pure_data(tmp_path) -> None:
+    """Constructing a spec reads no file: the specs module imports nothing of the library but
+    its validation helpers (not even inside a function), specs naming files that do not exist
+    are built, and the resolver is what reads and refuses them."""
+    import ast
+    import inspect
+
+    import tactile_core.specs as specs_module
+
+    tree = ast.parse(inspect.getsource(specs_module))
+    local = {
+        node.module
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom) and node.level > 0
+    }
+    assert local == {"validation"}, local
+    nowhere = str(tmp_path / "nowhere.obj")
+    obj = tc.ObjectSpec(
+        "nowhere", "mesh", None, 0.2, tc.get_object("box").material, mesh_file=nowhere
+    )
+    assert obj.size_m is None
+    with pytest.raises(ValueError, match=r"size_m is unset.*resolve_object"):
+        obj.resolved_size_m  # noqa: B018
+    with pytest.raises(ValueError, match=r"nowhere\.obj' does not exist"):
+        resolve_object(obj)
+    gripper = replace(
+        tc.get_robot("floating_2f85").gripper, urdf="nowhere/none.urdf", pad_size_m=None
+    )
+    robot = tc.RobotSpec("nowhere", gripper)
+    with pytest.raises(ValueError, match=r"pad_size_m is unset.*resolve_robot"):
+        robot.gripper.resolved_pad_size_m  # noqa: B018
+    with pytest.raises(ValueError, match=r"none\.urdf"):
+        resolve_robot(robot)
+
+
+def test_resolve_robot_reads_the_pad_size_and_checks_a_given_one() -> None:
+    registered = tc.get_robot("floating_2f85")
+    unset = replace(registered, gripper=replace(registered.gripper, pad_size_m=None))
+    assert resolve_robot(unset).gripper.pad_size_m == (0.02, 0.04)
+    assert resolve_robot(registered) == registered
+    wrong = replace(registered, gripper=replace(registered.gripper, pad_size_m=(0.02, 0.05)))
+    with pytest.raises(
+        ValueError, match=r"pad_size_m \(0\.02, 0\.05\).*'left_pad'.*pad_size_m=None"
+    ):
+        resolve_robot(wrong)
+
+
+def test_a_default_mesh_resolution_follows_a_small_object() -> None:
+    box = tc.get_object("box")
+    thin = replace(box, size_m=(0.05, 0.05, 0.015), mesh_resolution_m=tc.specs.MESH_RESOLUTION_M)
+    assert thin.mesh_resolution_m == 0.015
+    with pytest.raises(ValueError, match=r"mesh_resolution_m .*e\.g\. 0\.0075.* got 0\.018"):
+        replace(box, size_m=(0.05, 0.05, 0.015), mesh_resolution_m=0.018)

@@ -30,6 +30,7 @@ from tactile_core.meshing import (
     pinned_mesh_path,
     tetrahedralize,
 )
+from tactile_core.resolve import resolve_object
 from tactile_core.shapes import NOVEL_SHAPES, SURFACES, prism
 
 MIN_DIHEDRAL_DEG = 5.0
@@ -231,7 +232,7 @@ def test_an_open_mesh_is_refused_naming_the_file_and_the_holes(fresh_cache, tmp_
     assert str(path) in message and "not watertight (open)" in message
     assert "4 edges lie on one triangle only, 0 allowed" in message
     with pytest.raises(ValueError, match=r"not watertight \(open\)"):
-        file_object(path)  # with size_m=None it is read at once, for its size
+        resolve_object(file_object(path))  # with size_m=None it is read at once, for its size
 
 
 def test_an_empty_file_is_refused_naming_the_file(tmp_path) -> None:
@@ -252,11 +253,11 @@ def test_a_millimetre_file_without_a_size_is_refused_naming_file_field_and_limit
     path = tmp_path / "cup_mm.stl"
     trimesh.creation.cylinder(radius=30.0, height=80.0).export(path)  # millimetres
     with pytest.raises(ValueError) as err:
-        file_object(path)
+        resolve_object(file_object(path))
     message = str(err.value)
     assert str(path) in message and "mesh_file" in message and "size_m" in message
     assert "[0.005, 2.0] m" in message and "millimetres" in message
-    spec = file_object(path, size_m=(0.06, 0.06, 0.08))  # given a size, the same file works
+    spec = resolve_object(file_object(path, size_m=(0.06, 0.06, 0.08)))  # given a size: fine
     assert spec.size_m == (0.06, 0.06, 0.08)
 
 
@@ -264,7 +265,7 @@ def test_a_missing_file_is_refused_naming_the_file(tmp_path) -> None:
     path = tmp_path / "nowhere.obj"
     for size in (None, (0.05, 0.05, 0.05)):
         with pytest.raises(ValueError, match="mesh_file") as err:
-            file_object(path, size_m=size)
+            resolve_object(file_object(path, size_m=size))
         assert f"{str(path)!r} does not exist" in str(err.value)
 
 
@@ -272,7 +273,7 @@ def test_objects_too_small_for_the_gripper_are_refused(tmp_path) -> None:
     path = tmp_path / "bead.obj"
     trimesh.creation.icosphere(radius=0.002).export(path)  # 4 mm, in metres
     with pytest.raises(ValueError, match=r"size_m.*\[0.005, 2.0\] m.*too small") as err:
-        file_object(path)
+        resolve_object(file_object(path))
     assert str(path) in str(err.value)
     with pytest.raises(ValueError, match=r"size_m.z of mesh object .* too small"):
         file_object(path, size_m=(0.05, 0.05, 0.003))
@@ -294,7 +295,7 @@ def test_mesh_source_and_node_budget_are_validated(tmp_path) -> None:
     with pytest.raises(ValueError, match="exactly one of mesh_file"):
         replace(base, mesh_file=str(tmp_path / "x.obj"))
     with pytest.raises(ValueError, match="unknown mesh_generator 'pear'; valid names: "):
-        replace(base, mesh_generator="pear")
+        resolve_object(replace(base, mesh_generator="pear"))
     with pytest.raises(ValueError, match=r"node_budget must be an integer in \[20, 1000\]"):
         replace(base, node_budget=5)
     with pytest.raises(ValueError, match="node_budget must be an integer"):
@@ -332,7 +333,7 @@ def test_a_mesh_file_object_loads_and_steps_on_each_engine(fresh_cache, tmp_path
 
     path = tmp_path / "l_shape.obj"
     l_shape().export(path)
-    obj = file_object(path)
+    obj = resolve_object(file_object(path))
     robot = tc.get_robot("floating_2f85")
     z = obj.size_m[2] / 2
     scene = tc.SceneSpec(robot=robot, object=obj, gripper_start_pose=(0.0, 0.0, z, 0, 0, 0))

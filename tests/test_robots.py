@@ -21,6 +21,7 @@ from tactile_core.catalogue import ROBOTS_DIR
 from tactile_core.env import TactileGraspEnv
 from tactile_core.meshing import object_mesh
 from tactile_core.observation import SensorSuite, scene_geometry
+from tactile_core.resolve import resolve_robot
 from tactile_core.sensors.base import SensorContext
 from tactile_core.task.grasp import grasp_steps_for
 from tactile_core.urdf import (
@@ -108,7 +109,7 @@ def test_a_urdf_without_the_pad_links_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=pattern):
         pad_geometry(robot)
     with pytest.raises(ValueError, match=pattern):
-        robot.gripper.pad_size_m  # noqa: B018
+        resolve_robot(robot)  # the pad size is read from the file
     with pytest.raises(ValueError, match=pattern):
         finger_link_names(robot)  # read at env construction (the grasp limits)
     with pytest.raises(ValueError, match=pattern):
@@ -123,7 +124,7 @@ def test_a_pad_without_a_box_and_a_wrong_stroke_are_refused(tmp_path: Path) -> N
     file.write_text(text[:start] + '<link name="left_pad">' + text[end:])
     boxless = dataclasses.replace(F2F85.gripper, urdf=str(file))
     with pytest.raises(ValueError, match=r"pad link 'left_pad' has no <box>.*boxless\.urdf"):
-        boxless.pad_size_m  # noqa: B018
+        resolve_robot(dataclasses.replace(F2F85, gripper=boxless))
     wrong = dataclasses.replace(F2F85, gripper=dataclasses.replace(F2F85.gripper, stroke_m=0.07))
     with pytest.raises(ValueError, match=r"stroke_m 0\.07 .* 0\.085 m apart"):
         check_robot_urdf(wrong)

@@ -14,6 +14,7 @@ import numpy as np
 from ..backend import BackendState, GripperCommand, PhysicsBackend, SimulationError
 from ..geometry import pose_from_rpy
 from ..meshing import tetrahedralize
+from ..resolve import resolve_robot
 from ..specs import SceneSpec, SimulationSpec
 from ..task.state_check import state_fault
 from .common import (
@@ -170,7 +171,7 @@ def squeeze_deforms(backend: PhysicsBackend, setup: CheckSetup) -> None:
     # A column of the pad's cross-section would shorten by F / (E A); contact spreads wider
     # and engines differ by up to 2x, so a quarter of that (never more than half the allowed
     # compression) is required.
-    width, pad = obj.rest_width_m, setup.robot.gripper.pad_size_m
+    width, pad = obj.rest_width_m, resolve_robot(setup.robot).gripper.resolved_pad_size_m
     strain = _clamp_n(setup) / (obj.material.youngs_modulus_pa * pad[0] * pad[1])
     need = min(0.25 * strain, 0.5 * obj.material.compression_limit)
     expect(
