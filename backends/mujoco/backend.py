@@ -131,6 +131,8 @@ class MujocoBackend:
             self.modulus_factor,
             self._dt,
             id(self._mesh),
+            self.gains,
+            self.contact,
         )
         built = _MODEL_CACHE.get(key)
         if built is None:
@@ -375,7 +377,7 @@ class MujocoBackend:
             if d.warning[w].number > 0:
                 self._blown = True
                 self.fault = (
-                    f"MuJoCo reset the simulation after a bad {mujoco.mjtWarning(w).name[9:]} "
+                    f"MuJoCo reset the simulation after a bad {mujoco.mjtWarning(w).name[10:]} "
                     f"(at dof {d.warning[w].lastinfo})"
                 )
                 return True

@@ -85,6 +85,9 @@ class ContactParams:
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     """Impedance from 0.95 to 0.99 over 1 mm of penetration: stiffer than MuJoCo's default
     (0.9, 0.95), so that the pads sink well under 0.5 mm into the object."""
+    impratio: float = 10.0
+    """MuJoCo's ratio of frictional to normal constraint impedance (global option): higher
+    makes friction stiffer, less creep under a held load."""
     radius_m: float = 0.0005
     """Collision radius of the flex's surface (m): the object rests this far above the floor."""
 
@@ -153,7 +156,8 @@ def _object_xml(
     g = scene.simulation.gravity_mps2
     return f"""
 <mujoco model="tactile_grasp">
-  <option timestep="{dt_s!r}" integrator="discrete" gravity="0 0 {-g!r}" cone="elliptic"/>
+  <option timestep="{dt_s!r}" integrator="discrete" gravity="0 0 {-g!r}" cone="elliptic"
+          impratio="{contact.impratio!r}"/>
   <worldbody>
     <geom name="floor" type="plane" size="5 5 0.1" contype="{GROUND_BIT}"
           conaffinity="{OBJECT_BIT | ROBOT_BIT}" friction="1 0.005 0.0001"/>

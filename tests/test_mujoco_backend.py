@@ -1,0 +1,129 @@
+"""The MuJoCo backend: the Protocol's interface checks, the env on it, and its fault reports
+(MuJoCo's silent reset after a bad acceleration, inverted tetrahedra). The physics checks of
+the conformance kit run for it in tests/test_backend_conformance.py."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+import gymnasium as gym  # noqa: E402
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import tactile_core as tc  # noqa: E402
+from tactile_core.backend import GripperCommand, make_backend  # noqa: E402
+from tactile_core.geometry import pose_from_rpy  # noqa: E402
+from tactile_core.meshing import object_mesh  # noqa: E402
+from tactile_core.task.state_check import state_fault  # noqa: E402
+from tactile_core.testing import backend_checks, check_backend  # noqa: E402
+from tactile_core.testing.common import grasp_scene  # noqa: E402
+
+
+def _scene(robot: str = "floating_2f85", obj: str = "cylinder") -> tc.SceneSpec:
+    return grasp_scene(tc.get_robot(robot), tc.get_object(obj))
+
+
+def _hold(backend, scene: tc.SceneSpec, speed_mps: float = 0.0, steps: int = 1):  # type: ignore[no-untyped-def]
+    target = pose_from_rpy(scene.gripper_start_pose[:3], (0.0, 0.0, 0.0))
+    for _ in range(steps):
+        backend.step(GripperCommand(target, speed_mps))
+    return backend.state()
+
+
+def _mirror_object(backend) -> None:  # type: ignore[no-untyped-def]
+    """Reflect the object's nodes through its centre plane x = const: the cylinder looks the
+    same, but every tetrahedron is inside out, and St. Venant-Kirchhoff elasticity (blind to
+    reflections) leaves it so."""
+    m, d = backend.mj_model, backend.mj_data
+    bodies = backend._built.vertex_bodies
+    x = d.xpos[bodies, 0].copy()
+    centre = float(x.mean())
+    for body, xi in zip(bodies, x, strict=True):
+        # A flex node body has three slide joints (x, y, z); its qpos is the displacement.
+        d.qpos[m.jnt_qposadr[m.body_jntadr[body]]] += 2.0 * (centre - xi)
+    mujoco.mj_forward(m, d)
+
+
+def test_interface_checks_pass() -> None:
+    names = [name for name, _ in backend_checks("interface")]
+    assert check_backend("mujoco", checks=names) == tuple(names)
+
+
+@pytest.mark.parametrize("robot", ["floating_2f85", "panda", "arm6_2f85"])
+def test_nodes_load_in_the_core_mesh_order(robot: str) -> None:
+    scene = _scene(robot)
+    backend = make_backend("mujoco")
+    backend.load(scene)
+    state = backend.state()
+    mesh = object_mesh(scene.object)
+    np.testing.assert_allclose(state.object_vertices, mesh.vertices, atol=1e-9)
+    assert np.linalg.norm(state.tcp_pose[:3, 3] - scene.gripper_start_pose[:3]) < 2e-3
+    assert set(scene.robot.gripper.pad_links) <= set(backend.link_names())
+    backend.close()
+
+
+def test_gymnasium_env_checker_passes_without_warnings() -> None:
+    env = gym.make(tc.ENV_ID, backend="mujoco", image_size=64, seed=3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    env.close()
+    assert not [str(w.message) for w in caught]
+
+
+def test_env_steps_close_on_the_object() -> None:
+    env = gym.make(tc.ENV_ID, backend="mujoco", image_size=64, seed=0)
+    _, info = env.reset(seed=0)
+    gaps = []
+    for _ in range(4):
+        obs, _, terminated, _, info = env.step(np.array([1.0], np.float32))
+        assert not terminated and not info["sim_error"]
+        assert all(np.isfinite(v).all() for v in obs.values())
+        gaps.append(float(env.unwrapped._last_state.pad_gap_m))
+    env.close()
+    assert gaps[-1] < gaps[0] - 0.005  # the jaws close at the commanded speed
+
+
+def test_a_reset_after_a_bad_acceleration_is_reported_not_hidden() -> None:
+    scene = _scene()
+    backend = make_backend("mujoco")
+    backend.load(scene)
+    backend.mj_data.qfrc_applied[0] = 1e40  # MuJoCo resets the data and counts a warning
+    state = _hold(backend, scene)  # must not raise
+    assert "reset the simulation after a bad QACC" in backend.fault
+    assert np.isnan(state.object_vertices).all()
+    assert state_fault(state, len(object_mesh(scene.object).vertices), 6, 1.0) is not None
+    backend.load(scene)  # a reload starts clean
+    assert backend.fault is None and np.isfinite(_hold(backend, scene).object_vertices).all()
+
+
+def test_inverted_elements_end_the_episode_with_sim_error() -> None:
+    env = gym.make(tc.ENV_ID, backend="mujoco", object="cylinder", image_size=64, seed=0)
+    env.reset(seed=0)
+    backend = env.unwrapped._backend
+    _mirror_object(backend)
+    assert backend.inverted_elements() == len(backend.object_mesh.tets)
+    _, reward, terminated, _, info = env.step(np.array([0.0], np.float32))
+    env.close()
+    assert terminated and info["sim_error"] and reward == 0.0
+    assert "inverted" in backend.fault
+
+
+def test_inverted_elements_past_the_compression_limit_leave_the_state_to_be_judged() -> None:
+    scene = _scene()
+    backend = make_backend("mujoco")
+    backend.load(scene)
+    obj = scene.object
+    for _ in range(60):  # full speed, full force: far past the burst force
+        state = _hold(backend, scene, scene.robot.gripper.max_closing_speed_mps)
+        if backend.fault is not None:
+            break
+    assert backend.fault is not None and "inverted" in backend.fault
+    compression = 1.0 - state.pad_gap_m / obj.rest_width_m
+    assert compression > obj.material.compression_limit
+    n_links = len(backend.link_names())
+    assert state_fault(state, len(object_mesh(obj).vertices), n_links, 1.0) is None
