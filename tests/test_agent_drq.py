@@ -162,7 +162,7 @@ def test_termination_gets_zero_discount_in_the_target() -> None:
     assert np.allclose(batch.discount[~terminal], 0.99)
 
 
-@pytest.mark.parametrize("updates", [30, pytest.param(1000, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("updates", [30, pytest.param(1000, marks=pytest.mark.nightly)])
 def test_same_seed_same_updates(updates: int) -> None:
     env = TactileSignEnv(image_size=64)
 

@@ -1,15 +1,15 @@
 """kill -9 a training run at random moments, resume each: weights and logs equal an unbroken run.
 
 One uninterrupted reference run of a tiny config on the fake env (64 steps, 48 updates, a
-checkpoint every episode), then 20 runs each SIGKILLed after a delay drawn from a seeded
-generator, uniform over an unbroken run's duration, and 6 more that SIGKILL themselves right
-before or after an ``os.replace`` that commits a checkpoint's replay file or checkpoint (inside a
-checkpoint write, where random kills rarely land). Each killed run is resumed from the
-checkpoint in its folder (or started again when it died before its first one, as the grasp
-sweep does) and must end with the reference's checkpoint (every tensor, counter and RNG state
-bit-identical, the process-seeded global Python and numpy RNG states aside), replay file,
-train.csv and episode.csv (apart from the wall-clock column ``sps``), TensorBoard scalars and
-file names.
+checkpoint every episode), then 8 runs (20 in the nightly tier) each SIGKILLed after a delay
+drawn from a seeded generator, uniform over an unbroken run's duration, and 6 more that SIGKILL
+themselves right before or after an ``os.replace`` that commits a checkpoint's replay file or
+checkpoint (inside a checkpoint write, where random kills rarely land). Each killed run is
+resumed from the checkpoint in its folder (or started again when it died before its first one,
+as the grasp sweep does) and must end with the reference's checkpoint (every tensor, counter and
+RNG state bit-identical, the process-seeded global Python and numpy RNG states aside), replay
+file, train.csv and episode.csv (apart from the wall-clock column ``sps``), TensorBoard scalars
+and file names.
 
 Each run forks from a warm fork server (``kill_resume_worker``) instead of starting Python and
 torch again. About 1-2 minutes on the shared 2-core CPU; ``-s`` prints where the kills landed.
@@ -31,7 +31,9 @@ from agents import load_checkpoint
 from agents.training import CHECKPOINT_NAME
 
 HERE = Path(__file__).resolve().parent
-TIMED_KILLS = 20
+#: Kills after a random delay: CI's budget, and the nightly tier's (more random moments).
+TIMED_KILLS = 8
+NIGHTLY_TIMED_KILLS = 20
 IN_WRITE_KILLS = 6
 TOTAL_STEPS = 64
 #: Global RNG states the trainer saves but does not seed: Python's ``random`` reseeds itself in
@@ -98,9 +100,15 @@ def _assert_same_run(ref: Path, run: Path) -> None:
     assert names == {p.name for p in ref.iterdir()}, names  # no tmp or stale replay files
 
 
-@pytest.mark.slow
+@pytest.mark.parametrize(
+    "timed_kills",
+    [
+        pytest.param(TIMED_KILLS, marks=pytest.mark.slow),
+        pytest.param(NIGHTLY_TIMED_KILLS, marks=pytest.mark.nightly),
+    ],
+)
 def test_kill_9_at_random_moments_then_resume_matches_the_unbroken_run(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, timed_kills: int
 ) -> None:
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["kill_resume_worker"])
@@ -123,7 +131,7 @@ def test_kill_9_at_random_moments_then_resume_matches_the_unbroken_run(
     # os.replace calls of an unbroken run: replay file + checkpoint per save.
     saves = TOTAL_STEPS // 8 + 1  # one per episode end, plus the final save
     rng = np.random.default_rng(20240617)
-    delays = rng.uniform(0, duration, TIMED_KILLS)
+    delays = rng.uniform(0, duration, timed_kills)
     plans: list[tuple[str, Any]] = [("delay", float(d)) for d in delays]
     # Inside the first save (the run dies before it has a checkpoint, or right after its
     # first one) and inside a random later one: before the replay file's commit, before the
@@ -131,7 +139,7 @@ def test_kill_9_at_random_moments_then_resume_matches_the_unbroken_run(
     for save in (1, int(rng.integers(2, saves + 1))):
         for k, when in ((2 * save - 1, "before"), (2 * save, "before"), (2 * save, "after")):
             plans.append(("replace", (k, when)))
-    assert len(plans) == TIMED_KILLS + IN_WRITE_KILLS
+    assert len(plans) == timed_kills + IN_WRITE_KILLS
 
     landed = []
     for i, (kind, when) in enumerate(plans):

@@ -85,7 +85,7 @@ def plugin_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_example_plugin(tmp_path_factory.mktemp("example_plugin"))
 
 
-def run_python(code: str, plugin_path: Path | None = None) -> Any:
+def run_python(code: str, plugin_path: Path | None = None, timeout_s: float = 300) -> Any:
     """Run ``code`` in a fresh interpreter (nothing imported yet), with the plugin's folder on
     its path when given; it prints one JSON line."""
     env = dict(os.environ)
@@ -95,7 +95,7 @@ def run_python(code: str, plugin_path: Path | None = None) -> Any:
         [sys.executable, "-c", textwrap.dedent(code)],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=timeout_s,
         check=False,
         cwd=REPO,
         env=env,
@@ -248,6 +248,23 @@ def test_the_env_runs_on_the_plugin_backend_sensor_and_object(plugin_path: Path)
     assert result["pads_pressed"] and all(result["pads_pressed"])
     areas = result["areas"]
     assert all(a == 0 for a in areas[0]) and all(a > 0.2 for a in areas[-1])
+
+
+@pytest.mark.nightly  # the plugin's engine is PyBullet with more solver iterations: minutes
+def test_the_plugin_backend_and_sensor_pass_the_conformance_kit(plugin_path: Path) -> None:
+    """The kit that certifies the shipped engines and sensors, on the plugin's entries found
+    by entry point (the renamed templates of tests/test_templates.py are the quick version)."""
+    result = run_python(
+        """
+        import json
+        from tactile_core.testing import check_backend, check_sensor
+        print(json.dumps([list(check_backend("pybullet_fine")),
+                          list(check_sensor("contact_area", backend="sapien"))]))
+        """,
+        plugin_path,
+        timeout_s=3600,
+    )
+    assert all(result), result  # each returns the checks it ran, and raises on a failure
 
 
 def test_a_broken_entry_point_fails_clearly_when_asked_for(

@@ -128,13 +128,23 @@ def test_bad_variation_arguments_list_the_choices() -> None:
     env.close()
 
 
-@pytest.mark.slow  # ~100 s: twelve full episodes, half of them on PyBullet
+# CI: one varied episode per engine and object; the nightly tier: three (~100 s, twelve full
+# episodes, half of them on PyBullet).
+@pytest.mark.parametrize(
+    "seeds",
+    [
+        pytest.param((0,), marks=pytest.mark.slow, id="1seed"),
+        pytest.param((0, 1, 2), marks=pytest.mark.nightly, id="3seeds"),
+    ],
+)
 @pytest.mark.parametrize("obj", tc.TRAIN_OBJECTS)
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_scripted_policy_succeeds_under_the_trial_level(backend: str, obj: str) -> None:
+def test_scripted_policy_succeeds_under_the_trial_level(
+    backend: str, obj: str, seeds: tuple[int, ...]
+) -> None:
     env = TactileGraspEnv(backend=backend, object=obj, image_size=32, variation="trial")
     try:
-        for seed in (0, 1, 2):
+        for seed in seeds:
             _, info = scripted_episode(env, seed=seed)
             assert info["success"], (backend, obj, seed, info)
     finally:
