@@ -34,9 +34,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from test_agent_checkpoint import flip_a_byte_inside
 
 import tactile_core as tc
 from agents import TrainConfig, evaluate_policy, get_preset, load_checkpoint, save_checkpoint
+from agents.checkpoint import capture_rng_state
 from benchmarks.grasp.presets import SweepPreset
 from tactile_core.task import GraspTaskConfig
 from tactile_core.task.reward import RewardSpec
@@ -91,7 +93,8 @@ class Bad:
     call: Callable[[Ctx], object] | None = None
     match: str = ""
     cli: str = ""
-    """``module args...``; {file}, {corrupt}, {ckpt}, {empty}, {badjson}, {tmp} are paths."""
+    """``module args...``; {file}, {corrupt}, {ckpt}, {empty}, {badjson}, {tmp}, {flipped},
+    {badcounters}, {badrng}, {nan} are paths (see the ``files`` fixture)."""
     says: tuple[str, ...] = ()
     real: bool = False
     """Run as a fresh ``python -m`` process instead of a fork of the warm interpreter."""
@@ -228,6 +231,26 @@ BAD_INPUTS = [
         r"action must have shape \(1,\)",
     ),
     api(
+        "step-action-shape-1x1",
+        lambda c: c.ready_env.step(np.zeros((1, 1), np.float32)),
+        r"action must have shape \(1,\), got \(1, 1\)",
+    ),
+    api(
+        "step-action-scalar",
+        lambda c: c.ready_env.step(np.float32(0.5)),
+        r"action must have shape \(1,\), got \(\)",
+    ),
+    api(
+        "step-action-complex",
+        lambda c: c.ready_env.step(np.array([0.5 + 1j])),
+        "action must be real numbers .* got dtype complex128",
+    ),
+    api(
+        "step-action-str",
+        lambda c: c.ready_env.step(np.array(["0.5"])),
+        "action must be real numbers .* got dtype <U3",
+    ),
+    api(
         "gripper-command-nan-pose",
         lambda c: tc.GripperCommand(np.full((4, 4), NAN), 0.0),
         "tcp_target must be a finite 4x4",
@@ -285,6 +308,15 @@ BAD_INPUTS = [
         "missing.pt does not exist"),
     cli("train-resume-corrupt", "agents.train --resume {corrupt}",
         "not a readable DrQ-SAC checkpoint"),
+    cli("train-resume-flipped-byte", "agents.train --resume {flipped}", "flipped.pt is damaged",
+        "does not match its stored checksum"),
+    cli("train-resume-counters", "agents.train --resume {badcounters}", "badcounters.pt",
+        "counters lack 'step'"),
+    cli("train-resume-rng", "agents.train --resume {badrng}", "badrng.pt",
+        "rng['torch'] is not a valid RNG state"),
+    cli("train-resume-directory", "agents.train --resume {empty}", "--resume",
+        "is a directory, not a checkpoint file"),
+    cli("train-resume-nan", "agents.train --resume {nan}", "nan.pt holds non-finite weights"),
     cli("train-total-steps", TRAIN + " --total-steps -5", "TrainConfig.total_steps=-5",
         "allowed [1, inf)"),
     cli("train-seed-str", TRAIN + " --seed abc", "--seed", "invalid int value: 'abc'"),
@@ -298,6 +330,12 @@ BAD_INPUTS = [
         "missing.pt does not exist"),
     cli("eval-checkpoint-corrupt", "agents.evaluate --checkpoint {corrupt}",
         "not a readable DrQ-SAC checkpoint"),
+    cli("eval-checkpoint-flipped-byte", "agents.evaluate --checkpoint {flipped}",
+        "flipped.pt is damaged", "does not match its stored checksum"),
+    cli("eval-checkpoint-directory", "agents.evaluate --checkpoint {empty}", "--checkpoint",
+        "is a directory, not a checkpoint file"),
+    cli("eval-checkpoint-nan", "agents.evaluate --checkpoint {nan}",
+        "nan.pt holds non-finite weights", "'weight'"),
     cli("eval-episodes", EVAL + " --episodes 0", "--episodes", ">= 1"),
     cli("eval-seed", EVAL + " --seed -1", "--seed", ">= 0"),
     cli("eval-env-kwargs-json", EVAL + " --env-kwargs {nope", "--env-kwargs", "not valid JSON"),
@@ -369,7 +407,22 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     config = get_preset("cpu-tiny", out=str(tmp / "run"))
     payload = {"encoder": config.encoder, "config": config.to_dict()}
     save_checkpoint(tmp / "stub.pt", {**payload, "agent": {}, "counters": {}, "rng": {}})
+    # Complete checkpoints (weights, counters, RNG states), each damaged in one way.
+    full = {
+        **payload,
+        "agent": {"actor": {"weight": torch.randn(1000)}},
+        "counters": {"step": 0, "episode": 0, "last_checkpoint_step": 0},
+        "rng": {**capture_rng_state(), "explore": np.random.default_rng(0).bit_generator.state},
+    }
+    flip_a_byte_inside(save_checkpoint(tmp / "flipped.pt", full))
+    save_checkpoint(tmp / "badcounters.pt", {**full, "counters": {"episode": 0}})
+    bad_rng = {**full["rng"], "torch": torch.zeros(10, dtype=torch.uint8)}
+    save_checkpoint(tmp / "badrng.pt", {**full, "rng": bad_rng})
+    nan_weight = torch.zeros(3)
+    nan_weight[1] = float("nan")
+    save_checkpoint(tmp / "nan.pt", {**full, "agent": {"actor": {"weight": nan_weight}}})
     return {
+        **{name: str(tmp / f"{name}.pt") for name in ("flipped", "badcounters", "badrng", "nan")},
         "tmp": str(tmp),
         "file": str(tmp / "a_file"),
         "corrupt": str(tmp / "corrupt.pt"),
@@ -462,3 +515,71 @@ def test_the_table_covers_enough_bad_inputs() -> None:
         "benchmarks.grasp",
     }
     assert all(c.says for c in cli_cases) and all(c.match for c in api_cases)
+
+
+#: Runs one command line as ``python -m`` does and prints, last, which heavy modules it loaded.
+_LOADED_RUNNER = r"""
+import json, runpy, sys
+module, args = sys.argv[1], sys.argv[2:]
+sys.argv = [module, *args]
+try:
+    runpy.run_module(module, run_name="__main__", alter_sys=True)
+    code = 0
+except SystemExit as exc:
+    code = exc.code
+heavy = ("torch", "pybullet", "sapien", "encoders")
+print(json.dumps({"code": code, "loaded": sorted(m for m in heavy if m in sys.modules)}))
+"""
+
+LIGHT_COMMANDS = [
+    ("agents.train --help", 0),
+    ("agents.evaluate --help", 0),
+    ("agents.train --preset huge", 2),
+    ("agents.train --resume {empty}", 2),
+    ("agents.train --resume {tmp}/missing.pt", 2),
+    ("agents.evaluate --checkpoint {tmp}/missing.pt", 2),
+    ("agents.evaluate --checkpoint {ckpt} --episodes 0", 2),
+    ("agents.train --preset cpu-tiny --backend nope --out {tmp}/light", 2),
+]
+
+
+@pytest.mark.parametrize("command,code", LIGHT_COMMANDS, ids=[c for c, _ in LIGHT_COMMANDS])
+def test_help_and_argument_errors_import_neither_torch_nor_an_engine(
+    command: str, code: int, files: dict[str, str]
+) -> None:
+    module, args = _split(Bad("light", cli=command), files)
+    proc = subprocess.run(
+        [sys.executable, "-c", _LOADED_RUNNER, module, *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=CLI_TIMEOUT_S,
+    )
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["code"] == code, proc.stderr
+    assert result["loaded"] == [], f"{command} imported {result['loaded']}"
+
+
+def test_console_scripts_point_at_the_command_lines() -> None:
+    import importlib
+
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+    scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
+    assert set(scripts) == {"tactile-train", "tactile-evaluate", "tactile-grasp-benchmark"}
+    for name, target in scripts.items():
+        module, _, function = target.partition(":")
+        assert callable(getattr(importlib.import_module(module), function)), name
+
+
+def test_the_static_encoder_names_are_the_registry_built_ins() -> None:
+    # The names a command line accepts before the encoders (and torch) are imported.
+    from agents.config import BUILTIN_ENCODERS
+    from encoders.registry import ENCODERS
+
+    # Built-ins are the classes the encoders package defines (not plug-ins, not test classes).
+    shipped = {
+        name
+        for name in set(ENCODERS.names()) - set(ENCODERS.entry_point_names())
+        if ENCODERS.get(name).__module__.startswith("encoders.")
+    }
+    assert set(BUILTIN_ENCODERS) == shipped
