@@ -29,6 +29,7 @@ from .catalogue import (
 )
 from .meshing import TetMesh, object_mesh, tetrahedralize
 from .registry import Registry
+from .robot_checks import check_robot_files as _check_robot_files  # noqa: F401
 from .sensing_surface import SensingSurface, sensing_surface
 from .specs import (
     ArmSpec,

@@ -127,3 +127,22 @@ def test_digit_like_preset_fits_the_2f85_pad_and_is_refused_on_a_smaller_one() -
     with pytest.raises(ValueError, match=r"does not fit pad link 'panda_left_pad'"):
         gym.make("TactileGrasp-v0", robot="panda", sensors=(spec, "proprio", "gel_depth"))
     assert S.gelsight_mini_like().pad_size_m == S.GELSIGHT_MINI_PAD_SIZE_M
+
+
+def test_register_robot_refuses_a_urdf_the_env_would_refuse(tmp_path) -> None:
+    base = tc.get_robot("floating_2f85")
+    source = tc.catalogue.resolve_robot_file(base.gripper.urdf).read_text()
+    good, bad = tmp_path / "good.urdf", tmp_path / "bad.urdf"
+    good.write_text(source)
+    bad.write_text(source.replace('"right_pad"', '"right_pad_renamed"'))
+    broken = replace(base, name="ext_api_bad", gripper=replace(base.gripper, urdf=str(bad)))
+    with pytest.raises(ValueError, match=r"gripper.pad_links \['right_pad'\] not found"):
+        tc.register_robot(broken)
+    assert "ext_api_bad" not in tc.ROBOTS.names()
+    fine = replace(base, name="ext_api_good", gripper=replace(base.gripper, urdf=str(good)))
+    try:
+        tc.register_robot(fine)
+        assert tc.get_robot("ext_api_good") is fine
+        gym.make("TactileGrasp-v0", robot="ext_api_good").close()
+    finally:
+        tc.ROBOTS.remove("ext_api_good")
