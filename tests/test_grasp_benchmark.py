@@ -10,6 +10,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents import load_checkpoint
@@ -173,6 +174,7 @@ def test_sweep_records_a_failure_goes_on_and_resumes(tmp_path, monkeypatch) -> N
     assert "simulated crash" in failed["error"]
     assert results["runs"][0]["status"] == "ok" and results["runs"][0]["curve"]["step"]
     assert (tmp_path / "videos" / "DRQ-EF.gif").stat().st_size > 0
+    assert min(_gif_durations_ms(tmp_path / "videos" / "DRQ-EF.gif")) >= 20
 
     # Resume: finished jobs are kept (not re-run), the failed one is retried.
     monkeypatch.setattr(sweep, "eval_job", real_eval)
@@ -367,3 +369,80 @@ def test_preset_refuses_an_unknown_variation_and_bad_train_sets() -> None:
         SweepPreset(
             name="x", train_preset="cpu-tiny", methods=("DRQ-EF",), train_set_methods=("DRQ-LF",)
         )
+
+
+def _gif_durations_ms(path: Path) -> list[int]:
+    from PIL import Image, ImageSequence
+
+    with Image.open(path) as gif:
+        return [int(frame.info.get("duration", 0)) for frame in ImageSequence.Iterator(gif)]
+
+
+class _TinyRenderEnv:
+    """Just what record_gif uses: 16x16 observations, a 32x32 scene view, 5 steps."""
+
+    class _Simulation:
+        control_dt_s = 0.05
+
+    def __init__(self) -> None:
+        self.unwrapped = self
+        self.simulation = self._Simulation()
+        self.t = 0
+
+    def _obs(self) -> dict:
+        seg = np.zeros((1, 16, 16), np.uint8)
+        seg[0, self.t : self.t + 4, 4:8] = 2  # the object moves: frames differ
+        return {"segmentation": seg, "tactile": np.full((1, 16, 16), 0.5, np.float32)}
+
+    def reset(self, seed: int) -> tuple[dict, dict]:
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action) -> tuple:  # type: ignore[no-untyped-def]
+        self.t += 1
+        info = {"success": self.t == 5}
+        return self._obs(), 0.0, self.t == 5, False, info
+
+    def render(self) -> np.ndarray:
+        return np.full((32, 32, 3), 200, np.uint8)
+
+
+def test_gifs_play_at_the_control_rate_with_titled_panels(tmp_path) -> None:
+    from PIL import Image
+
+    path = jobs.record_gif(_TinyRenderEnv(), lambda obs: 0, 0, tmp_path / "v.gif", title="x")
+    durations = _gif_durations_ms(path)
+    # One frame per 0.05 s step (reset + 5 steps); the last, with the outcome, held 1 s.
+    assert durations == [50] * 5 + [1000]
+    with Image.open(path) as gif:
+        assert gif.size == (96, 32 + 2 * 16)  # three 32-px panels, a strip above and below
+        first = np.asarray(gif.convert("RGB"))
+    assert (first[:16] < 100).any() and (first[-16:] < 100).any()  # titles and step written
+    assert jobs.frame_ms(0.001) == 20 and jobs.frame_ms(0.05) == 50
+
+
+def test_every_committed_gif_has_frame_durations_of_at_least_20_ms() -> None:
+    gifs = sorted((Path(__file__).parent.parent / "benchmarks" / "results").rglob("*.gif"))
+    assert gifs
+    for gif in gifs:
+        assert min(_gif_durations_ms(gif)) >= 20, gif
+
+
+def test_a_smoke_report_has_a_banner_exact_intervals_and_one_verdict_per_scenario(
+    tmp_path,
+) -> None:
+    results = _fake_results()
+    results["preset"] = {"name": "smoke", "seeds": [0], "scenarios": ["basic", "random_move"]}
+    for ev in results["evaluations"]:
+        ev["summary"] = {**ev["summary"], "success_rate": 0.0, "episodes": 2}
+        ev["seed"] = 0
+    results["evaluations"] += [
+        {**ev, "id": ev["id"] + "-rm", "scenario": "random_move"} for ev in results["evaluations"]
+    ]
+    text = results_markdown(results)
+    assert text.index("Plumbing check, not a result") < text.index("## Evaluated on")
+    assert "[0, 0]" not in text
+    assert "| DRQ-CMA | 0% [0, 60] | 0% [0, 60] | 0% [0, 37] |" in text  # 0 of 4, 0 of 8
+    verdicts = [line for line in text.splitlines() if line.startswith("| ") and "order" in line]
+    assert len(verdicts) == 3  # basic, random_move, all scenarios: one each
+    assert all("cannot decide" in line for line in verdicts)

@@ -243,6 +243,22 @@ def save_gif(path: Path, frames: list[np.ndarray], duration_ms: int) -> Path:
     return path
 
 
+def retime_gif(path: Path, dt_s: float, title: str = "") -> Path:
+    """Rewrite a GIF made before frame delays were set (one frame per control step of
+    ``dt_s``): each frame lasts ``dt_s``, panels titled, the step written below. For GIFs that
+    cannot be re-recorded cheaply; the outcome is not known here, so it is not written."""
+    from PIL import Image, ImageSequence
+
+    with Image.open(path) as gif:
+        raw = [np.asarray(frame.convert("RGB")) for frame in ImageSequence.Iterator(gif)]
+    steps = len(raw) - 1
+    frames = [
+        annotate_frame(f, header=title, footer=f"step {k}/{steps}, t = {k * dt_s:.2f} s")
+        for k, f in enumerate(raw)
+    ]
+    return save_gif(path, frames, frame_ms(dt_s))
+
+
 def record_gif(env: Any, policy: Any, seed: int, path: Path, title: str = "") -> Path:
     """Play one episode and save it as an animated GIF at the env's control rate (one frame
     per step), each panel titled, with the step and, on the last frames, the outcome."""
