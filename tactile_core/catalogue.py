@@ -21,6 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from .meshing import resolve_object
 from .registry import ENTRY_POINT_PREFIX, Registry, require_named
 from .specs import ArmSpec, GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
 
@@ -68,8 +69,12 @@ ROBOTS: Registry[RobotSpec] = Registry(
 
 def _register_spec(registry: Registry[Any], item: Any, overwrite: bool) -> Any:
     spec = _call_factory("", item)
+    if isinstance(spec, ObjectSpec):
+        # Checked now, as gym.make would: a missing or unreadable mesh file is refused here,
+        # and a mesh object of its own size is registered with that size.
+        spec = resolve_object(spec)
     registry.add(getattr(spec, "name", repr(spec)), spec, overwrite=overwrite)
-    return item
+    return spec if isinstance(item, ObjectSpec | RobotSpec) else item  # a factory: itself
 
 
 def register_object(spec: Any = None, *, overwrite: bool = False) -> Any:
@@ -79,6 +84,9 @@ def register_object(spec: Any = None, *, overwrite: bool = False) -> Any:
     ``@register_object(overwrite=True)``) on a zero-argument function returning an
     :class:`ObjectSpec` registers what the function returns, and returns the function
     unchanged. A taken name is refused unless ``overwrite``; anything but a spec is refused.
+    The spec is resolved first (:func:`tactile_core.resolve.resolve_object`): a mesh file
+    that is missing or unreadable is refused here, and ``size_m=None`` is registered as the
+    surface's own size (the returned spec is the registered one).
     """
     if spec is None:
         return lambda factory: _register_spec(OBJECTS, factory, overwrite)
@@ -140,6 +148,8 @@ TRAIN_OBJECTS: tuple[str, ...] = ("cylinder", "box")
 UNSEEN_OBJECTS: tuple[str, ...] = ("cylinder_small", "box_small", "cylinder_large", "box_large")
 """The four objects seen only in the ``more_objects`` test scenario."""
 
+# pad_size_m is the pad box of each file, given so that the registered specs hold it without
+# reading the file; tactile_core.resolve.resolve_robot checks it against the file.
 GRIPPER_2F85 = GripperSpec(
     urdf="gripper_2f85/gripper_2f85.urdf",
     finger_joints=("left_finger_joint", "right_finger_joint"),
@@ -148,6 +158,7 @@ GRIPPER_2F85 = GripperSpec(
     stroke_m=0.085,
     max_closing_speed_mps=0.05,
     force_limit_n=60.0,
+    pad_size_m=(0.02, 0.04),
 )
 
 ROBOTS.add("floating_2f85", RobotSpec(name="floating_2f85", gripper=GRIPPER_2F85))
@@ -187,6 +198,7 @@ GRIPPER_PANDA_HAND = GripperSpec(
     max_closing_speed_mps=0.2,
     force_limit_n=20.0,
     palm_height_m=0.0372,
+    pad_size_m=(0.016, 0.018),
 )
 
 ROBOTS.add(
