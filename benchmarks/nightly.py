@@ -39,6 +39,7 @@ from .soak import LONG_SOAKS
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "nightly"
+NIGHTLY_MARK = "pytest.mark.nightly"
 
 
 @dataclass(frozen=True)
@@ -51,28 +52,12 @@ class Step:
 
 
 def nightly_test_files() -> list[str]:
-    """The test files that hold nightly-marked tests, as pytest collects them."""
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pytest",
-            "--collect-only",
-            "-q",
-            "-m",
-            "nightly",
-            "-p",
-            "no:cacheprovider",
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        check=False,
+    """The test files that mark tests ``nightly`` (read, not imported: collecting would import
+    torch and both engines before the first step)."""
+    tests = REPO / "tests"
+    return sorted(
+        str(p.relative_to(REPO)) for p in tests.glob("test_*.py") if NIGHTLY_MARK in p.read_text()
     )
-    if done.returncode not in (0, 5):  # 5: nothing collected
-        raise RuntimeError(f"collecting the nightly tests failed:\n{done.stdout}\n{done.stderr}")
-    files = {line.split("::")[0] for line in done.stdout.splitlines() if "::" in line}
-    return sorted(files)
 
 
 def steps(out: Path, test_files: list[str]) -> list[Step]:
@@ -187,7 +172,7 @@ def _relative(part: str) -> str:
     """A command part as a reader would type it from the repository root."""
     if part == sys.executable:
         return "python"
-    return os.path.relpath(part, REPO) if part.startswith(str(REPO)) else part
+    return part.replace(f"{REPO}{os.sep}", "")
 
 
 def report(out: Path, records: list[dict[str, Any]], command: str, pending: list[str]) -> None:
