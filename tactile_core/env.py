@@ -355,9 +355,15 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             self.robot.gripper, self.simulation.control_dt_s
         )
         self.image_size = image_size
-        # The reward's pads (observed sensors do not change the reward): the robot's pad size
-        # unless a TactileSensorSpec says otherwise, and the env's gel model.
+        # The reward's pads: the pad geometry of the observed ``tactile`` gel image if one is
+        # given, else the robot's pads unless a TactileSensorSpec says otherwise; both pads,
+        # noise-free, with the env's gel model.
         contact = GelDepthSpec() if sensor is None else GelDepthSpec.from_tactile_spec(sensor)
+        given = (sensors,) if isinstance(sensors, str | SensorSpec) else tuple(sensors or ())
+        seen = [s for s in given if isinstance(s, GelDepthSpec) and s.key == "tactile"]
+        if sensor is None and seen:
+            pads = ("pad_size_m", "gel_depth_m", "max_penetration_m", "image_size_px")
+            contact = replace(contact, **{f: getattr(seen[0], f) for f in pads})
         contact = replace(contact, gel_model=gel_model)
         if sensors is None:
             sensors = (

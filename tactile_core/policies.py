@@ -1,14 +1,23 @@
 """Scripted policies over the env's observations (no privileged state).
 
-The baseline closes on tactile feedback: until the contact fraction P of the tactile image reaches
-a target; then it squeezes by an amount that grows with the object's width (read from the jaw
-travel in ``proprio``), and holds. What counts as a touched pixel depends on the gel model of the
-``tactile`` image (:data:`TOUCH_PRESETS`): the default indentation image reads touch at contact,
-the paper's proximity image reads 0.67 at touch and up to 0.3 before it.
+The baseline on the default indentation image reads force. The image carries each pad's force
+(:mod:`tactile_core.sensors.indentation`: the pixels of a pad sum to its force, a flat 10 N
+press over the whole pad reads 1 everywhere), so a pad's mean pixel times the image's full
+scale is its force whatever the shape of the contact patch. The baseline closes until both
+pads touch, then squeezes until that force reaches a hold force that grows with the object's
+weight, estimated from the width at which both pads first touched (read from the jaw travel in
+``proprio``), never squeezing the object by more than a set share of that width; then it holds,
+closing again if the force sags during the lift.
+
+On the paper's proximity image (``gel_model="proximity"``) there is no force to read, and the
+baseline is the paper's: close until the contact fraction P of the tactile image reaches a
+target; then squeeze by an amount that grows with the object's width, and hold. Each gel model's
+settings are in :data:`TOUCH_PRESETS`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -32,14 +41,20 @@ class TouchPreset:
     """The squeeze's reference width as a fraction of the stroke."""
     ease_in: bool
     """Whether the last step of the squeeze slows to end on target."""
+    hold_force_n: float | None = None
+    """Per-pad force (N) read from the image at which an object of the reference width counts
+    as held; None: the image carries no force, and the baseline squeezes by jaw travel."""
 
+
+HOLD_FORCE_N = 5.0
+"""The baseline's hold force at the reference width (N per pad, read from the image)."""
+HOLD_REFERENCE_WIDTH_M = 0.055
+"""The width at which the hold force is :data:`HOLD_FORCE_N` on a 2F-85 (m)."""
 
 TOUCH_PRESETS: dict[str, TouchPreset] = {
-    # 2% of full scale: a flat face pressed with ~0.2 N at the default 10 N full scale. Touch is
-    # read at contact, not ~1 mm before it as on the proximity image, so the reference width
-    # is 4 mm wider on the 2F-85 (the same squeeze from contact), and the last step eases in
-    # (one full step adds 5-7 N on the stiff box).
-    "indentation": TouchPreset(0.02, 0.044 / 0.085, True),
+    # Force from the image: a pad's pixels sum to its force. The reference width is the
+    # catalogue box's (55 mm of the 2F-85's 85 mm stroke).
+    "indentation": TouchPreset(0.02, HOLD_REFERENCE_WIDTH_M / 0.085, True, HOLD_FORCE_N),
     # The paper's 0.3, reached by a surface within 2.1 mm of the pad: just before the engine's
     # ~1 mm contact standoff. The baseline of every result made before #15.
     "proximity": TouchPreset(0.3, 0.04 / 0.085, False),
@@ -47,18 +62,72 @@ TOUCH_PRESETS: dict[str, TouchPreset] = {
 """The baseline per gel model (:meth:`ScriptedGraspPolicy.for_robot`)."""
 
 
+SLOPE_LEVELS: NDArray[np.float64] = np.linspace(0.3, 0.95, 14)
+"""Pixel levels over which :func:`pad_force_from_image` fits how the touched area shrinks."""
+
+
+def pad_force_from_image(pad: NDArray, full_scale_force_n: float = 10.0) -> float:
+    """One pad's force (N) read from its indentation image (float values in [0, 1]).
+
+    The gel's indentation carries the pad force exactly (its pixels sum to the force, 1 being
+    a flat ``full_scale_force_n`` press over the whole pad), so the mean pixel times the full
+    scale is the force whatever the contact patch's shape, as long as no pixel clips at 1.
+    Where pixels clip, the clipped part's excess is added as it is under a locally parabolic
+    surface (exact for any ellipsoidal cap on the Winkler gel): there the area indented more
+    than t shrinks linearly in t, so with ``n_1`` clipped pixels and the area's slope b
+    (pixels per unit level, fitted over the levels :data:`SLOPE_LEVELS`) the clipped part
+    carries ``n_1**2 / (2 b)`` pixel units more. Measured on rendered caps of 15-60 mm radius
+    up to 8 N, the reading is within 11% of the force (the plain mean reads as little as a
+    third); a patch cut off by the pad's edges reads high (up to 1.6x at 20 N), never low. A
+    clipped patch whose area does not shrink with depth (a flat face pressed past full
+    scale) reads ``inf``: beyond what the image can say.
+    """
+    image = np.asarray(pad, dtype=np.float64)
+    clipped = np.count_nonzero(image >= 1.0 - 1e-6)
+    total = float(image.sum())
+    if clipped:
+        areas = [np.count_nonzero(image >= level) for level in SLOPE_LEVELS]
+        slope = -float(np.polyfit(SLOPE_LEVELS, areas, 1)[0])
+        if slope <= 0.0:
+            return float("inf")
+        total += clipped * clipped / (2.0 * slope)
+    return total / max(1, image.size) * full_scale_force_n
+
+
+def pad_forces_from_image(tactile: NDArray, full_scale_force_n: float = 10.0) -> NDArray:
+    """Each pad's force (N, :func:`pad_force_from_image`) from a ``tactile`` image of pads
+    side by side, each S x S/2 (shape (1, S, S x pads) or (S, S x pads)); uint8 images are
+    read as value / 255."""
+    image = np.asarray(tactile)
+    values = image.astype(np.float64) / 255.0 if image.dtype == np.uint8 else image
+    rows = values.reshape(-1, values.shape[-1])
+    pads = max(1, rows.shape[1] // max(1, rows.shape[0] // 2))
+    return np.array(
+        [pad_force_from_image(p, full_scale_force_n) for p in np.array_split(rows, pads, axis=1)]
+    )
+
+
 class ScriptedGraspPolicy:
-    """Close until the tactile contact fraction P reaches a target, squeeze a little, hold.
+    """The scripted baseline: close until the touch says the object is held, then hold.
 
-    Contact alone says little about force (a flat face covers the pad at first touch), and a
-    heavier object needs a firmer grip. So when P first reaches ``target_contact_fraction`` the
-    policy reads the jaw travel from ``proprio`` (hence the object's width, since the stroke is
-    known), keeps closing for ``squeeze_gain * (width - reference_width_m)`` more travel per jaw
-    (bigger objects are the heavy ones in the catalogue), then holds (action 0).
+    With ``hold_force_n`` set (the default, for the indentation image), it reads each pad's
+    force from the image (:func:`pad_forces_from_image`). It closes at ``closing_action``
+    until both pads read at least ``touch_force_n``; the jaw travel then gives the object's
+    width w (the stroke is known), and the hold force is
+    ``hold_force_n * (w / reference_width_m) ** weight_exponent``, clipped to
+    ``[min_hold_force_n, max_hold_force_n]``: a wider object is taken to be a heavier one
+    (the observation carries no mass). It keeps closing, each step slowed in proportion to
+    the force still missing (from the force gained per travel on the step before), until the
+    weaker pad reads the hold force, or until it has squeezed the object by ``max_squeeze``
+    of w (a soft object is held by squeezing, not by force), then holds (action 0). When the
+    force sags below ``regrip_fraction`` of the hold force later (the lift) it closes again,
+    within the same squeeze limit.
 
-    With ``ease_in``, the step that would pass the target closes only the travel left (read
-    from the travel of a full step), so the squeeze ends on target rather than up to one
-    control step's travel beyond it.
+    With ``hold_force_n=None`` (the paper's proximity image, which carries no force) it is the
+    paper's baseline: close until the contact fraction P reaches
+    ``target_contact_fraction``; then close ``squeeze_gain * (width - reference_width_m)``
+    more travel per jaw (bigger objects are the heavy ones in the catalogue), then hold. With
+    ``ease_in``, the step that would pass the target closes only the travel left.
 
     It keeps that little state per episode: call :meth:`reset` at every episode start (the
     library's evaluation loop does); an observation with fully open jaws also resets it.
@@ -69,10 +138,18 @@ class ScriptedGraspPolicy:
         target_contact_fraction: float = 0.3,
         closing_action: float = 0.4,
         squeeze_gain: float = 0.125,
-        reference_width_m: float = 0.044,
+        reference_width_m: float = HOLD_REFERENCE_WIDTH_M,
         stroke_m: float = 0.085,
         threshold: float = 0.02,
         ease_in: bool = True,
+        hold_force_n: float | None = HOLD_FORCE_N,
+        touch_force_n: float = 0.2,
+        weight_exponent: float = 3.0,
+        min_hold_force_n: float = 2.0,
+        max_hold_force_n: float = 15.0,
+        max_squeeze: float = 0.2,
+        regrip_fraction: float = 0.7,
+        full_scale_force_n: float = 10.0,
     ) -> None:
         self.target_contact_fraction = require_range(
             "target_contact_fraction", target_contact_fraction, 0.0, 1.0, low_inclusive=False
@@ -85,24 +162,46 @@ class ScriptedGraspPolicy:
         self.stroke_m = require_range("stroke_m", stroke_m, 0.0, 1.0, low_inclusive=False)
         self.threshold = require_range("threshold", threshold, 0.0, 1.0, low_inclusive=False)
         self.ease_in = bool(ease_in)
-        self._target_travel_m: float | None = None
-        self._previous_travel_m: float | None = None
-        self._full_step_m = 0.0
+        self.hold_force_n = (
+            None
+            if hold_force_n is None
+            else require_range("hold_force_n", hold_force_n, 0.0, 1e3, low_inclusive=False)
+        )
+        self.touch_force_n = require_range(
+            "touch_force_n", touch_force_n, 0.0, 1e3, low_inclusive=False
+        )
+        self.weight_exponent = require_range("weight_exponent", weight_exponent, 0.0, 10.0)
+        self.min_hold_force_n = require_range(
+            "min_hold_force_n", min_hold_force_n, 0.0, 1e3, low_inclusive=False
+        )
+        self.max_hold_force_n = require_range(
+            "max_hold_force_n (at least min_hold_force_n)",
+            max_hold_force_n,
+            self.min_hold_force_n,
+            1e3,
+        )
+        self.max_squeeze = require_range(
+            "max_squeeze", max_squeeze, 0.0, 1.0, low_inclusive=False, high_inclusive=False
+        )
+        self.regrip_fraction = require_range("regrip_fraction", regrip_fraction, 0.0, 1.0)
+        self.full_scale_force_n = require_range(
+            "full_scale_force_n", full_scale_force_n, 0.0, 1e4, low_inclusive=False
+        )
+        self.reset()
 
     @classmethod
     def for_robot(
-        cls, robot: RobotSpec, gel_model: str = "indentation", **overrides: float | bool
+        cls, robot: RobotSpec, gel_model: str = "indentation", **overrides: float | bool | None
     ) -> ScriptedGraspPolicy:
         """The baseline scaled to ``robot``'s gripper: its stroke, and a reference width of
-        the same fraction of the stroke as the 2F-85's (44 of 85 mm on the indentation image,
-        40 on the proximity one). Actions are fractions
-        of the gripper's own top speed, so the default closing action covers the same share
-        of the stroke per second on every gripper, and the grasp phase of
-        :meth:`GraspTaskConfig.for_gripper` leaves it the same share of the phase. For the
-        2F-85 and the default ``gel_model`` this is exactly the default policy. ``gel_model``
-        (a key of :data:`TOUCH_PRESETS`) is that of the observed ``tactile`` image and picks
-        the touch threshold, reference width and easing; ``overrides`` replace any
-        argument."""
+        the same fraction of the stroke as the 2F-85's (55 of 85 mm on the indentation image,
+        40 on the proximity one). Actions are fractions of the gripper's own top speed, so
+        the default closing action covers the same share of the stroke per second on every
+        gripper, and the grasp phase of :meth:`GraspTaskConfig.for_gripper` leaves it the
+        same share of the phase. For the 2F-85 and the default ``gel_model`` this is exactly
+        the default policy. ``gel_model`` (a key of :data:`TOUCH_PRESETS`) is that of the
+        observed ``tactile`` image and picks the touch threshold, reference width, easing
+        and whether force is read; ``overrides`` replace any argument."""
         preset = TOUCH_PRESETS[require_choice("gel_model", gel_model, tuple(TOUCH_PRESETS))]
         stroke = robot.gripper.stroke_m
         kwargs: dict[str, Any] = {
@@ -110,15 +209,17 @@ class ScriptedGraspPolicy:
             "reference_width_m": round(preset.reference_width_per_stroke * stroke, 6),
             "threshold": preset.threshold,
             "ease_in": preset.ease_in,
+            "hold_force_n": preset.hold_force_n,
         }
         kwargs.update(overrides)
         return cls(**kwargs)
 
     @classmethod
-    def for_env(cls, env: Any, **overrides: float | bool) -> ScriptedGraspPolicy:
+    def for_env(cls, env: Any, **overrides: float | bool | None) -> ScriptedGraspPolicy:
         """:meth:`for_robot` for a :class:`~tactile_core.env.TactileGraspEnv` (or a wrapper of
-        one): its robot, and the gel model of its ``tactile`` observation (the default
-        indentation if that key is not a gel-depth image)."""
+        one): its robot, and the gel model (and, for the indentation image, the full-scale
+        force) of its ``tactile`` observation (the default indentation if that key is not a
+        gel-depth image)."""
         unwrapped = getattr(env, "unwrapped", env)
         robot = getattr(unwrapped, "robot", None)
         if not isinstance(robot, RobotSpec):
@@ -127,20 +228,41 @@ class ScriptedGraspPolicy:
                 f"{type(unwrapped).__name__} has none"
             )
         model = "indentation"
+        kwargs: dict[str, Any] = {}
         for spec in getattr(unwrapped, "sensor_specs", ()):
             if isinstance(spec, GelDepthSpec) and spec.key == "tactile":
                 model = spec.gel_model
-        return cls.for_robot(robot, model, **overrides)
+                if model == "indentation":
+                    kwargs["full_scale_force_n"] = spec.full_scale_force_n
+        kwargs.update(overrides)
+        return cls.for_robot(robot, model, **kwargs)
 
     def reset(self) -> None:
-        self._target_travel_m = None
-        self._previous_travel_m = None
+        self._target_travel_m: float | None = None
+        self._previous_travel_m: float | None = None
         self._full_step_m = 0.0
+        # Force mode: the travel and width at first touch, the hold force, the last step.
+        self._touch_travel_m: float | None = None
+        self._width_m = 0.0
+        self._hold_target_n = 0.0
+        self._held = False
+        self._last: tuple[float, float, float] | None = None  # travel, force, action
+        self._per_action_m = 0.0  # jaw travel per step per unit of action, as measured
+        self._stiffness_npm = 0.0  # force gained per travel on the last squeezing step
+
+    def hold_force_for(self, width_m: float) -> float:
+        """The hold force (N per pad) for an object touched at ``width_m``."""
+        assert self.hold_force_n is not None
+        scale = max(width_m, 0.0) / self.reference_width_m if self.reference_width_m else 1.0
+        force = self.hold_force_n * scale**self.weight_exponent
+        return float(np.clip(force, self.min_hold_force_n, self.max_hold_force_n))
 
     def __call__(self, obs: Mapping[str, NDArray]) -> NDArray[np.float32]:
         travel = float(obs["proprio"][-1])
         if travel < 1e-4:
             self.reset()  # jaws fully open: a new episode
+        if self.hold_force_n is not None:
+            return np.array([self._force_action(obs, travel)], dtype=np.float32)
         if self._target_travel_m is None:
             if contact_fraction(obs["tactile"], self.threshold) < self.target_contact_fraction:
                 self._previous_travel_m = travel
@@ -151,6 +273,52 @@ class ScriptedGraspPolicy:
         if travel < self._target_travel_m:
             return np.array([self._closing(travel, self._target_travel_m)], dtype=np.float32)
         return np.array([0.0], dtype=np.float32)
+
+    def _force_action(self, obs: Mapping[str, NDArray], travel: float) -> float:
+        """One step of the force-reading baseline (see the class docstring)."""
+        force = float(pad_forces_from_image(obs["tactile"], self.full_scale_force_n).min())
+        last = self._last
+        if last is not None and travel - last[0] > 1e-6 and last[2] > 0.0:
+            self._per_action_m = (travel - last[0]) / last[2]
+            if math.isfinite(force) and force > last[1] >= self.touch_force_n:
+                self._stiffness_npm = (force - last[1]) / (travel - last[0])
+        if self._touch_travel_m is None:
+            if force < self.touch_force_n:
+                self._last = (travel, force, self.closing_action)
+                return self.closing_action
+            self._touch_travel_m = travel
+            self._width_m = self.stroke_m - 2.0 * travel
+            self._hold_target_n = self.hold_force_for(self._width_m)
+        limit_m = self._touch_travel_m + self.max_squeeze * self._width_m / 2.0
+        target = self._hold_target_n
+        if self._target_travel_m is None and force >= target:
+            # Held by force; a heavier (wider) object gets the force beyond the image's
+            # range by squeezing on along the jaw travel.
+            squeeze = self.squeeze_gain * max(0.0, self._width_m - self.reference_width_m)
+            self._target_travel_m = min(travel + squeeze, limit_m)
+        action = 0.0
+        if self._target_travel_m is None:
+            action = self._eased(travel, limit_m, target - force)
+        elif travel < self._target_travel_m - 1e-7:
+            action = self._eased(travel, self._target_travel_m, None)
+        elif force < self.regrip_fraction * target:
+            action = self._eased(travel, limit_m, target - force)  # sagged: close again
+        self._last = (travel, force, action)
+        return action
+
+    def _eased(self, travel: float, stop_m: float, missing_n: float | None) -> float:
+        """A closing action that ends on ``stop_m`` of travel and, with ``missing_n``, on the
+        force still missing at the stiffness felt last (from the travel per action measured);
+        at least a twentieth of ``closing_action`` while there is room."""
+        if travel >= stop_m:
+            return 0.0
+        action = self.closing_action
+        if self.ease_in and self._per_action_m > 0.0:
+            action = min(action, (stop_m - travel) / self._per_action_m)
+            if missing_n is not None and self._stiffness_npm > 0.0:
+                wanted = missing_n / self._stiffness_npm / self._per_action_m
+                action = min(action, max(0.05 * self.closing_action, wanted))
+        return max(0.0, action)
 
     def _closing(self, travel: float, target: float) -> float:
         """The closing action: ``closing_action``, eased on the last step of the squeeze so

@@ -341,8 +341,12 @@ def test_episode_monitor_outcomes() -> None:
 
 
 def test_scripted_policy_closes_squeezes_then_holds() -> None:
-    policy = tc.ScriptedGraspPolicy(
-        target_contact_fraction=0.3, squeeze_gain=0.125, reference_width_m=0.04, ease_in=False
+    policy = tc.ScriptedGraspPolicy(  # the paper's contact-fraction baseline (no force read)
+        target_contact_fraction=0.3,
+        squeeze_gain=0.125,
+        reference_width_m=0.04,
+        ease_in=False,
+        hold_force_n=None,
     )
     obs = {"tactile": np.zeros((1, 64, 64), np.float32), "proprio": np.zeros(7, np.float32)}
     obs["proprio"][-1] = 0.0125  # jaws 60 mm apart
@@ -380,11 +384,15 @@ def _closing_run(policy: tc.ScriptedGraspPolicy) -> tuple[list[float], float]:
 def test_the_scripted_squeeze_eases_in_to_end_on_target() -> None:
     """Touch at 12.5 mm of travel (width 60 mm): the squeeze target is 12.5 + 0.125 * (60 -
     42.4) = 14.7 mm. Eased, the jaws stop there; not eased, a full step overshoots to 15.5."""
-    eased, travel = _closing_run(tc.ScriptedGraspPolicy(reference_width_m=0.0424))
+    eased, travel = _closing_run(
+        tc.ScriptedGraspPolicy(reference_width_m=0.0424, hold_force_n=None)
+    )
     assert travel == pytest.approx(0.0147, abs=1e-6)
     assert [a for a in eased if 0.0 < a < 0.4] == [pytest.approx(0.08, abs=1e-5)]  # one 0.2 mm step
     assert eased[-1] == 0.0
-    full, travel = _closing_run(tc.ScriptedGraspPolicy(reference_width_m=0.0424, ease_in=False))
+    full, travel = _closing_run(
+        tc.ScriptedGraspPolicy(reference_width_m=0.0424, ease_in=False, hold_force_n=None)
+    )
     assert set(np.float32(full)) == {np.float32(0.0), np.float32(0.4)}
     assert travel == pytest.approx(0.0155, abs=1e-6)
 

@@ -163,7 +163,7 @@ def test_scripted_baseline_follows_the_gripper() -> None:
     assert vars(for_2f85) == vars(default)
     panda = tc.ScriptedGraspPolicy.for_robot(PANDA)
     assert panda.stroke_m == 0.08
-    assert panda.reference_width_m == pytest.approx(0.044 * 0.08 / 0.085, abs=1e-6)
+    assert panda.reference_width_m == pytest.approx(0.055 * 0.08 / 0.085, abs=1e-6)
     assert tc.ScriptedGraspPolicy.for_robot(PANDA, closing_action=0.2).closing_action == 0.2
 
 

@@ -9,8 +9,8 @@ Phases of an episode (one env step = one control period):
 
 Outcomes, judged on the backend's report by the same code for every engine:
 - broken: a pad force above the object's burst force, or, while both pads touch it, a
-  compression 1 - gap / rest width above its limit, or the volume collapsing below
-  ``collapse_volume_fraction`` of rest (a backstop);
+  compression 1 - gap / contact width above its limit (:meth:`EpisodeMonitor.compression`),
+  or the volume collapsing below ``collapse_volume_fraction`` of rest (a backstop);
 - dropped: during lift or hold, the object drifts more than ``drop_distance_m`` from where it sat
   relative to the TCP when the lift began, or neither pad touches it for ``contact_loss_steps``;
 - success: the final step is reached without either;
@@ -138,9 +138,29 @@ class EpisodeMonitor:
         self.peak_compression = 0.0
         self._offset_at_lift: np.ndarray | None = None
         self._no_contact_steps = 0
+        self.contact_width_m: float | None = None
+        """The object's width where the pads press it (m), set when both first touch it."""
+
+    def touched(self, state: BackendState) -> None:
+        """Note the contact width on the first state in which both pads touch the object.
+
+        A box or cylinder is a prism along z: its width at the pads' height is its bounding
+        box's x extent, ``rest_width_m``. A mesh may be narrower there than at its widest
+        (a figure's body under its head, a sphere's pads off its equator), so its width is
+        the pad gap at which both pads first touched it, at most ``rest_width_m`` (the
+        engines hold a touching surface a little off the pad, so the gap can read wider)."""
+        if self.contact_width_m is not None:
+            return
+        width = self.object.rest_width_m
+        if self.object.shape == "mesh":
+            width = min(width, float(state.pad_gap_m))
+        self.contact_width_m = width
 
     def compression(self, state: BackendState) -> float:
-        return 1.0 - state.pad_gap_m / self.object.rest_width_m
+        """Squeeze ``1 - pad gap / contact width`` (:meth:`touched`; the rest width before
+        both pads have touched): shape alone never counts as squeeze."""
+        width = self.object.rest_width_m if self.contact_width_m is None else self.contact_width_m
+        return 1.0 - state.pad_gap_m / width
 
     def judge(self, state: BackendState, step: int, *, checked: bool = False) -> Outcome:
         """Outcome after env step ``step`` (1-based: the first agent step is 1).
@@ -155,6 +175,8 @@ class EpisodeMonitor:
             return Outcome(sim_error=True)
         forces = state.pad_forces_n
         touching = forces > cfg.contact_force_n
+        if touching.all():
+            self.touched(state)
         compression = self.compression(state) if touching.all() else 0.0
         self.peak_pad_force_n = max(self.peak_pad_force_n, float(forces.max()))
         self.peak_compression = max(self.peak_compression, compression)
