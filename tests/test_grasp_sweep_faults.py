@@ -168,3 +168,30 @@ def test_two_sweeps_into_one_folder_write_every_job_once(tmp_path, calls) -> Non
     assert second.stderr.count("\n") == 1 and "another sweep is writing" in second.stderr
     ids = calls.read_text().split()
     assert len(ids) == 7 and len(set(ids)) == 7
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--help"], ["--preset", "smoke", "--backend", "nosuchengine"], ["--workers", "0"]],
+)
+def test_help_and_user_errors_answer_without_torch_or_an_engine(argv: list[str]) -> None:
+    done = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "benchmarks.grasp", *argv],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == (0 if argv == ["--help"] else 2), done.stderr[-2000:]
+    imported = {
+        line.rsplit("|", 1)[1].strip().split(".")[0]
+        for line in done.stderr.splitlines()
+        if line.startswith("import time:") and "|" in line
+    }
+    assert "tactile_core" in imported  # the check above sees the imports
+    assert not imported & {"torch", "pybullet", "sapien", "mujoco"}
+    errors = [line for line in done.stderr.splitlines() if not line.startswith("import time:")]
+    if argv == ["--help"]:
+        assert "--job-timeout-s" in done.stdout and not errors
+    else:
+        assert len(errors) == 1 and errors[0].startswith("python -m benchmarks.grasp: error:")

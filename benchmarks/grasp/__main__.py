@@ -174,3 +174,7 @@ def _run(args: argparse.Namespace, cli: ModuleType) -> int:
         )
         return EXIT_JOBS_FAILED
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
