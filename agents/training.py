@@ -8,14 +8,23 @@ with a seed derived from ``(seed, i)``, and every random stream (agent generator
 exploration generators, global RNGs) is saved, so a resumed run makes the same updates as an
 uninterrupted one.
 
-With env workers (``num_envs > 1`` or ``async_envs``, :mod:`agents.vector`) the loop is
-pipelined: the actions of all envs are sent, the step's updates run on the replay as it is,
-then the transitions are added in env order, one replay stream per env. Episodes end
-independently; a finished env is reset with the next global episode index's seed. Checkpoints
-are taken at the end of a loop iteration, when the envs are mid-episode: the checkpoint holds
-each env's reset seed, engine and the actions since, and a resume resets each env with that
-seed and replays those actions (the physics is deterministic; the conformance kit checks it)
-without adding them to the replay, which already holds them.
+There is one collect / log / evaluate / checkpoint loop (:meth:`Trainer.train`), over a
+vector of envs (:mod:`agents.vector`), as Stable-Baselines3 steps a ``VecEnv``: a single env
+is a vector of one (:class:`agents.vector.InProcessEnvs`), env workers (``num_envs > 1`` or
+``async_envs``) are :class:`agents.vector.EnvWorkers`. Each round sends every env its action
+and adds the transitions in env order, one replay stream per env; episodes end independently
+and a finished env is reset with the next global episode index's seed. Two things follow from
+what the vector can do:
+
+* Updates. Worker envs step in the background, so the round's updates run meanwhile, on the
+  replay as it is; the in-process env runs each step's updates after its transition is added.
+  Either way the count per env step is the same.
+* Checkpoints. Worker envs are checkpointed at the end of a round, mid-episode: the checkpoint
+  holds each env's reset seed, engine and the actions since, and a resume resets each env with
+  that seed and replays those actions (the physics is deterministic; the conformance kit
+  checks it) without adding them to the replay, which already holds them. The in-process env
+  is checkpointed at episode ends, before the next reset; a resume resets it for the next
+  episode.
 
 The observation keys the agent reads are TrainConfig's ``vision_key``, ``tactile_key`` and
 ``proprio_key``; :func:`keys_from_sensors` picks them from an env's sensors.
@@ -30,7 +39,7 @@ import time
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -48,7 +57,7 @@ from agents.envs import make_env
 from agents.logger import MeanTracker, RunLogger
 from agents.policies import OUTCOME_FLAGS, evaluate_policy
 from agents.replay import ReplayBuffer, image_keys_of
-from agents.vector import EnvWorkers
+from agents.vector import EnvWorkers, InProcessEnvs
 
 __all__ = [
     "CHECKPOINT_NAME",
@@ -179,37 +188,26 @@ class Trainer:
                 # cuBLAS reads this before its first call; deterministic GEMMs need it.
                 os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
             torch.use_deterministic_algorithms(True, warn_only=True)
-        self.workers: EnvWorkers | None = None
-        self.envs: list[gym.Env] = []
-        self.episodes_started = 0  # env worker resets so far (the next one's episode index)
-        self._slots: list[_Slot] = []
+        self.episodes_started = 0  # env resets so far (the next one's global episode index)
         engines = engine_configs(config)
-        action_space: gym.Space[Any]
+        self.vector: EnvWorkers | InProcessEnvs
         if config.env_workers:
-            self.workers = EnvWorkers(engines, config.num_envs)
+            workers = EnvWorkers(engines, config.num_envs)
+            self.vector = workers
             self._slots = [self._new_slot(i) for i in range(config.num_envs)]
             try:  # the first env is built here: if it fails, do not leave the workers behind
-                self.workers.reset([(0, self._slots[0].engine, self._slots[0].seed)])
-                obs_space, action_space = self.workers.spaces()
+                workers.reset([(0, self._slots[0].engine, self._slots[0].seed)])
+                spaces = workers.spaces()
             except BaseException:
-                self.workers.close()
+                workers.close()
                 raise
         else:
             # One env per engine, built now: a misnamed or mismatched engine fails at start.
-            self.envs = [make_env(c) for c in engines]
-            for c, env in zip(engines, self.envs, strict=True):
-                if (env.observation_space, env.action_space) != (
-                    self.envs[0].observation_space,
-                    self.envs[0].action_space,
-                ):
-                    raise ValueError(
-                        f"TrainConfig.backends: the env on {c.backend!r} has other spaces than "
-                        f"on {engines[0].backend!r}; every engine must give the same spaces"
-                    )
-            self.env = self.envs[0]
-            # DrQSACAgent below validates both spaces (ValueError unless a Dict and a bounded Box).
-            obs_space = cast(gym.spaces.Dict, self.env.observation_space)
-            action_space = self.env.action_space
+            self.vector = InProcessEnvs(engines)
+            self._slots = [self._new_slot(0)]
+            spaces = self.vector.spaces()
+        # DrQSACAgent below validates both spaces (ValueError unless a Dict and a bounded Box).
+        obs_space, action_space = spaces
         if derive_keys:
             found = keys_from_sensors(config.sensors, obs_space, config.frame_stack, prefer=config)
             overrides: dict[str, Any] = {k: v for k, v in found.items() if k in derive_keys}
@@ -217,7 +215,7 @@ class Trainer:
             self.config = config
         self.eval_env: gym.Env | None = None
         self._eval_envs: dict[str, gym.Env] = {}
-        self.action_space = cast(gym.spaces.Box, action_space)
+        self.action_space = action_space
         self.agent = DrQSACAgent(obs_space, self.action_space, config)
         self.replay = ReplayBuffer(
             obs_space,
@@ -238,77 +236,113 @@ class Trainer:
         self.recent: deque[dict[str, Any]] = deque(maxlen=RATE_WINDOW)
         # Update metrics since the last train row (part of the checkpoint).
         self.tracker = MeanTracker()
-        self._restored_replay = False
+        # Whether the replay restored from a checkpoint already holds the current episodes'
+        # first observations (a worker checkpoint is taken after the resets, an in-process
+        # one before).
+        self._replay_holds_starts = False
         if ckpt is not None:
             self._restore(ckpt, Path(resume))  # type: ignore[arg-type]
         self.logger = RunLogger(self.out, tensorboard=config.tensorboard, resume_step=self.step)
 
     # --- loop ----------------------------------------------------------------------------------
 
+    @property
+    def env(self) -> gym.Env:
+        """The in-process training env of the current episode's engine (none with workers)."""
+        if isinstance(self.vector, InProcessEnvs):
+            return self.vector.env
+        raise AttributeError("with env workers the training envs live in the worker processes")
+
+    @property
+    def envs(self) -> list[gym.Env]:
+        """The in-process training envs, one per engine (``[]`` with env workers)."""
+        return self.vector.envs if isinstance(self.vector, InProcessEnvs) else []
+
     def train(self) -> dict[str, Any]:
         """Run until ``config.total_steps`` env steps; returns the last metrics."""
-        if self.workers is not None:
-            return self._train_workers()
-        cfg = self.config
-        tracker = self.tracker
-        last: dict[str, Any] = {}
+        cfg, vector, slots = self.config, self.vector, self._slots
         bar = self._progress_bar()
+        last: dict[str, Any] = {}
         t_log, s_log = time.perf_counter(), self.step
-        obs = self._reset() if self.step < cfg.total_steps else {}
-        ep_return, ep_len = 0.0, 0
-        action_space = cast(gym.spaces.Box, self.env.action_space)  # validated by the agent
-        random_action = np.zeros(action_space.shape, np.float32)  # drawn at ep_len 0
+        obs = self._start_envs() if self.step < cfg.total_steps else []
         while self.step < cfg.total_steps:
-            if self.step < cfg.random_steps:
-                if ep_len % cfg.random_action_repeat == 0:
-                    low, high = action_space.low, action_space.high
-                    random_action = self.rng.uniform(low, high).astype(np.float32)
-                action = random_action
+            base = self.step
+            n = min(vector.num_envs, cfg.total_steps - base)  # the last round may step fewer
+            actions = self._actions(obs, n)
+            vector.step_async(actions, envs=list(range(n)))
+            if vector.steps_in_background:
+                # The learner works while the envs step: this round's updates, on the replay
+                # as it is.
+                self._update(base, n)
+            finished = []
+            for i, (o, reward, terminated, truncated, info) in enumerate(vector.step_wait()):
+                slot = slots[i]
+                self.replay.add(actions[i], reward, o, terminated, truncated, stream=i)
+                slot.actions.append(actions[i])
+                slot.ep_return += reward
+                obs[i] = o
+                self.step += 1
+                bar.update(1)
+                if not vector.steps_in_background:
+                    self._update(self.step - 1, 1)  # this step's, its transition included
+                if terminated or truncated:
+                    finished.append(i)
+                    self._log_episode(slot, info, bar)
+                if self.step % cfg.log_every == 0:
+                    now = time.perf_counter()
+                    last = self._log_train_row((self.step - s_log) / max(now - t_log, 1e-9))
+                    t_log, s_log = now, self.step
+                if cfg.eval_every and self.step % cfg.eval_every == 0:
+                    self._evaluate_and_report(bar)
+            due = self.step - self.last_checkpoint_step >= cfg.checkpoint_every
+            if vector.resumes_mid_episode:
+                # Reset the finished envs in env order, even after the last step: a
+                # checkpoint never holds a finished episode, so a longer resumed run steps a
+                # fresh one.
+                self._reset_envs(obs, finished)
+                if due:
+                    self.save()
             else:
-                action = self.agent.act(obs, eval=False)
-            obs, reward, terminated, truncated, info = self.env.step(action)
-            self.replay.add(action, float(reward), obs, bool(terminated), bool(truncated))
-            self.step += 1
-            ep_return += float(reward)
-            ep_len += 1
-            bar.update(1)
-
-            if self.step > cfg.random_steps and self.step % cfg.update_every == 0:
-                for _ in range(cfg.update_every * cfg.updates_per_step):
-                    tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
-
-            episode_over = bool(terminated or truncated)
-            if episode_over:
-                self.episode += 1
-                self.recent.append({f: bool(info.get(f, False)) for f in OUTCOME_FLAGS})
-                record: dict[str, Any] = {
-                    "episode": self.episode,
-                    "return": ep_return,
-                    "length": ep_len,
-                }
-                if cfg.backends:  # which engine (absent otherwise: the logs stay as they were)
-                    record["backend"] = cfg.backends[(self.episode - 1) % len(cfg.backends)]
-                record.update(self._rates())
-                self.logger.log("episode", self.step, record)
-                bar.set_postfix(ret=f"{ep_return:.3g}", succ=f"{record['success_rate']:.2f}")
-                ep_return, ep_len = 0.0, 0
-
-            if self.step % cfg.log_every == 0:
-                now = time.perf_counter()
-                last = self._log_train_row((self.step - s_log) / max(now - t_log, 1e-9))
-                t_log, s_log = now, self.step
-            if cfg.eval_every and self.step % cfg.eval_every == 0:
-                self._evaluate_and_report(bar)
-            # Checkpoints at episode ends, after this step's rows: a resume starts from the
-            # next step with the same logs (see the class docstring), and resets the env itself.
-            if episode_over:
-                if self.step - self.last_checkpoint_step >= cfg.checkpoint_every:
+                # At an episode end, after this step's rows: a resume starts from the next
+                # step with the same logs (see the class docstring) and resets the env itself.
+                if finished and due:
                     self.save()
                 if self.step < cfg.total_steps:
-                    obs = self._reset()
+                    self._reset_envs(obs, finished)
         bar.close()
         self.save()
         return last
+
+    def _actions(self, obs: list[dict[str, np.ndarray]], n: int) -> list[np.ndarray]:
+        """The actions of envs ``0..n-1`` for this round: a random one (drawn every
+        ``random_action_repeat`` steps of an episode and held between) for the steps before
+        ``random_steps``, the policy's sample (one batched forward pass) after."""
+        cfg, slots, space = self.config, self._slots, self.action_space
+        actions: list[np.ndarray] = [np.empty(0)] * n
+        policy = [i for i in range(n) if self.step + i >= cfg.random_steps]
+        for i in range(n):
+            if i not in policy:
+                if len(slots[i].actions) % cfg.random_action_repeat == 0:
+                    actions[i] = self.rng.uniform(space.low, space.high).astype(np.float32)
+                else:
+                    actions[i] = slots[i].held_action(space.shape)
+        if policy:
+            batch = {k: np.stack([obs[i][k] for i in policy]) for k in obs[0]}
+            for i, a in zip(policy, self.agent.act(batch, eval=False), strict=True):
+                actions[i] = np.asarray(a, dtype=np.float32)
+        return actions
+
+    def _update(self, base: int, n: int) -> None:
+        """The updates due for env steps ``base + 1 .. base + n``: a round of
+        ``update_every * updates_per_step`` at each step past ``random_steps`` that is a
+        multiple of ``update_every``."""
+        cfg = self.config
+        rounds = sum(
+            s > cfg.random_steps and s % cfg.update_every == 0
+            for s in range(base + 1, base + n + 1)
+        )
+        for _ in range(rounds * cfg.update_every * cfg.updates_per_step):
+            self.tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
 
     def _log_train_row(self, sps: float) -> dict[str, Any]:
         means = self.tracker.pop()
@@ -327,7 +361,7 @@ class Trainer:
             + ", ".join(f"{k}={v:.3g}" for k, v in last_eval.items() if k != "episodes")
         )
 
-    # --- env workers ---------------------------------------------------------------------------
+    # --- envs --------------------------------------------------------------------------------
 
     def _new_slot(self, i: int, episode: int = 0) -> _Slot:
         """Env ``i``'s ``episode``-th episode, reset with the next global episode seed."""
@@ -337,21 +371,31 @@ class Trainer:
         engine = (i + episode * self.config.num_envs) % n_engines
         return _Slot(engine=engine, seed=episode_seed(self.config.seed, k), episode=episode)
 
-    def _start_workers(self, restored_replay: bool) -> list[dict[str, np.ndarray]]:
-        """Reset every env to its slot's episode start and replay the slot's actions."""
-        assert self.workers is not None
+    def _reset_envs(self, obs: list[dict[str, np.ndarray]], finished: list[int]) -> None:
+        """Start the next episode of each env in ``finished`` (in that order)."""
         slots = self._slots
-        results = self.workers.reset([(i, s.engine, s.seed) for i, s in enumerate(slots)])
+        for i in finished:
+            slots[i] = self._new_slot(i, slots[i].episode + 1)
+        for i, (o, _) in zip(
+            finished,
+            self.vector.reset([(i, slots[i].engine, slots[i].seed) for i in finished]),
+            strict=True,
+        ):
+            obs[i] = o
+            self.replay.start_episode(o, stream=i)
+
+    def _start_envs(self) -> list[dict[str, np.ndarray]]:
+        """Reset every env to its slot's episode start and replay the slot's actions (a
+        resumed worker checkpoint's); the replay streams start there unless the restored
+        replay holds those starts already."""
+        vector, slots = self.vector, self._slots
+        results = vector.reset([(i, s.engine, s.seed) for i, s in enumerate(slots)])
         obs = [o for o, _ in results]
-        fresh = not any(s.actions for s in slots) and not restored_replay
-        if fresh:  # a new run: the resets start the replay's streams
-            for i, o in enumerate(obs):
-                self.replay.start_episode(o, stream=i)
         for t in range(max((len(s.actions) for s in slots), default=0)):
             todo = [i for i, s in enumerate(slots) if t < len(s.actions)]
-            self.workers.step_async([slots[i].actions[t] for i in todo], envs=todo)
+            vector.step_async([slots[i].actions[t] for i in todo], envs=todo)
             for i, (o, reward, terminated, truncated, _) in zip(
-                todo, self.workers.step_wait(), strict=True
+                todo, vector.step_wait(), strict=True
             ):
                 if terminated or truncated:
                     raise RuntimeError(
@@ -360,13 +404,13 @@ class Trainer:
                     )
                 slots[i].ep_return += reward
                 obs[i] = o
-        if not fresh and not restored_replay:  # no replay file: refill from here
+        if not self._replay_holds_starts:  # a new run, or no replay file: fill from here
             for i, o in enumerate(obs):
                 self.replay.start_episode(o, stream=i)
         return obs
 
     def _progress_bar(self) -> Any:
-        """The training progress bar, from the current step (both loops)."""
+        """The training progress bar, from the current step."""
         from tqdm import tqdm  # on use: `import agents` does not need it
 
         return tqdm(
@@ -377,75 +421,6 @@ class Trainer:
             dynamic_ncols=True,
         )
 
-    def _train_workers(self) -> dict[str, Any]:
-        """The pipelined loop over env workers (see the module docstring)."""
-        cfg, workers, slots = self.config, self.workers, self._slots
-        assert workers is not None
-        bar = self._progress_bar()
-        last: dict[str, Any] = {}
-        t_log, s_log = time.perf_counter(), self.step
-        action_space = self.action_space
-        obs = self._start_workers(self._restored_replay) if self.step < cfg.total_steps else []
-        while self.step < cfg.total_steps:
-            base = self.step
-            n = min(cfg.num_envs, cfg.total_steps - base)  # the last round may step fewer
-            actions: list[np.ndarray] = [np.empty(0)] * n
-            policy = [i for i in range(n) if base + i >= cfg.random_steps]
-            for i in range(n):
-                if i not in policy:
-                    if len(slots[i].actions) % cfg.random_action_repeat == 0:
-                        low, high = action_space.low, action_space.high
-                        actions[i] = self.rng.uniform(low, high).astype(np.float32)
-                    else:
-                        actions[i] = slots[i].held_action(action_space.shape)
-            if policy:  # one batched forward pass for every env past the random phase
-                batch = {k: np.stack([obs[i][k] for i in policy]) for k in obs[0]}
-                for i, a in zip(policy, self.agent.act(batch, eval=False), strict=True):
-                    actions[i] = np.asarray(a, dtype=np.float32)
-            workers.step_async(actions, envs=list(range(n)))
-            # The learner works while the envs step: this round's updates, on the replay as
-            # it is (the same count per env step as the in-process loop).
-            rounds = sum(
-                s > cfg.random_steps and s % cfg.update_every == 0
-                for s in range(base + 1, base + n + 1)
-            )
-            for _ in range(rounds * cfg.update_every * cfg.updates_per_step):
-                self.tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
-            finished = []
-            for i, (o, reward, terminated, truncated, info) in enumerate(workers.step_wait()):
-                slot = slots[i]
-                self.replay.add(actions[i], reward, o, terminated, truncated, stream=i)
-                slot.actions.append(actions[i])
-                slot.ep_return += reward
-                obs[i] = o
-                self.step += 1
-                bar.update(1)
-                if terminated or truncated:
-                    finished.append(i)
-                    self._log_episode(slot, info, bar)
-                if self.step % cfg.log_every == 0:
-                    now = time.perf_counter()
-                    last = self._log_train_row((self.step - s_log) / max(now - t_log, 1e-9))
-                    t_log, s_log = now, self.step
-                if cfg.eval_every and self.step % cfg.eval_every == 0:
-                    self._evaluate_and_report(bar)
-            # Reset the finished envs in env order (even after the last step: a checkpoint
-            # never holds a finished episode, so a longer resumed run steps a fresh one).
-            for i in finished:
-                slots[i] = self._new_slot(i, slots[i].episode + 1)
-            for i, (o, _) in zip(
-                finished,
-                workers.reset([(i, slots[i].engine, slots[i].seed) for i in finished]),
-                strict=True,
-            ):
-                obs[i] = o
-                self.replay.start_episode(o, stream=i)
-            if self.step - self.last_checkpoint_step >= cfg.checkpoint_every:
-                self.save()
-        bar.close()
-        self.save()
-        return last
-
     def _log_episode(self, slot: _Slot, info: dict[str, Any], bar: Any) -> None:
         self.episode += 1
         self.recent.append({f: bool(info.get(f, False)) for f in OUTCOME_FLAGS})
@@ -454,7 +429,7 @@ class Trainer:
             "return": slot.ep_return,
             "length": len(slot.actions),
         }
-        if self.config.backends:
+        if self.config.backends:  # which engine (absent otherwise: the logs stay as they were)
             record["backend"] = self.config.backends[slot.engine]
         record.update(self._rates())
         self.logger.log("episode", self.step, record)
@@ -485,11 +460,8 @@ class Trainer:
         return result
 
     def close(self) -> None:
-        """Close envs, env workers and log files."""
-        for env in self.envs:
-            env.close()
-        if self.workers is not None:
-            self.workers.close()
+        """Close the training envs (or env workers), the eval envs and the log files."""
+        self.vector.close()
         for eval_env in (self.eval_env, *self._eval_envs.values()):
             if eval_env is not None:
                 eval_env.close()
@@ -497,13 +469,6 @@ class Trainer:
         threads, deterministic, warn_only = self._saved_torch
         torch.set_num_threads(threads)
         torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
-
-    def _reset(self) -> dict[str, np.ndarray]:
-        # Episode k on engine k mod len (one env per engine; a single env without backends).
-        self.env = self.envs[self.episode % len(self.envs)]
-        obs, _ = self.env.reset(seed=episode_seed(self.config.seed, self.episode))
-        self.replay.start_episode(obs)
-        return obs
 
     def _rates(self) -> dict[str, float]:
         if not self.recent:
@@ -540,7 +505,7 @@ class Trainer:
             },
             "rng": {**capture_rng_state(), "explore": self.rng.bit_generator.state},
             "recent_episodes": list(self.recent),
-            **({"envs": self._slots_state()} if self.workers is not None else {}),
+            **({"envs": self._slots_state()} if self.vector.resumes_mid_episode else {}),
             "tracker": self.tracker.state_dict(),
             "replay_file": replay_file,
             "replay_len": len(self.replay),
@@ -566,8 +531,12 @@ class Trainer:
 
     def _restore_slots(self, ckpt: dict[str, Any], path: Path) -> None:
         envs: list[dict[str, Any]] | None = ckpt.get("envs")
-        workers = self.workers is not None
+        workers = self.vector.resumes_mid_episode
         if envs is None and not workers:
+            # Taken at an episode end (or the run's last step): the resume starts the next
+            # episode, the one the completed-episode count names.
+            self.episodes_started = int(ckpt["counters"]["episode"])
+            self._slots = [self._new_slot(0, self.episodes_started)]
             return
         if envs is None or not workers or len(envs) != self.config.num_envs:
             made = f"{len(envs)} env workers" if envs is not None else "the env in-process"
@@ -598,7 +567,7 @@ class Trainer:
         self.recent.extend(ckpt.get("recent_episodes", []))
         self.tracker.load_state_dict(ckpt.get("tracker", {"sum": {}, "count": {}}))
         if ckpt.get("replay_file"):
-            self._restored_replay = True
+            self._replay_holds_starts = "envs" in ckpt
             self.replay.load(path.parent / ckpt["replay_file"])
             if len(self.replay) != ckpt["replay_len"]:
                 raise ValueError(f"{ckpt['replay_file']} does not belong to {path}")

@@ -1,4 +1,10 @@
-"""Training envs in worker processes, stepped together: ``step_async`` / ``step_wait``.
+"""Training envs behind one vector interface, stepped together: ``step_async`` / ``step_wait``.
+
+:class:`EnvWorkers` runs the envs in worker processes; :class:`InProcessEnvs` is the single
+env of the training process as a vector of one, so that the trainer has one loop for both
+(as Stable-Baselines3 wraps a single env in a ``VecEnv``). Both have ``num_envs``,
+``reset([(i, engine, seed), ...])``, ``spaces()``, ``step_async`` / ``step_wait``, ``close()``
+and say what they allow: ``steps_in_background`` and ``resumes_mid_episode``.
 
 Our own small pipe workers rather than gymnasium's ``AsyncVectorEnv``: the trainer decides
 every reset itself (its seed from a global episode counter, its engine from
@@ -26,7 +32,7 @@ if TYPE_CHECKING:
 
     from agents.config import TrainConfig
 
-__all__ = ["EnvWorkers"]
+__all__ = ["EnvWorkers", "InProcessEnvs"]
 
 #: (observation, reward, terminated, truncated, info) of one env step.
 StepResult = tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]
@@ -91,6 +97,12 @@ class EnvWorkers:
             Linux, as gymnasium's ``AsyncVectorEnv``: the workers inherit registered env ids
             and imported modules, and start in milliseconds).
     """
+
+    steps_in_background = True
+    """The envs step while the caller works (between :meth:`step_async` and
+    :meth:`step_wait`)."""
+    resumes_mid_episode = True
+    """A resume can rebuild each env mid-episode: reset with its seed, replay its actions."""
 
     def __init__(
         self, configs: Sequence[TrainConfig], num_envs: int, context: str | None = None
@@ -178,3 +190,74 @@ class EnvWorkers:
                 proc.terminate()
                 proc.join()
         self._conns, self._procs = [], []
+
+
+class InProcessEnvs:
+    """The vector interface over one env stepped in the training process: a vector of one.
+
+    It holds one env per engine config, all built now, so that a misnamed or mismatched
+    engine fails at start; ``reset([(0, engine, seed)])`` switches to that engine's env.
+    :meth:`step_async` only records the action and :meth:`step_wait` runs the step, so
+    nothing overlaps it (:attr:`steps_in_background` is False), and a resume cannot rebuild a
+    half-run episode from it (:attr:`resumes_mid_episode` is False: the trainer checkpoints
+    it at episode ends).
+    """
+
+    num_envs = 1
+    steps_in_background = False
+    resumes_mid_episode = False
+
+    def __init__(self, configs: Sequence[TrainConfig]) -> None:
+        from agents.envs import make_env  # on use: `import agents.vector` stays light
+
+        if not configs:
+            raise ValueError("need at least one config")
+        self.envs: list[gym.Env] = [make_env(c) for c in configs]
+        first = (self.envs[0].observation_space, self.envs[0].action_space)
+        for c, env in zip(configs, self.envs, strict=True):
+            if (env.observation_space, env.action_space) != first:
+                raise ValueError(
+                    f"TrainConfig.backends: the env on {c.backend!r} has other spaces than "
+                    f"on {configs[0].backend!r}; every engine must give the same spaces"
+                )
+        self.env: gym.Env = self.envs[0]
+        """The env of the current episode's engine."""
+        self._pending: list[np.ndarray] = []
+
+    def reset(
+        self, which: Sequence[tuple[int, int, int]]
+    ) -> list[tuple[dict[str, np.ndarray], dict[str, Any]]]:
+        """Reset env 0 on engine ``engine`` with ``seed`` (``which`` is ``[(0, engine,
+        seed)]`` or empty); its ``(obs, info)``."""
+        out = []
+        for i, engine, seed in which:
+            if i != 0:
+                raise ValueError(f"env index {i} out of range for one in-process env")
+            self.env = self.envs[engine]
+            out.append(self.env.reset(seed=seed))
+        return out
+
+    def spaces(self) -> tuple[gym.spaces.Dict, gym.spaces.Box]:
+        """Observation and action space of the env (the same on every engine)."""
+        return self.env.observation_space, self.env.action_space  # type: ignore[return-value]
+
+    def step_async(self, actions: Sequence[np.ndarray], envs: Sequence[int] | None = None) -> None:
+        """Record the action of env 0 (``envs`` is ``[0]`` or None)."""
+        envs = [0] if envs is None else list(envs)
+        if list(envs) != [0] or len(actions) != 1:
+            raise ValueError(f"one in-process env: got {len(actions)} actions for envs {envs}")
+        self._pending = [actions[0]]
+
+    def step_wait(self) -> list[StepResult]:
+        """Step the env with the recorded action; its result (as :class:`EnvWorkers` gives)."""
+        pending, self._pending = self._pending, []
+        out: list[StepResult] = []
+        for action in pending:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            out.append((obs, float(reward), bool(terminated), bool(truncated), info))
+        return out
+
+    def close(self) -> None:
+        """Close every engine's env; safe to call twice."""
+        for env in self.envs:
+            env.close()

@@ -124,3 +124,37 @@ def test_interleaved_streams_equal_separate_buffers() -> None:
         for key in got.next_obs:
             assert np.array_equal(got.next_obs[key], want.next_obs[key]), key
             assert np.array_equal(got.obs[key], want.obs[key]), key
+
+
+def test_a_single_env_is_a_vector_of_one(tmp_path: Path) -> None:
+    # The in-process env goes through the same loop as the workers: every step is one
+    # step_async / step_wait round of the vector.
+    from agents.training import engine_configs
+    from agents.vector import EnvWorkers, InProcessEnvs
+
+    config = tiny_config(tmp_path / "run", total_steps=20)
+    trainer = Trainer(config)
+    assert isinstance(trainer.vector, InProcessEnvs) and trainer.env is trainer.vector.env
+    rounds = []
+    step_wait = trainer.vector.step_wait
+    trainer.vector.step_wait = lambda: rounds.append(1) or step_wait()  # type: ignore[method-assign]
+    try:
+        trainer.train()
+    finally:
+        trainer.close()
+    assert len(rounds) == 20
+    # ... and steps like a worker holding the same env.
+    local, workers = InProcessEnvs(engine_configs(config)), EnvWorkers(engine_configs(config), 1)
+    try:
+        results = [v.reset([(0, 0, 123)])[0][0] for v in (local, workers)]
+        for action in np.linspace(-1.0, 1.0, 5, dtype=np.float32).reshape(5, 1):
+            for v in (local, workers):
+                v.step_async([action], envs=[0])
+            results += [r[0][0] for r in (local.step_wait(), workers.step_wait())]
+    finally:
+        local.close()
+        workers.close()
+    for a, b in zip(results[::2], results[1::2], strict=True):
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValueError, match="one in-process env"):
+        InProcessEnvs(engine_configs(config)).step_async([action, action], envs=[0, 1])
