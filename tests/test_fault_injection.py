@@ -214,3 +214,27 @@ def test_a_refused_first_reset_leaves_the_env_usable(unreachable_object: str) ->
             assert env.observation_space.contains(obs) and not info["sim_error"]
     finally:
         env.close()
+
+
+def test_the_train_command_line_stops_on_a_simulation_error_in_one_line(
+    tmp_path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A fault the env cannot contain (its reset() failed while the object settled) stops
+    # training with one line and exit code 1, not a traceback.
+    from fake_envs import ENV_ID as FAKE_ENV_ID
+
+    import agents.training
+    from agents.train import main as train_main
+
+    def fail(self: Any) -> None:
+        raise SimulationError("reset(): the simulation failed while object 'box' settled")
+
+    monkeypatch.setattr(agents.training.Trainer, "train", fail)
+    flags = ["--preset", "cpu-tiny", "--encoder", "ef", "--no-progress", "--eval-every", "0"]
+    flags += ["--env-id", FAKE_ENV_ID, "--env-module", "", "--out", str(tmp_path / "run")]
+    with pytest.raises(SystemExit) as exit_info:
+        train_main(flags)
+    assert exit_info.value.code == 1
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("python -m agents.train: error: simulation failed: reset()")
