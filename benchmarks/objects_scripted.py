@@ -12,6 +12,7 @@ is reported too, as ``failed``: both stay in the table, never silently dropped.
 
     python -m benchmarks.objects_scripted ~/my_meshes --backends pybullet sapien --episodes 2
     python -m benchmarks.objects_scripted --backends sapien          # the shipped shapes only
+    python -m benchmarks.objects_scripted ~/my_meshes --youngs-modulus-pa 3e4 --mass-kg 0.4
 
 Writes ``NAME.md`` (the table and a summary per backend: success among the accepted episodes)
 and ``NAME.json`` (every episode) into ``--out``.
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import re
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -54,10 +56,17 @@ def object_name(path: Path) -> str:
     return "user_" + re.sub(r"[^a-z0-9_]+", "_", path.stem.lower()).strip("_")
 
 
-def register_files(files: Sequence[Path], mass_kg: float) -> tuple[list[str], dict[str, str]]:
-    """Register each file as a default mesh object; returns the names registered and, for a
-    file whose spec itself is refused, its reason (keyed by the name it would have had)."""
+def register_files(
+    files: Sequence[Path], mass_kg: float, youngs_modulus_pa: float | None = None
+) -> tuple[list[str], dict[str, str]]:
+    """Register each file as a default mesh object (the catalogue's soft material, or that
+    material at ``youngs_modulus_pa``); returns the names registered and, for a file whose
+    spec itself is refused, its reason (keyed by the name it would have had)."""
     require_positive("mass_kg", mass_kg)
+    material = SOFT_SHELL
+    if youngs_modulus_pa is not None:
+        require_positive("youngs_modulus_pa", youngs_modulus_pa)
+        material = replace(SOFT_SHELL, youngs_modulus_pa=youngs_modulus_pa)
     names, refused = [], {}
     for path in files:
         name = object_name(path)
@@ -67,13 +76,13 @@ def register_files(files: Sequence[Path], mass_kg: float) -> tuple[list[str], di
                 shape="mesh",
                 size_m=None,
                 mass_kg=mass_kg,
-                material=SOFT_SHELL,
+                material=material,
                 mesh_file=str(path),
             )
+            tc.register_object(spec, overwrite=True)  # checks the file as gym.make would
         except ValueError as err:
-            refused[name] = f"ObjectSpec: {err}"
+            refused[name] = f"register_object: {err}"
             continue
-        tc.OBJECTS.add(name, spec, overwrite=True)
         names.append(name)
     return names, refused
 
@@ -186,6 +195,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=10000)
     parser.add_argument("--mass-kg", type=float, default=0.2, help="mass of every file's object")
     parser.add_argument(
+        "--youngs-modulus-pa",
+        type=float,
+        default=None,
+        help="stiffness of every file's object (default: the catalogue's soft shell, 78 kPa)",
+    )
+    parser.add_argument(
         "--no-shipped", action="store_true", help="leave out the shipped everyday shapes"
     )
     parser.add_argument("--image-size", type=int, default=64)
@@ -195,7 +210,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     try:
-        names, spec_refused = register_files(mesh_files(args.folders), args.mass_kg)
+        names, spec_refused = register_files(
+            mesh_files(args.folders), args.mass_kg, args.youngs_modulus_pa
+        )
     except ValueError as err:
         parser.error(str(err))
     objects = ([] if args.no_shipped else list(NOVEL_SHAPES)) + names
