@@ -146,3 +146,19 @@ def test_register_robot_refuses_a_urdf_the_env_would_refuse(tmp_path) -> None:
         gym.make("TactileGrasp-v0", robot="ext_api_good").close()
     finally:
         tc.ROBOTS.remove("ext_api_good")
+
+
+def test_grid_sensors_share_the_taxel_grid_base() -> None:
+    assert issubclass(S.GelMarkersSensor, S.TaxelGridSensor)
+    assert issubclass(S.PadPressureSensor, S.TaxelGridSensor)
+    context = S.SensorContext(image_size_px=64)
+    markers = S.GelMarkersSensor(S.GelMarkersSpec(marker_rows=6).resolved(context), context)
+    assert markers.grid_shape() == (6, 8, 4)
+    assert markers.cell_xy_m.shape == (6, 8, 2)
+    assert markers.markers_xy is markers.cell_xy_m
+
+    class NoGrid(S.TaxelGridSensor):
+        spec_type = S.TrackedPadSpec
+
+    with pytest.raises(NotImplementedError, match="NoGrid must define grid_shape"):
+        NoGrid(S.TrackedPadSpec().resolved(context), context)
