@@ -92,8 +92,22 @@ def test_every_built_in_encoder_has_a_bf16_case_it_can_solve() -> None:
         assert env_id == expected, encoder
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(("encoder", "env_id", "precision", "steps"), CASES)
+#: Cases left to the nightly tier: CI has every encoder learn once and each precision run
+#: (EF and CSCA in fp32, the precision ``auto`` gives on CPUs without bfloat16 units; LF and SO
+#: in bf16); these repeat EF and CSCA in bf16.
+NIGHTLY_CASES = {("ef", "bf16"), ("csca", "bf16")}
+
+
+@pytest.mark.parametrize(
+    ("encoder", "env_id", "precision", "steps"),
+    [
+        pytest.param(
+            *case,
+            marks=pytest.mark.nightly if (case[0], case[2]) in NIGHTLY_CASES else pytest.mark.slow,
+        )
+        for case in CASES
+    ],
+)
 def test_drq_sac_reads_the_image_with_the_answer(
     encoder: str, env_id: str, precision: str, steps: int, tmp_path: Path
 ) -> None:
