@@ -48,9 +48,10 @@ def _mirror_object(backend) -> None:  # type: ignore[no-untyped-def]
     mujoco.mj_forward(m, d)
 
 
-def test_interface_checks_pass() -> None:
+def test_interface_checks_pass_on_the_panda() -> None:
+    # tests/test_backend_conformance.py runs every check with the floating gripper.
     names = [name for name, _ in backend_checks("interface")]
-    assert check_backend("mujoco", checks=names) == tuple(names)
+    assert check_backend("mujoco", robot="panda", checks=names) == tuple(names)
 
 
 @pytest.mark.parametrize("robot", ["floating_2f85", "panda", "arm6_2f85"])

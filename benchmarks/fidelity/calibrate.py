@@ -14,7 +14,7 @@ every object meshed like the fitted one.
 
 Usage (from the repository root)::
 
-    python -m benchmarks.fidelity.calibrate --backends pybullet sapien --write
+    python -m benchmarks.fidelity.calibrate --backends pybullet sapien mujoco --write
 """
 
 from __future__ import annotations
@@ -225,7 +225,7 @@ def report(data: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--backends", nargs="+", default=["pybullet", "sapien"])
+    parser.add_argument("--backends", nargs="+", default=["pybullet", "sapien", "mujoco"])
     parser.add_argument("--objects", nargs="+", default=None, help="default: all referenced")
     parser.add_argument(
         "--reference",
