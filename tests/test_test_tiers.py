@@ -150,3 +150,30 @@ def test_the_nightly_tier_runs_the_long_soaks_and_the_nightly_tests(tmp_path: Pa
     sapien = " ".join(plan[2].command)
     assert "--episodes 1000 --cycles 200" in sapien and "--max-growth-mb-per-1000 20.0" in sapien
     assert "-m nightly" in " ".join(plan[0].command)
+
+
+def test_the_short_soak_checks_everything_but_the_memory_slope() -> None:
+    from benchmarks.soak import check
+
+    row = {
+        "bad_observations": 0,
+        "outcomes": {"success": 4, "broken": 4, "dropped": 4},
+        "rss_growth_mb_per_1000_episodes": 500.0,  # what 12 episodes after a warm-up can read
+        "fds": [6.0, 6.0],
+        "threads": [3.0, 3.0],
+        "cycle_fd_growth": 0.0,
+        "cycle_thread_growth": 0.0,
+        "cycle_rss_growth_mb": 0.5,
+    }
+    assert check(row, max_growth_mb_per_1000=None) == []
+    (slope,) = check(row, max_growth_mb_per_1000=20.0)
+    assert "500.00 MB per 1000 episodes (limit 20.0)" in slope
+    broken = {
+        "bad_observations": 1,
+        "outcomes": {"success": 4, "sim_error": 1},  # no broken object, and a simulator error
+        "fds": [6.0, 9.0],
+        "threads": [3.0, 4.0],
+        "cycle_rss_growth_mb": 25.0,
+    }
+    failures = check({**row, **broken}, max_growth_mb_per_1000=None)
+    assert len(failures) == 6, failures
