@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SENSOR_TEMPLATE = ROOT / "tactile_core" / "sensors" / "template.py"
 BACKEND_TEMPLATE = ROOT / "backends" / "template.py"
+ROBOT_TEMPLATE = ROOT / "tactile_core" / "robot_template.py"
 
 
 def renamed_copy(template: Path, constant: str, old: str, new: str, dest: Path) -> Path:
@@ -110,6 +111,38 @@ def test_backend_template_copy_registers_and_runs_the_kit_up_to_its_engine_calls
     assert "NotImplementedError: build the engine's world here" in out["failure"]["detail"]
 
 
+def test_robot_template_copy_registers_and_passes_the_interface_checks(tmp_path: Path) -> None:
+    """A renamed copy registers (its URDF checked as gym.make checks it), builds an env by
+    name, and passes the kit's interface checks as the robot of the kinematic test backend
+    (the physics checks need a real engine: they run on PyBullet and SAPIEN in
+    tests/test_backend_conformance.py for the shipped robots)."""
+    renamed_copy(ROBOT_TEMPLATE, "ROBOT_NAME", "template_2f85", "my_2f85", tmp_path / "my_robot.py")
+    out = run_outside(
+        tmp_path,
+        """
+        import json
+        import gymnasium as gym
+        import my_robot
+        import tactile_core as tc
+        from kinematic_backend import register
+        from tactile_core.testing import backend_checks, check_backend
+
+        assert "my_2f85" not in tc.ROBOTS.names()  # importing registers nothing
+        tc.register_robot(my_robot.robot())
+        backend = register()
+        env = gym.make("TactileGrasp-v0", backend=backend, robot="my_2f85")
+        env.reset(seed=0)
+        env.close()
+        checks = check_backend(
+            backend, robot="my_2f85", checks=[n for n, _ in backend_checks("interface")]
+        )
+        print(json.dumps({"robot": tc.get_robot("my_2f85").name, "checks": checks}))
+        """,
+    )
+    assert out["robot"] == "my_2f85"
+    assert len(out["checks"]) == 6
+
+
 PUBLIC_MODULES_WITHOUT_ALL = ("tactile_core.validation",)
 """Documented public modules whose every name without a leading underscore is public."""
 
@@ -117,7 +150,7 @@ PUBLIC_MODULES_WITHOUT_ALL = ("tactile_core.validation",)
 def test_templates_import_only_public_absolute_names() -> None:
     """No relative import, and every name imported from the library is in its module's
     ``__all__`` (or from a documented public module)."""
-    for template in (SENSOR_TEMPLATE, BACKEND_TEMPLATE):
+    for template in (SENSOR_TEMPLATE, BACKEND_TEMPLATE, ROBOT_TEMPLATE):
         for node in ast.walk(ast.parse(template.read_text())):
             if not isinstance(node, ast.ImportFrom):
                 continue
