@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from tactile_core import BackendState
+from tactile_core.backend import BackendState
 from tactile_core.sensors import WORLD, SensorBase, SensorSpec, register_sensor
 from tactile_core.validation import require_positive
 
