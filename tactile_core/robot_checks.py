@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from .catalogue import ROBOT_CHECKS
 from .placement import GraspLimits
+from .resolve import resolve_robot
 from .specs import RobotSpec
 from .urdf import pad_geometry, robot_link_names
 
@@ -20,8 +21,10 @@ __all__ = ["check_robot_files"]
 def check_robot_files(robot: RobotSpec) -> None:
     """Engine-free checks the env runs on a robot at construction: its description file
     reads, the pad links and the TCP link exist and the pads carry boxes (their size is the
-    gel pads'), and the fingers' reach below the TCP can be measured. ``ValueError`` naming
-    the file, the field and what the file holds."""
+    gel pads', and a given ``gripper.pad_size_m`` must match it), and the fingers' reach
+    below the TCP can be measured. ``ValueError`` naming the file, the field and what the
+    file holds."""
+    resolve_robot(robot)
     robot_link_names(robot)
     pad_geometry(robot)
     GraspLimits.for_robot(robot)

@@ -162,3 +162,13 @@ def test_grid_sensors_share_the_taxel_grid_base() -> None:
 
     with pytest.raises(NotImplementedError, match="NoGrid must define grid_shape"):
         NoGrid(S.TrackedPadSpec().resolved(context), context)
+
+
+def test_register_robot_refuses_a_pad_size_that_contradicts_its_urdf() -> None:
+    base = tc.get_robot("floating_2f85")
+    wrong = replace(
+        base, name="ext_api_wrong_pad", gripper=replace(base.gripper, pad_size_m=(0.03, 0.04))
+    )
+    with pytest.raises(ValueError, match=r"gripper.pad_size_m \(0.03, 0.04\) m differs"):
+        tc.register_robot(wrong)
+    assert "ext_api_wrong_pad" not in tc.ROBOTS.names()
