@@ -195,3 +195,17 @@ def test_help_and_user_errors_answer_without_torch_or_an_engine(argv: list[str])
         assert "--job-timeout-s" in done.stdout and not errors
     else:
         assert len(errors) == 1 and errors[0].startswith("python -m benchmarks.grasp: error:")
+
+
+def test_a_failed_training_run_is_failed_not_pending(tmp_path, calls, monkeypatch) -> None:
+    """results.json once listed a failed run as "pending" with no error (a rerun retries it,
+    but until then it failed)."""
+    monkeypatch.setenv("SWEEP_FAKE", "raise:train-sapien-DRQ-EF")
+    run = sweep_fake_jobs.sweep(tmp_path / "out", workers=1)
+    results = json.loads(run.run().read_text())
+    (train,) = results["runs"]
+    assert train["status"] == "failed" and "fake failure of train-sapien" in train["error"]
+    ef = [e for e in results["evaluations"] if e["policy"] == "DRQ-EF"]
+    assert [e["status"] for e in ef] == ["failed"] * 3
+    assert all("did not finish" in e["error"] for e in ef)
+    assert len(run.failed()) == 4
