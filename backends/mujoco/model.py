@@ -19,6 +19,7 @@ and carried it even at zero friction).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -255,7 +256,13 @@ def build_model(
         effort = float(joint.actfrcrange[1])
         _general(world, p + jname, gains.arm_kp, gains.arm_kv, effort or gains.arm_default_effort)
     try:
-        model = world.compile()
+        with warnings.catch_warnings():
+            # MuJoCo's compiler says a flex with zero damping "has no passive forces"; its
+            # elasticity still acts (an undamped cylinder keeps its height under gravity).
+            warnings.filterwarnings(
+                "ignore", message=".*not rigid and has no equality constraints or passive"
+            )
+            model = world.compile()
     except ValueError as err:
         raise ValueError(f"MuJoCo could not build the scene of {urdf.name!r}: {err}") from err
 
