@@ -238,3 +238,55 @@ def test_the_train_command_line_stops_on_a_simulation_error_in_one_line(
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(lines) == 1, lines
     assert lines[0].startswith("python -m agents.train: error: simulation failed: reset()")
+
+
+FAULTY_SIGN_ENV_ID = "FaultInjectionSign-v0"
+
+
+def _faulty_sign_env(**kwargs: Any) -> gym.Env:
+    """The fake sign env of the agent tests, whose every second episode ends in a fault at its
+    third step, reported as TactileGrasp reports one (terminated, reward 0, ``sim_error``)."""
+    from fake_envs import TactileSignEnv
+
+    class FaultySign(TactileSignEnv):
+        episodes = 0
+
+        def reset(self, *, seed: int | None = None, options: Any = None) -> Any:
+            FaultySign.episodes += 1
+            return super().reset(seed=seed, options=options)
+
+        def step(self, action: Any) -> Any:
+            obs, reward, terminated, truncated, info = super().step(action)
+            if FaultySign.episodes % 2 == 0 and self._t == 3:
+                reason = "engine error: RuntimeError: injected"
+                return obs, 0.0, True, False, {"sim_error": True, "sim_error_reason": reason}
+            return obs, reward, terminated, truncated, info
+
+    return FaultySign(**kwargs)
+
+
+def test_training_goes_on_past_faulted_episodes(tmp_path) -> None:
+    import csv
+
+    from agents import TrainConfig, Trainer
+
+    if FAULTY_SIGN_ENV_ID not in gym.registry:
+        gym.register(FAULTY_SIGN_ENV_ID, entry_point=_faulty_sign_env)
+    config = TrainConfig(
+        env_id=FAULTY_SIGN_ENV_ID, env_module="", image_size=64, pad=4, encoder="ef",
+        hidden_dim=32, batch_size=8, random_steps=16, total_steps=40, replay_capacity=200,
+        eval_every=0, log_every=8, checkpoint_every=1000, tensorboard=False, progress=False,
+        device="cpu", out=str(tmp_path / "run"), num_threads=1,
+    )  # fmt: skip
+    trainer = Trainer(config)
+    try:
+        trainer.train()
+        assert trainer.step == 40  # every step was taken, faults or not
+    finally:
+        trainer.close()
+    with open(tmp_path / "run" / "episode.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) >= 6  # 8-step episodes and 3-step faulted ones in 40 steps
+    assert float(rows[-1]["sim_error_rate"]) > 0, rows[-1]
+    lengths = {int(float(r["length"])) for r in rows}
+    assert 3 in lengths and 8 in lengths, lengths
