@@ -203,8 +203,9 @@ class Trainer:
                 raise
         else:
             # One env per engine, built now: a misnamed or mismatched engine fails at start.
+            # Its episode slot is made when the episode starts (see _start_envs).
             self.vector = InProcessEnvs(engines)
-            self._slots = [self._new_slot(0)]
+            self._slots = []
             spaces = self.vector.spaces()
         # DrQSACAgent below validates both spaces (ValueError unless a Dict and a bounded Box).
         obs_space, action_space = spaces
@@ -260,11 +261,12 @@ class Trainer:
 
     def train(self) -> dict[str, Any]:
         """Run until ``config.total_steps`` env steps; returns the last metrics."""
-        cfg, vector, slots = self.config, self.vector, self._slots
+        cfg, vector = self.config, self.vector
         bar = self._progress_bar()
         last: dict[str, Any] = {}
         t_log, s_log = time.perf_counter(), self.step
         obs = self._start_envs() if self.step < cfg.total_steps else []
+        slots = self._slots
         while self.step < cfg.total_steps:
             base = self.step
             n = min(vector.num_envs, cfg.total_steps - base)  # the last round may step fewer
@@ -389,6 +391,8 @@ class Trainer:
         resumed worker checkpoint's); the replay streams start there unless the restored
         replay holds those starts already."""
         vector, slots = self.vector, self._slots
+        if not slots:  # the in-process env between episodes: start the next one
+            slots.append(self._new_slot(0, self.episodes_started))
         results = vector.reset([(i, s.engine, s.seed) for i, s in enumerate(slots)])
         obs = [o for o, _ in results]
         for t in range(max((len(s.actions) for s in slots), default=0)):
@@ -536,7 +540,6 @@ class Trainer:
             # Taken at an episode end (or the run's last step): the resume starts the next
             # episode, the one the completed-episode count names.
             self.episodes_started = int(ckpt["counters"]["episode"])
-            self._slots = [self._new_slot(0, self.episodes_started)]
             return
         if envs is None or not workers or len(envs) != self.config.num_envs:
             made = f"{len(envs)} env workers" if envs is not None else "the env in-process"

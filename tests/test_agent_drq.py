@@ -530,3 +530,18 @@ def test_proprio_scaling_maps_finite_bounds_to_unit_range() -> None:
     assert torch.equal(states["none"], raw[0])
     with pytest.raises(ValueError, match="proprio_scaling"):
         tiny_config(proprio_scaling="minmax")
+
+
+def test_resuming_a_finished_run_changes_nothing(tmp_path: Path) -> None:
+    # A resume from the last checkpoint of a run that reached total_steps steps nothing and
+    # saves the same checkpoint (the in-process env's next episode is not started early).
+    config = tiny_config(tmp_path / "run", total_steps=24, save_replay=True)
+    first = Trainer(config)
+    first.train()
+    first.close()
+    ckpt = tmp_path / "run" / "checkpoint.pt"
+    before = load_checkpoint(ckpt)
+    again = Trainer(config, resume=ckpt)
+    again.train()
+    again.close()
+    assert_same_checkpoint(before, load_checkpoint(ckpt), ignore=("rng.python", "rng.numpy"))
