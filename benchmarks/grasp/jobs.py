@@ -84,7 +84,7 @@ def train_job(spec: dict[str, Any], progress: Progress | None = None) -> dict[st
     if progress is not None and hasattr(Trainer, "_progress_bar"):
         report = progress
 
-        class ReportingTrainer(Trainer):  # type: ignore[misc,valid-type]
+        class ReportingTrainer(Trainer):
             def _progress_bar(self) -> Any:
                 return _ProgressBar(report, self.config.total_steps, self.step)
 
