@@ -72,6 +72,11 @@ class DriveGains:
     arm_kp: float = 2.0e4
     """Arm joints (N m/rad)."""
     arm_kv: float = 400.0
+    arm_armature_kgm2: float = 0.1
+    """Rotor inertia added to every arm joint (kg m^2 or kg), as MuJoCo's own arm models
+    give their geared joints. Without it the wrist (~1e-3 kg m^2) on a 2e4 N m/rad drive
+    chatters whenever the drive hits its effort clamp, where MuJoCo integrates it explicitly
+    (kp dt^2 / I ~ 80 at a 2 ms step): an arm6_2f85 lift then shook the object loose."""
     arm_default_effort: float = 100.0
     """Force limit of an arm joint whose URDF gives no effort (N m or N)."""
 
@@ -253,6 +258,7 @@ def build_model(
         if joint is None:
             raise ValueError(f"arm.joints: {jname!r} not found in {urdf}")
         # The URDF's effort limit, which MuJoCo's compiler stores as the joint's force range.
+        joint.armature = gains.arm_armature_kgm2
         effort = float(joint.actfrcrange[1])
         _general(world, p + jname, gains.arm_kp, gains.arm_kv, effort or gains.arm_default_effort)
     try:
