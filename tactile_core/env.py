@@ -36,7 +36,7 @@ from .meshing import TetMesh, object_mesh
 from .observation import SensorSuite, scene_geometry
 from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
 from .placement import GraspLimits, rest_object
-from .resolve import resolve_object, resolve_robot
+from .resolve import check_object_for_backend, resolve_object, resolve_robot
 from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, SegmentationSpec, SensorSpec
 from .sensors.base import SensorContext, resolve_spec
 from .sensors.gel_depth import GEL_MODELS
@@ -430,6 +430,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         numbers) if the backend cannot run it or the gripper cannot grasp it."""
         spec = resolve_object(OBJECTS.get(name))
         check_capabilities(self.backend_name, self.robot, (spec,))
+        check_object_for_backend(self.backend_name, spec)
         spec = graded_object(
             spec,
             self.simulation.object_contact_resolution_m,
@@ -437,6 +438,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         )
         obj = rest_object(spec)
         self.grasp_limits.check(obj)
+        object_mesh(obj)  # meshed now: a surface that cannot be meshed is refused at gym.make
         return obj
 
     def reset(

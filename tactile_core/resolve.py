@@ -5,7 +5,8 @@
 - :func:`resolve_object`: a ``shape="mesh"`` object's surface exists (a file, or a registered
   generator) and ``size_m=None`` becomes the surface's own size;
 - :func:`resolve_robot`: the gripper's ``pad_size_m`` is read from its URDF (the left pad
-  link's box), or a given one checked against it.
+  link's box), or a given one checked against it;
+- :func:`check_object_for_backend`: input an engine is known to hang on is refused.
 
 The env resolves its robot and every object at construction, so ``gym.make`` raises the
 ``ValueError`` that names the file and the field; :func:`tactile_core.register_object`
@@ -16,12 +17,13 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from .backend import backend_class
 from .catalogue import resolve_robot_file
-from .meshing import resolve_object
-from .specs import RobotSpec
+from .meshing import mesh_source, resolve_object, surface_parts
+from .specs import ObjectSpec, RobotSpec
 from .urdf import PAD_SIZE_TOLERANCE_M, urdf_pad_size
 
-__all__ = ["resolve_object", "resolve_robot"]
+__all__ = ["check_object_for_backend", "resolve_object", "resolve_robot"]
 
 
 def resolve_robot(robot: RobotSpec) -> RobotSpec:
@@ -41,3 +43,25 @@ def resolve_robot(robot: RobotSpec) -> RobotSpec:
             f"{in_file} m; set pad_size_m=None to read it from the file"
         )
     return robot
+
+
+def check_object_for_backend(backend: str, spec: ObjectSpec) -> None:
+    """Refuse a ``shape="mesh"`` object whose surface has more disjoint parts than backend
+    ``backend`` declares it can load (its class attribute ``max_object_mesh_parts``; no such
+    attribute: no limit). PyBullet declares 1: its soft-body loader spins for minutes, in an
+    uninterruptible C call, on a closed surface of several parts. ``ValueError`` naming the
+    object, its file, the count and what to do."""
+    if spec.shape != "mesh":
+        return
+    cls = backend_class(backend)
+    limit = getattr(cls, "max_object_mesh_parts", None)
+    if limit is None:
+        return
+    parts = surface_parts(spec)
+    if parts > limit:
+        raise ValueError(
+            f"object {spec.name!r} ({mesh_source(spec)}) is a surface of {parts} disjoint "
+            f"parts, and backend {backend!r} loads at most {limit} per object "
+            f"({cls.__name__}.max_object_mesh_parts; its soft-body loader does not return on "
+            "more); register each part as an object of its own, or use another backend"
+        )

@@ -159,8 +159,11 @@ class ObjectSpec:
     scaled to size_m."""
     node_budget: int = 100
     """Target number of FEM nodes (tetrahedral mesh vertices) of a ``shape="mesh"`` object, an
-    integer in :data:`NODE_BUDGET_RANGE`; the mesh has it within 25%. Cost grows with it
-    (PyBullet's step about linearly). Boxes and cylinders use ``mesh_resolution_m`` instead."""
+    integer in :data:`NODE_BUDGET_RANGE`; the mesh has it within 25%. Where no good mesh has
+    that many nodes (parts too thin for so coarse a mesh), larger budgets are tried step by
+    step (x1.5) up to the top of the range, and the first that passes the checks is used.
+    Cost grows with it (PyBullet's step about linearly). Boxes and cylinders use
+    ``mesh_resolution_m`` instead."""
     sensing_resolution_m: float | None = SENSING_RESOLUTION_M
     """Target edge length (m) of the object's sensing surface, the fine triangle surface that
     every sensor (tactile pads, cameras, segmentation) renders, in

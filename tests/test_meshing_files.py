@@ -354,3 +354,134 @@ def test_a_mesh_file_object_loads_and_steps_on_each_engine(fresh_cache, tmp_path
     assert state.object_vertices.shape == tetrahedralize(obj).vertices.shape
     assert np.isfinite(state.object_vertices).all() and np.isfinite(state.pad_forces_n).all()
     assert state.object_vertices[:, 2].min() > -0.005  # resting on the floor, not through it
+
+
+# --------------------------------------------------------------------------- reproducible meshes
+
+MESH_HASH_CODE = (
+    "import hashlib, sys, trimesh; import tactile_core as tc; from tactile_core.catalogue "
+    "import SOFT_SHELL\n"
+    "if sys.argv[2] == 'other first':  # another history in this process: another mesh first\n"
+    "    trimesh.creation.icosphere(subdivisions=2, radius=0.03).export(sys.argv[1] + '.stl')\n"
+    "    tc.tetrahedralize(tc.ObjectSpec('s', 'mesh', None, 0.2, SOFT_SHELL, "
+    "mesh_file=sys.argv[1] + '.stl', node_budget=60))\n"
+    "s = tc.ObjectSpec('t', 'mesh', None, 0.2, SOFT_SHELL, mesh_file=sys.argv[1])\n"
+    "m = tc.tetrahedralize(s)\n"
+    "print(len(m.vertices), hashlib.sha256(m.vertices.tobytes() + m.tets.tobytes()).hexdigest())\n"
+)
+
+
+def test_two_fresh_processes_with_empty_caches_mesh_a_user_surface_identically(tmp_path) -> None:
+    path = tmp_path / "torus.obj"
+    torus().export(path)
+    assert tc.meshing.mesher_is_seeded()
+    results = []
+    for run, history in enumerate(("fresh", "other first")):
+        cache = tmp_path / f"empty_cache_{run}"
+        out = subprocess.run(
+            [sys.executable, "-c", MESH_HASH_CODE, str(path), history],
+            check=True,
+            capture_output=True,
+            text=True,
+            env={**os.environ, CACHE_ENV: str(cache)},
+        ).stdout.split()
+        results.append(out[-2:])
+        assert len(list(cache.glob("*.npz"))) == (1 if history == "fresh" else 2), "cache empty"
+    assert results[0] == results[1], results
+
+
+def test_the_cache_key_covers_content_budget_and_settings(monkeypatch) -> None:
+    from tactile_core.meshing import cache as mesh_cache
+
+    surface = torus()
+    key = mesh_cache.mesh_cache_key(surface, 100)
+    assert mesh_cache.mesh_cache_key(surface.copy(), 100) == key  # the content, not the object
+    assert mesh_cache.mesh_cache_key(surface, 150) != key
+    moved = surface.copy()
+    moved.vertices[0] += 1e-6
+    assert mesh_cache.mesh_cache_key(moved, 100) != key
+    settings = mesh_cache.mesher_settings()
+    for part in ("pytetwild=", "seeded=", "limits=QualityLimits(", "budgets=", "runs="):
+        assert part in settings
+    monkeypatch.setattr(mesh_cache, "mesher_settings", lambda: settings + "|another mesher")
+    assert mesh_cache.mesh_cache_key(surface, 100) != key
+
+
+# --------------------------------------------------------------------------- budgets and gym.make
+
+
+def test_a_surface_too_thin_for_the_default_budget_is_meshed_at_a_larger_one(
+    fresh_cache, tmp_path
+) -> None:
+    path = tmp_path / "thin_torus.obj"
+    thin = trimesh.creation.torus(major_radius=0.025, minor_radius=0.0045)
+    thin.export(path)
+    spec = file_object(path)
+    surface = tc.meshing.object_surface(resolve_object(spec))
+    with pytest.raises(ValueError, match=r"node_budget=100: .*thinner than the target edge"):
+        tc.meshing.tetrahedralize_surface(surface, 100)  # the default budget alone fails
+    mesh = tetrahedralize(spec)  # the search goes on to 150
+    assert len(mesh.vertices) > 100 * (1 + QUALITY_LIMITS.node_tolerance)
+    check_mesh(mesh, trimesh.load(str(path), force="mesh"), 150)
+
+
+def _register(spec: tc.ObjectSpec):
+    tc.OBJECTS.add(spec.name, spec, overwrite=True)
+    return spec.name
+
+
+def test_a_surface_that_cannot_be_meshed_is_refused_at_gym_make(fresh_cache, tmp_path) -> None:
+    import gymnasium as gym
+
+    a = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    b = a.copy()
+    b.apply_translation((0.02, 0.0, 0.0))
+    path = tmp_path / "overlap.ply"
+    trimesh.util.concatenate([a, b]).export(path)
+    name = _register(resolve_object(file_object(path, size_m=(0.06, 0.05, 0.05))))
+    try:
+        with pytest.raises(ValueError, match="intersects itself") as err:
+            gym.make("TactileGrasp-v0", backend="sapien", object=name)
+        message = str(err.value)
+        assert f"mesh_file {str(path)!r}" in message and "Repair the file" in message
+        assert "node_budget=100" in message and "no budget mends it" in message
+    finally:
+        tc.OBJECTS.remove(name)
+
+
+def test_a_surface_of_two_parts_is_refused_on_pybullet_at_gym_make(fresh_cache, tmp_path):
+    import gymnasium as gym
+
+    a = trimesh.creation.box(extents=(0.03, 0.03, 0.06))
+    b = a.copy()
+    b.apply_translation((0.0, 0.05, 0.0))
+    path = tmp_path / "two_boxes.obj"
+    trimesh.util.concatenate([a, b]).export(path)
+    spec = resolve_object(file_object(path))
+    assert tc.meshing.surface_parts(spec) == 2
+    name = _register(spec)
+    try:
+        with pytest.raises(ValueError, match=r"2 disjoint parts.*'pybullet' loads at most 1"):
+            gym.make("TactileGrasp-v0", backend="pybullet", object=name)
+        assert not any(fresh_cache.glob("*.npz")), "refused before it was meshed"
+    finally:
+        tc.OBJECTS.remove(name)
+    from tactile_core.resolve import check_object_for_backend
+
+    check_object_for_backend("pybullet", tc.get_object("ball"))  # one part: fine
+
+
+def test_a_directory_and_a_non_finite_vertex_are_named_as_such(tmp_path) -> None:
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    with pytest.raises(ValueError, match=r"meshes' is a directory, not a mesh file"):
+        resolve_object(file_object(folder, size_m=(0.05, 0.05, 0.05)))
+    path = tmp_path / "nan.obj"
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
+    lines = [f"v {x} {y} {z}" for x, y, z in box.vertices]
+    lines[0] = "v nan 0.025 0.025"
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in box.faces]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"1 vertices that are not finite numbers") as err:
+        resolve_object(file_object(path))
+    assert "watertight" not in str(err.value)

@@ -65,6 +65,7 @@ class PyBulletBackend:
     name: ClassVar[str] = "pybullet"
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
     """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
+    max_object_mesh_parts: ClassVar[int] = 1  # loadSoftBody spins for minutes on more parts
     default_physics_dt_s: ClassVar[float] = dict(PHYSICS_DT_S)["pybullet"]
     """Physics step (s) where the spec gives none for :attr:`name` (a subclass registered
     under another name steps like PyBullet)."""

@@ -21,8 +21,13 @@ then projected onto the input surface, and where the input is curved (coarse cho
 it) the boundary is offset along its normals so that volume and area errors come out equal and
 opposite. The result must pass :data:`QUALITY_LIMITS` (volume and area within a few percent,
 watertight manifold boundary, no inverted or sliver tetrahedra). Every mesh is stored by the
-hash of its input: in memory, in :data:`PINNED_MESH_DIR` (the shipped shapes) and in the user's
-cache folder (:func:`mesh_cache_dir`).
+hash of its input and of every setting that changes it (:func:`mesh_cache_key`): in memory, in
+:data:`PINNED_MESH_DIR` (the shipped shapes) and in the user's cache folder
+(:func:`mesh_cache_dir`). fTetWild runs in a fresh worker process with its random source
+seeded (:class:`FTetWildProcess`), so two processes with empty caches mesh the same surface
+into the same arrays. A mesh that fails its checks at ``node_budget`` is tried again at larger
+budgets, step by step up to the top of the allowed range
+(:func:`tetrahedralize_within_budgets`).
 
 The node order is the contract with the backends: :func:`object_mesh` gives the env, the sensors
 and every backend the same read-only mesh of an object (built once per process), a backend
@@ -40,7 +45,9 @@ from .cache import (
     geometry_key,
     mesh_cache_dir,
     mesh_cache_key,
+    mesher_settings,
     object_mesh,
+    pinned_mesh_key,
     pinned_mesh_path,
     tetrahedralize,
 )
@@ -52,9 +59,15 @@ from .ftetwild import (
     ENVELOPE_PER_EDGE,
     FTETWILD_DEBUG_FILE,
     MAX_MESHER_RUNS,
+    NODE_BUDGET_GROWTH,
     NODE_SEARCH_TOLERANCE,
     OFFSET_ABOVE,
+    FTetWildProcess,
+    MesherError,
+    mesher_is_seeded,
+    node_budget_steps,
     tetrahedralize_surface,
+    tetrahedralize_within_budgets,
     timed_tetrahedralize_surface,
 )
 from .quality import QUALITY_LIMITS, MeshQuality, QualityLimits, dihedral_angles_deg, mesh_quality
@@ -69,6 +82,7 @@ from .surface import (
     read_mesh_file,
     register_surface,
     resolve_object,
+    surface_parts,
 )
 from .tetmesh import TetMesh, save_tet_mesh, write_vtk
 
@@ -79,13 +93,16 @@ __all__ = [
     "ENVELOPE_PER_EDGE",
     "FTETWILD_DEBUG_FILE",
     "MAX_MESHER_RUNS",
+    "NODE_BUDGET_GROWTH",
     "NODE_SEARCH_TOLERANCE",
     "OBJECT_MESH_CACHE_SIZE",
     "OFFSET_ABOVE",
     "PINNED_MESH_DIR",
     "QUALITY_LIMITS",
     "SURFACES",
+    "FTetWildProcess",
     "MeshQuality",
+    "MesherError",
     "QualityLimits",
     "SurfaceGenerator",
     "TetMesh",
@@ -99,16 +116,22 @@ __all__ = [
     "mesh_cache_key",
     "mesh_quality",
     "mesh_source",
+    "mesher_is_seeded",
+    "mesher_settings",
     "native_size_m",
+    "node_budget_steps",
     "object_mesh",
     "object_surface",
+    "pinned_mesh_key",
     "pinned_mesh_path",
     "read_mesh_file",
     "register_surface",
     "resolve_object",
     "save_tet_mesh",
+    "surface_parts",
     "tetrahedralize",
     "tetrahedralize_surface",
+    "tetrahedralize_within_budgets",
     "timed_tetrahedralize_surface",
     "write_vtk",
 ]

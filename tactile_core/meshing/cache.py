@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.metadata
 import os
 import warnings
 from collections import OrderedDict
@@ -17,9 +18,20 @@ import trimesh
 from numpy.typing import NDArray
 
 from ..atomic import atomic_path
-from ..specs import ObjectSpec
+from ..specs import NODE_BUDGET_RANGE, ObjectSpec
 from .extrusion import extruded_mesh
-from .ftetwild import tetrahedralize_surface
+from .ftetwild import (
+    DECIMATE_ABOVE_FACES,
+    ENVELOPE_MIN_PER_EDGE,
+    ENVELOPE_PER_EDGE,
+    MAX_MESHER_RUNS,
+    NODE_BUDGET_GROWTH,
+    NODE_SEARCH_TOLERANCE,
+    OFFSET_ABOVE,
+    mesher_is_seeded,
+    tetrahedralize_within_budgets,
+)
+from .quality import QUALITY_LIMITS
 from .surface import _SNAP_M, _file_stamp, mesh_source, object_surface, resolve_object
 from .tetmesh import TetMesh, _boundary_faces, save_tet_mesh
 
@@ -98,7 +110,8 @@ CACHE_ENV = "TACTILE_GRASP_CACHE_DIR"
 """Environment variable naming the folder of the on-disk mesh cache."""
 
 
-_PIPELINE = "tetrahedralize_surface/3"  # part of every cache key: bump when the pipeline changes
+_PIPELINE = "tetrahedralize_surface/4"  # part of every cache key: bump when the pipeline changes
+_PINNED_PIPELINE = "tetrahedralize_surface/3"  # the key the shipped meshes were pinned under
 
 
 _MEMORY_CACHE: dict[str, tuple[NDArray[np.float64], NDArray[np.int64]]] = {}
@@ -125,30 +138,66 @@ def clear_mesh_cache() -> None:
     _surface_and_key.cache_clear()
 
 
-def mesh_cache_key(surface: trimesh.Trimesh, node_budget: int) -> str:
-    """Hash of what determines a mesh: the scaled input surface, the budget, the pipeline."""
-    h = hashlib.sha256(f"{_PIPELINE}|{int(node_budget)}|".encode())
+@functools.cache
+def mesher_settings() -> str:
+    """Everything besides the surface and the budget that changes a ``shape="mesh"`` mesh:
+    the pipeline's version and constants, the quality limits, the budget steps, pytetwild's
+    version and whether its random source is seeded here (part of :func:`mesh_cache_key`)."""
+    try:
+        version = importlib.metadata.version("pytetwild")
+    except importlib.metadata.PackageNotFoundError:
+        version = "absent"
+    return "|".join(
+        [
+            _PIPELINE,
+            f"pytetwild={version}",
+            f"seeded={mesher_is_seeded() if version != 'absent' else False}",
+            f"limits={QUALITY_LIMITS!r}",
+            f"decimate={DECIMATE_ABOVE_FACES},envelope={ENVELOPE_MIN_PER_EDGE}-{ENVELOPE_PER_EDGE}",
+            f"runs={MAX_MESHER_RUNS},near={NODE_SEARCH_TOLERANCE},offset={OFFSET_ABOVE}",
+            f"budgets=x{NODE_BUDGET_GROWTH} to {NODE_BUDGET_RANGE[1]}",
+        ]
+    )
+
+
+def _surface_hash(prefix: str, surface: trimesh.Trimesh) -> str:
+    h = hashlib.sha256(prefix.encode())
     h.update(np.round(np.asarray(surface.vertices) / _SNAP_M).astype(np.int64).tobytes())
     h.update(np.asarray(surface.faces, dtype=np.int64).tobytes())
     return h.hexdigest()[:32]
 
 
+def mesh_cache_key(surface: trimesh.Trimesh, node_budget: int) -> str:
+    """Hash of everything that determines a mesh: the scaled input surface (the file's content
+    as read, not its name or date), the budget and :func:`mesher_settings`."""
+    return _surface_hash(f"{mesher_settings()}|{int(node_budget)}|", surface)
+
+
+def pinned_mesh_key(surface: trimesh.Trimesh, node_budget: int) -> str:
+    """The key of a shipped mesh in :data:`PINNED_MESH_DIR`: the surface and the budget under
+    the pipeline version the shipped meshes were made with (they are read, never remade)."""
+    return _surface_hash(f"{_PINNED_PIPELINE}|{int(node_budget)}|", surface)
+
+
 @functools.lru_cache(maxsize=128)
-def _surface_and_key(spec: ObjectSpec, stamp: tuple[int, int] | None) -> tuple[Any, str]:
+def _surface_and_key(spec: ObjectSpec, stamp: tuple[int, int] | None) -> tuple[Any, str, str]:
     surface = object_surface(spec)
-    return surface, mesh_cache_key(surface, spec.node_budget)
+    budget = spec.node_budget
+    return surface, mesh_cache_key(surface, budget), pinned_mesh_key(surface, budget)
 
 
 def _mesh_object(spec: ObjectSpec) -> TetMesh:
     stamp = None if spec.mesh_file is None else _file_stamp(spec.mesh_file)
-    surface, key = _surface_and_key(spec, stamp)
+    surface, key, pinned = _surface_and_key(spec, stamp)
     arrays = _MEMORY_CACHE.get(key)
     if arrays is None:
-        arrays = _read_cached(PINNED_MESH_DIR / f"{key}.npz") or _read_cached(
+        arrays = _read_cached(PINNED_MESH_DIR / f"{pinned}.npz") or _read_cached(
             mesh_cache_dir() / f"{key}.npz"
         )
     if arrays is None:
-        mesh = tetrahedralize_surface(surface, spec.node_budget, where=mesh_source(spec))
+        mesh, _ = tetrahedralize_within_budgets(
+            surface, spec.node_budget, NODE_BUDGET_RANGE[1], where=mesh_source(spec)
+        )
         arrays = _store(mesh_cache_dir() / f"{key}.npz", mesh)
     _MEMORY_CACHE[key] = arrays
     vertices, tets = arrays
@@ -158,8 +207,9 @@ def _mesh_object(spec: ObjectSpec) -> TetMesh:
 def pinned_mesh_path(spec: ObjectSpec) -> Path:
     """Where a shipped mesh of ``spec`` (a ``shape="mesh"`` spec) lives in
     :data:`PINNED_MESH_DIR`, whether or not it exists."""
+    spec = resolve_object(spec)
     stamp = None if spec.mesh_file is None else _file_stamp(spec.mesh_file)
-    return PINNED_MESH_DIR / f"{_surface_and_key(spec, stamp)[1]}.npz"
+    return PINNED_MESH_DIR / f"{_surface_and_key(spec, stamp)[2]}.npz"
 
 
 def _read_cached(path: Path) -> tuple[NDArray[np.float64], NDArray[np.int64]] | None:

@@ -6,15 +6,21 @@ from __future__ import annotations
 import functools
 import importlib.util
 import math
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import time
+import warnings
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from ._ftetwild_worker import GETVAL_SYMBOL, jump_slot_offset
 from .quality import QUALITY_LIMITS, QualityLimits, _problems, dihedral_angles_deg
 from .tetmesh import TetMesh, _boundary_faces, _signed_volumes
 
@@ -61,13 +67,44 @@ def tetrahedralize_surface(
     """Fill a closed surface (m, as :func:`object_surface` gives it) with about
     ``node_budget`` nodes of well-shaped tetrahedra, checked against ``limits``.
 
-
-    Not cached and not reproducible (fTetWild is not): :func:`tetrahedralize` is both.
+    fTetWild runs in a fresh worker process with its random source seeded
+    (:class:`FTetWildProcess`), so the same surface and budget give the same mesh in every
+    process (where :func:`mesher_is_seeded`). Not cached: :func:`tetrahedralize` is.
     ``ValueError`` naming ``where`` when the result fails a check.
     """
     work = surface
     if len(work.faces) > DECIMATE_ABOVE_FACES:
         work = _decimated(surface, DECIMATE_ABOVE_FACES)
+
+    # Start with a tight envelope (sharp edges and flat faces stay exact) and the edge length
+    # that the budget asks for; widen the envelope only while the boundary stays denser than
+    # that edge length needs (a curved surface held by the envelope), else change the edge.
+    edge = math.sqrt(1.25 * surface.area / (0.866 * node_budget))
+    envelope = ENVELOPE_MIN_PER_EDGE * edge
+    with FTetWildProcess() as mesher:
+        best = _search(mesher, work, surface, node_budget, edge, envelope, where, limits)
+    _, mesh, problems = best
+    if problems:
+        raise ValueError(
+            f"{where} gave an unusable tetrahedral mesh at node_budget={node_budget}: "
+            + "; ".join(problems)
+            + " (a surface that intersects itself, or parts too thin for the budget?)"
+        )
+    return mesh
+
+
+def _search(
+    mesher: FTetWildProcess,
+    work: trimesh.Trimesh,
+    surface: trimesh.Trimesh,
+    node_budget: int,
+    edge: float,
+    envelope: float,
+    where: str,
+    limits: QualityLimits,
+) -> tuple[tuple[bool, float], TetMesh, list[str]]:
+    """The node-count search of :func:`tetrahedralize_surface`: the best mesh it found, with
+    its rank and what keeps it from ``limits`` (empty: nothing)."""
     diag = float(np.linalg.norm(work.extents))
 
     def edge_driven_nodes(edge: float) -> float:
@@ -75,14 +112,14 @@ def tetrahedralize_surface(
         # about a quarter more nodes lie inside at this scale.
         return 1.25 * surface.area / (0.866 * edge**2)
 
-    # Start with a tight envelope (sharp edges and flat faces stay exact) and the edge length
-    # that the budget asks for; widen the envelope only while the boundary stays denser than
-    # that edge length needs (a curved surface held by the envelope), else change the edge.
-    edge = math.sqrt(1.25 * surface.area / (0.866 * node_budget))
-    envelope = ENVELOPE_MIN_PER_EDGE * edge
     best: tuple[tuple[bool, float], TetMesh, list[str]] | None = None
     for run in range(MAX_MESHER_RUNS):
-        vertices, tets = _ftetwild(work, edge, envelope / diag)
+        try:
+            vertices, tets = mesher(work, edge, envelope / diag, seed=run)
+        except MesherError as err:
+            raise ValueError(
+                f"{where} cannot be meshed at node_budget={node_budget}: {err}"
+            ) from None
         raw = _oriented(vertices, tets, where)
         if run == 0:  # the tightest envelope: the volume says whether the input is sound
             _check_raw_volume(raw, surface, node_budget, where, limits)
@@ -96,7 +133,7 @@ def tetrahedralize_surface(
         if near and not problems:
             break
         if near:
-            continue  # the count is right but the mesh is not: fTetWild again, as it is random
+            continue  # the count is right but the mesh is not: fTetWild again, another seed
         excess = nodes / edge_driven_nodes(edge)
         if nodes > node_budget and excess > 1.3 and envelope < ENVELOPE_PER_EDGE * edge:
             # On a curved surface the spacing the envelope allows grows as its square root,
@@ -108,14 +145,7 @@ def tetrahedralize_surface(
             edge *= ratio
             envelope *= ratio
     assert best is not None
-    _, mesh, problems = best
-    if problems:
-        raise ValueError(
-            f"{where} gave an unusable tetrahedral mesh at node_budget={node_budget}: "
-            + "; ".join(problems)
-            + " (a surface that intersects itself, or parts too thin for the budget?)"
-        )
-    return mesh
+    return best
 
 
 def _finished(
@@ -137,13 +167,92 @@ def _check_raw_volume(
 ) -> float:
     raw = mesh.volume() / surface.volume - 1.0
     if abs(raw) > limits.raw_volume_error:
-        raise ValueError(
+        raise RawVolumeError(
             f"{where} cannot be meshed at node_budget={budget}: the tetrahedra hold "
             f"{100 * raw:+.1f}% of its volume (limit +-{100 * limits.raw_volume_error:g}%): "
             "it intersects itself (overlapping parts count twice in its volume), or has parts "
-            "thinner than the target edge length (raise node_budget)"
+            "thinner than the target edge length (raise node_budget)",
+            raw,
         )
     return raw
+
+
+class RawVolumeError(ValueError):
+    """fTetWild's tetrahedra miss the surface's volume by more than the limit; ``raw`` is the
+    signed relative error."""
+
+    def __init__(self, message: str, raw: float) -> None:
+        super().__init__(message)
+        self.raw = raw
+
+
+STALLED_VOLUME_GAIN = 0.25
+"""The budget search stops early when a larger budget recovers less than this fraction of the
+volume the last one missed: parts too thin for a coarse mesh come back at a finer one, the
+doubly counted volume of a surface that intersects itself never does."""
+
+
+NODE_BUDGET_GROWTH = 1.5
+"""Factor between the budgets :func:`tetrahedralize_within_budgets` tries."""
+
+
+def node_budget_steps(node_budget: int, largest: int) -> tuple[int, ...]:
+    """The budgets tried from ``node_budget`` up to ``largest``: each
+    :data:`NODE_BUDGET_GROWTH` times the last, ``largest`` the last one."""
+    steps = [int(node_budget)]
+    while steps[-1] < largest:
+        steps.append(min(largest, round(steps[-1] * NODE_BUDGET_GROWTH)))
+    return tuple(steps)
+
+
+def tetrahedralize_within_budgets(
+    surface: trimesh.Trimesh,
+    node_budget: int,
+    largest_budget: int,
+    *,
+    where: str = "surface",
+    limits: QualityLimits = QUALITY_LIMITS,
+) -> tuple[TetMesh, int]:
+    """:func:`tetrahedralize_surface` at ``node_budget``, then at larger budgets step by step
+    (:func:`node_budget_steps`) up to ``largest_budget`` while the mesh fails its checks
+    (parts too thin for a coarse mesh pass at a finer one). Returns the mesh and the budget
+    that gave it. ``ValueError`` naming ``where``, the budgets tried and the last reason when
+    none passes, or as soon as a larger budget recovers too little of the missing volume
+    (:data:`STALLED_VOLUME_GAIN`: a surface that intersects itself)."""
+    tried: list[int] = []
+    last: ValueError | None = None
+    for budget in node_budget_steps(node_budget, largest_budget):
+        try:
+            return tetrahedralize_surface(surface, budget, where=where, limits=limits), budget
+        except ValueError as err:
+            stalled = (
+                isinstance(err, RawVolumeError)
+                and isinstance(last, RawVolumeError)
+                and abs(err.raw) > (1.0 - STALLED_VOLUME_GAIN) * abs(last.raw)
+            )
+            tried.append(budget)
+            if stalled:
+                assert isinstance(err, RawVolumeError) and isinstance(last, RawVolumeError)
+                raise ValueError(
+                    f"{where} cannot be meshed: its tetrahedra miss {100 * last.raw:+.1f}% of "
+                    f"its volume at node_budget={tried[-2]} and still {100 * err.raw:+.1f}% at "
+                    f"{budget}, so no budget mends it: the surface intersects itself "
+                    "(overlapping parts count twice in its volume). Repair the file: a union "
+                    "of its overlapping parts"
+                ) from None
+            last = err
+    assert last is not None
+    raise ValueError(
+        f"{where} cannot be meshed at any node_budget from {tried[0]} to {tried[-1]} (tried "
+        f"{', '.join(map(str, tried))}); at node_budget={tried[-1]}: {last}. No budget in "
+        f"range works: repair the surface (close self-intersections, thicken parts thinner "
+        f"than {_edge_m(surface, tried[-1]) * 1e3:.1f} mm) or give a larger size_m"
+    ) from None
+
+
+def _edge_m(surface: trimesh.Trimesh, node_budget: int) -> float:
+    # The target edge length a budget asks for (see tetrahedralize_surface).
+    return math.sqrt(1.25 * surface.area / (0.866 * node_budget))
 
 
 def _decimated(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
@@ -160,9 +269,10 @@ def _decimated(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
 
 
 @functools.cache
-def _ftetwild_module() -> ModuleType:
-    """pytetwild's compiled fTetWild wrapper. Loaded on its own: ``import pytetwild`` also
-    imports PyVista (for its accessor), which this library neither needs nor declares."""
+def ftetwild_library() -> Path:
+    """The file of pytetwild's compiled fTetWild wrapper. Found, not imported: ``import
+    pytetwild`` also imports PyVista (for its accessor), which this library neither needs nor
+    declares, and the wrapper runs in a worker process of its own (:class:`FTetWildProcess`)."""
     spec = importlib.util.find_spec("pytetwild")
     locations = None if spec is None else spec.submodule_search_locations
     folder = locations[0] if locations else None
@@ -171,55 +281,125 @@ def _ftetwild_module() -> ModuleType:
         raise ImportError(
             "meshing a shape='mesh' object needs pytetwild (pip install 'pytetwild>=0.4.2')"
         )
-    loader_spec = importlib.util.spec_from_file_location(
-        "pytetwild.PyfTetWildWrapper", str(found[0])
-    )
-    assert loader_spec is not None and loader_spec.loader is not None
-    module = importlib.util.module_from_spec(loader_spec)
-    loader_spec.loader.exec_module(module)
-    return module
+    return found[0]
 
 
-def _ftetwild(
-    surface: trimesh.Trimesh, edge_m: float, envelope_rel: float
-) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    empty = np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int32), np.zeros(0)
-    # fTetWild writes a debug surface into the working directory whatever its log level;
-    # remove it afterwards unless a file of that name was there before.
-    debug_file = Path(FTETWILD_DEBUG_FILE)
-    existed = debug_file.exists()
-    try:
-        return _ftetwild_call(surface, edge_m, envelope_rel, empty)
-    finally:
-        if not existed:
-            debug_file.unlink(missing_ok=True)
+@functools.cache
+def mesher_is_seeded() -> bool:
+    """Whether :class:`FTetWildProcess` can seed fTetWild's random source on this platform
+    (Linux, an ELF wrapper that imports ``std::random_device``): then the same surface and
+    settings give the same mesh in every process. Part of the cache key."""
+    if not sys.platform.startswith("linux"):
+        return False
+    return jump_slot_offset(str(ftetwild_library()), GETVAL_SYMBOL) is not None
+
+
+class MesherError(RuntimeError):
+    """fTetWild failed or its worker process stopped (the message says how)."""
+
+
+WORKER_SCRIPT = Path(__file__).resolve().parent / "_ftetwild_worker.py"
+
+
+class FTetWildProcess:
+    """A fresh worker process running fTetWild with its random source seeded
+    (:mod:`tactile_core.meshing._ftetwild_worker`), for one mesh search: each call
+    ``(surface, edge_m, envelope_rel, seed=...) -> (vertices, tets)``. Fresh for every
+    search, so its answers depend on the requests alone. fTetWild's debug surface is written into a
+    temporary folder, never the user's working directory. Use as a context manager."""
+
+    def __init__(self) -> None:
+        self._folder = tempfile.TemporaryDirectory(prefix="tactile-ftetwild-")
+        self._log = open(Path(self._folder.name) / "stderr.txt", "w+b")
+        env = {**os.environ, "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1"}
+        self._process = subprocess.Popen(
+            [sys.executable, str(WORKER_SCRIPT), str(ftetwild_library())],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._log,
+            cwd=self._folder.name,
+            env=env,
+        )
+        _, self.seeded = self._answer()
+        if not self.seeded:
+            _warn_unseeded()
+
+    def _answer(self) -> tuple[Any, ...]:
+        assert self._process.stdout is not None
+        try:
+            answer = pickle.load(self._process.stdout)
+        except (EOFError, pickle.UnpicklingError):
+            code = self._process.wait()
+            self._log.seek(0)
+            tail = self._log.read().decode(errors="replace").strip().splitlines()[-3:]
+            raise MesherError(
+                f"the fTetWild worker stopped (exit code {code})"
+                + (f": {' / '.join(tail)}" if tail else "")
+            ) from None
+        if answer[0] == "error":
+            raise MesherError(f"fTetWild failed: {answer[1]}")
+        return tuple(answer)
+
+    def __call__(
+        self, surface: trimesh.Trimesh, edge_m: float, envelope_rel: float, *, seed: int = 0
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """fTetWild's (vertices, tets) for ``surface`` at target edge length ``edge_m`` and
+        envelope ``envelope_rel`` (of the bounding-box diagonal), its random source seeded
+        with ``seed``; :class:`MesherError` when it fails."""
+        assert self._process.stdin is not None
+        request = (
+            np.asarray(surface.vertices, dtype=np.float64),
+            np.asarray(surface.faces, dtype=np.int64),
+            float(edge_m),
+            float(envelope_rel),
+            int(seed),
+        )
+        try:
+            pickle.dump(request, self._process.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self._process.stdin.flush()
+        except (BrokenPipeError, OSError):
+            pass  # the worker is gone: _answer reports how it ended
+        _, vertices, tets = self._answer()
+        return vertices, tets
+
+    def close(self) -> None:
+        if self._process.stdin is not None:
+            self._process.stdin.close()
+        try:
+            self._process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            self._process.wait()
+        if self._process.stdout is not None:
+            self._process.stdout.close()
+        self._log.close()
+        self._folder.cleanup()
+
+    def __enter__(self) -> FTetWildProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+_WARNED_UNSEEDED = False
+
+
+def _warn_unseeded() -> None:
+    global _WARNED_UNSEEDED
+    if not _WARNED_UNSEEDED:
+        warnings.warn(
+            "fTetWild's random source cannot be seeded on this platform: a user surface may "
+            "be meshed differently in another process (the mesh cache keeps one mesh per "
+            "machine)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        _WARNED_UNSEEDED = True
 
 
 FTETWILD_DEBUG_FILE = "__tracked_surface.stl"
-
-
-def _ftetwild_call(
-    surface: trimesh.Trimesh, edge_m: float, envelope_rel: float, empty: tuple
-) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    vertices, tets = _ftetwild_module().tetrahedralize_mesh(
-        np.ascontiguousarray(surface.vertices, dtype=np.float64),
-        np.ascontiguousarray(surface.faces, dtype=np.uint32),
-        True,  # optimize: without it the mesh is full of slivers
-        False,  # skip_simplify
-        -1.0,  # edge_length_r: unused when edge_length_abs is given
-        float(edge_m),  # edge_length_abs (m)
-        float(envelope_rel),  # epsilon: envelope relative to the bounding-box diagonal
-        10.0,  # stop_energy (AMIPS), fTetWild's default
-        True,  # coarsen: as few elements as the quality allows
-        1,  # num_threads: one (the result is not reproducible either way)
-        20,  # num_opt_iter
-        6,  # loglevel (quietest)
-        True,  # quiet
-        False,  # vtk_ordering
-        False,  # disable_filtering
-        *empty,  # no background sizing field
-    )
-    return np.asarray(vertices, dtype=np.float64), np.asarray(tets, dtype=np.int64)
+"""The debug surface fTetWild writes into its working directory (a temporary folder here)."""
 
 
 def _oriented(vertices: NDArray[np.float64], tets: NDArray[np.int64], where: str) -> TetMesh:

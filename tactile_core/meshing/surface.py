@@ -164,7 +164,8 @@ def _file_surface(
             f"{where} is empty (0 bytes): a closed triangle mesh needs at least 4 triangles"
         )
     try:
-        mesh = trimesh.load(path, force="mesh")
+        # process=False: the checks below see the file as written (a NaN vertex, not a hole).
+        mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as err:  # trimesh raises many types for unreadable files
         raise ValueError(
             f"{where} cannot be read as a triangle mesh ({type(err).__name__}: {err})"
@@ -196,11 +197,16 @@ def _closed_surface(mesh: Any, where: str) -> tuple[NDArray[np.float64], NDArray
             f"{where} holds no closed triangle mesh: {faces_found} triangles found, at "
             "least 4 needed"
         )
+    raw = np.asarray(mesh.vertices, dtype=np.float64)
+    if not np.isfinite(raw).all():
+        # Checked before any tidying: a NaN vertex would otherwise show up as a hole.
+        bad = int((~np.isfinite(raw).all(axis=1)).sum())
+        raise ValueError(
+            f"{where} has {bad} vertices that are not finite numbers (NaN or inf), 0 allowed"
+        )
     mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)  # merges duplicates
     mesh.update_faces(mesh.nondegenerate_faces())
     mesh.remove_unreferenced_vertices()
-    if not np.isfinite(mesh.vertices).all():
-        raise ValueError(f"{where} has vertices that are not finite numbers")
     _, counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
     holes, shared = int((counts == 1).sum()), int((counts > 2).sum())
     if holes:
@@ -236,3 +242,11 @@ def _scaled(
     # on the last bits of the trigonometry or the file parser of one machine.
     v = np.round(v / _SNAP_M) * _SNAP_M
     return trimesh.Trimesh(v, np.array(faces), process=False)
+
+
+def surface_parts(spec: ObjectSpec) -> int:
+    """How many disjoint closed parts the surface of a ``shape="mesh"`` spec has (connected
+    components of its triangles, joined through shared edges)."""
+    _, faces = _native_surface(spec)
+    adjacency = trimesh.graph.face_adjacency(faces=faces)
+    return len(trimesh.graph.connected_components(adjacency, nodes=np.arange(len(faces))))
