@@ -175,8 +175,15 @@ def _relative(part: str) -> str:
     return part.replace(f"{REPO}{os.sep}", "")
 
 
-def report(out: Path, records: list[dict[str, Any]], command: str, pending: list[str]) -> None:
-    """Write ``nightly.json`` and ``nightly.md`` from the finished steps."""
+def report(
+    out: Path,
+    records: list[dict[str, Any]],
+    command: str,
+    pending: list[str],
+    running: str | None = None,
+) -> None:
+    """Write ``nightly.json`` and ``nightly.md`` from the finished steps (and the one
+    ``running`` now, whose log shows its progress)."""
     total = sum(r["wall_s"] for r in records)
     summary = {
         "command": command,
@@ -185,6 +192,7 @@ def report(out: Path, records: list[dict[str, Any]], command: str, pending: list
         "machine": machine(),
         "complete": not pending,
         "pending_steps": pending,
+        "running_step": running,
         "passed": all(r["passed"] for r in records) and not pending,
         "total_wall_s": round(total, 1),
         "steps": records,
@@ -259,8 +267,10 @@ def report(out: Path, records: list[dict[str, Any]], command: str, pending: list
                 [[t["test"], t["outcome"], t["duration_s"]] for t in tests],
             ),
         ]
+    if running:
+        lines += ["", f"Running now: {running} (progress in `logs/{running}.log`)."]
     if pending:
-        lines += ["", "Not run yet: " + ", ".join(pending) + f" (`{command} --resume`)."]
+        lines += ["", "Not finished yet: " + ", ".join(pending) + f" (`{command} --resume`)."]
     (out / "nightly.md").write_text("\n".join(lines) + "\n")
 
 
@@ -301,6 +311,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             continue
         print(f"{step.name}: running ({' '.join(_relative(p) for p in step.command)})", flush=True)
+        done_before = [records[n] for n in names if n in records]
+        report(out, done_before, command, [n for n in names if n not in records], step.name)
         record = run_step(step, out)
         records[step.name] = record
         (out / "steps" / f"{step.name}.json").write_text(json.dumps(record, indent=2) + "\n")

@@ -133,14 +133,18 @@ def test_the_nightly_report_shows_partial_results(tmp_path: Path) -> None:
         "commit": "abc1234",
         "tests": tests,
     }
-    nightly.report(tmp_path, [record], "python -m benchmarks.nightly", ["soak_sapien"])
+    nightly.report(
+        tmp_path, [record], "python -m benchmarks.nightly", ["soak_sapien"], running="soak_sapien"
+    )
     md = (tmp_path / "nightly.md").read_text()
     assert "INCOMPLETE: 1 step(s) not run yet" in md and "NOT all passed" in md
     assert re.search(r"\| tests_test_x \| abc1234 \| 2026-12-23 23:00:00 \| 1\.5 \|", md), md
-    assert "FAILED (exit 1, logs/tests_test_x.log)" in md and "soak_sapien" in md
+    assert "FAILED (exit 1, logs/tests_test_x.log)" in md
+    assert "Running now: soak_sapien (progress in `logs/soak_sapien.log`)" in md
     data = json.loads((tmp_path / "nightly.json").read_text())
     assert data["complete"] is False and data["passed"] is False
     assert data["pending_steps"] == ["soak_sapien"] and data["total_wall_s"] == 90.0
+    assert data["running_step"] == "soak_sapien"
 
 
 def test_the_nightly_tier_runs_the_long_soaks_and_the_nightly_tests(tmp_path: Path) -> None:
