@@ -225,6 +225,7 @@ def main(argv: list[str] | None = None) -> None:
         for name in objects:
             rows.append(run_object(backend, name, args.episodes, args.seed, args.image_size))
             print(f"{backend} {name}: {rows[-1]['status']}", flush=True)
+            write_outputs(args.out, args.name, rows, tables(rows))  # kept if interrupted
     table = tables(rows)
     print(table)
     write_outputs(args.out, args.name, rows, table)
