@@ -62,9 +62,9 @@ _MODEL_CACHE_SIZE = 16
 def finger_gains(gains: DriveGains, spec: GripperSpec, dt_s: float) -> tuple[float, float]:
     """(kp, kv) of the jaw servos: the set-point may lead the jaw by the travel at which the
     drive reaches the force limit, which caps the jaw speed at that lead per step. Where the
-    default stiffness would cap it below 1.25x the gripper's top speed (the Panda hand's 20 N
-    at 0.2 m/s), the stiffness is lowered until it does not, the damping with it (same
-    damping ratio)."""
+    default stiffness would cap it below 1.25x the gripper's top speed (a weak, fast gripper or
+    a long physics step; neither shipped gripper at 2 ms), the stiffness is lowered until it
+    does not, the damping with it (same damping ratio)."""
     kp, kv = gains.finger_kp, gains.finger_kv
     cap = spec.force_limit_n / (1.25 * spec.max_closing_speed_mps * dt_s)
     if cap < kp:
