@@ -29,6 +29,7 @@ from .catalogue import (
 )
 from .meshing import TetMesh, object_mesh, tetrahedralize
 from .registry import Registry
+from .resolve import resolve_object, resolve_robot
 from .robot_checks import check_robot_files as _check_robot_files  # noqa: F401
 from .sensing_surface import SensingSurface, sensing_surface
 from .specs import (
@@ -75,6 +76,8 @@ __all__ = [
     "register_object",
     "register_robot",
     "require_command",
+    "resolve_object",
+    "resolve_robot",
     "sensing_surface",
     "tetrahedralize",
 ]

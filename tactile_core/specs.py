@@ -117,7 +117,9 @@ class ObjectSpec:
     """Bounding-box extents (x, y, z) in metres, each > 0. A cylinder's axis is z and needs
     x == y (its diameter). A ``shape="mesh"`` surface is scaled to it; each extent in
     :data:`MESH_EXTENT_RANGE_M`. ``None`` (mesh objects only): the surface's own size, its
-    coordinates read as metres (refused outside that range, e.g. a file in millimetres)."""
+    coordinates read as metres (refused outside that range, e.g. a file in millimetres),
+    filled in when the spec is resolved (:func:`tactile_core.resolve.resolve_object`: by
+    ``register_object`` and at env construction)."""
     mass_kg: float
     """Total mass (kg), > 0."""
     material: MaterialSpec
