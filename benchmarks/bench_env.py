@@ -1,6 +1,7 @@
 """Env step cost: the backend's physics, the core, and each sensor, measured in one run.
 
-Every env step is timed in total, inside the backend (``step`` + ``state``, through a timing
+Every env step is timed (process CPU time, so that other processes on a loaded machine do not
+inflate the figures) in total, inside the backend (``step`` + ``state``, through a timing
 proxy), and inside each sensor's ``observe`` (through a timing wrapper), so every figure is a
 share of the same env steps. Two sensor sets run alternately, episode by episode, on the same
 seeds: the paper's default set and ``--sensors`` (default: every registered sensor), so their
@@ -44,15 +45,15 @@ class TimedBackend:
         self.steps = 0
 
     def step(self, command: tc.GripperCommand) -> None:
-        t = time.perf_counter()
+        t = time.process_time()
         self.inner.step(command)
-        self.seconds += time.perf_counter() - t
+        self.seconds += time.process_time() - t
         self.steps += 1
 
     def state(self) -> tc.BackendState:
-        t = time.perf_counter()
+        t = time.process_time()
         s = self.inner.state()
-        self.seconds += time.perf_counter() - t
+        self.seconds += time.process_time() - t
         return s
 
     def __getattr__(self, name: str) -> Any:
@@ -69,9 +70,9 @@ class TimedSensor:
         sensor.observe = self.observe
 
     def observe(self, state: tc.BackendState) -> Any:
-        t = time.perf_counter()
+        t = time.process_time()
         out = self.inner_observe(state)
-        self.seconds += time.perf_counter() - t
+        self.seconds += time.process_time() - t
         return out
 
 
@@ -124,9 +125,9 @@ class Run:
         done, steps = False, 0
         while not done and (max_steps is None or steps < max_steps):
             action = policy(obs)
-            t = time.perf_counter()
+            t = time.process_time()
             obs, _, terminated, truncated, _ = self.env.step(action)
-            self.env_seconds += time.perf_counter() - t
+            self.env_seconds += time.process_time() - t
             self.env_steps += 1
             steps += 1
             done = terminated or truncated

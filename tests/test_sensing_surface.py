@@ -459,3 +459,68 @@ def test_the_env_observes_the_fine_surface_and_physics_does_not_see_it() -> None
     finally:
         for env in envs:
             env.close()
+
+
+def _ortho_depth_unculled(view, vertices, faces):
+    """The pad depth with no culling before the scan: the depth range test, then every face."""
+    zbuf = np.full(view.rows * view.cols, np.inf)
+    fz = vertices[:, 2][faces]
+    keep = tc.render.raster.cull_depth_range(fz, view.z_near_m, view.z_far_m)
+    col, row = view.to_pixels(vertices[:, :2])
+    flat, z, _ = tc.render.raster.scan_triangles(
+        col[faces[keep]], row[faces[keep]], fz[keep], view.rows, view.cols
+    )
+    ok = z >= view.z_near_m
+    np.minimum.at(zbuf, flat[ok], z[ok])
+    return zbuf.reshape(view.rows, view.cols)
+
+
+def test_culling_outside_the_pad_keeps_a_soup_of_edge_straddling_triangles_bit_for_bit() -> None:
+    from tactile_core.render.raster import OrthoView, ortho_depth
+
+    view = OrthoView(rows=16, cols=8, width_m=0.02, length_m=0.04, z_near_m=-0.001, z_far_m=0.003)
+    rng = np.random.default_rng(3)
+    # Vertices spread well past the pad and the depth range, and some exactly on pixel-centre
+    # boundaries of the image's first and last rows and columns.
+    vertices = rng.uniform([-0.02, -0.04, -0.004], [0.02, 0.04, 0.006], (3000, 3))
+    dx, dy = view.pixel_size_m
+    vertices[:200, 0] = rng.choice([-0.01 + 0.5 * dx, 0.01 - 0.5 * dx], 200)
+    vertices[200:400, 1] = rng.choice([-0.02 + 0.5 * dy, 0.02 - 0.5 * dy], 200)
+    faces = rng.integers(0, len(vertices), (6000, 3))
+    small = rng.integers(0, 400, (2000, 3))  # triangles of the boundary vertices
+    faces = np.vstack([faces, small])
+    expected = _ortho_depth_unculled(view, vertices, faces)
+    got = ortho_depth(view, vertices, faces)
+    assert np.isfinite(expected).sum() > 20  # the soup does cover pixels
+    np.testing.assert_array_equal(got, expected)
+
+
+@pytest.mark.parametrize("backend", ["sapien", "pybullet"])
+def test_pad_images_of_scripted_episodes_are_those_of_the_unculled_renderer(
+    backend: str, monkeypatch
+) -> None:
+    # Every pad depth the default sensors render in a scripted episode (64 px), checked against
+    # the rendering of every face: the tactile image must not move by even one uint8 step.
+    pytest.importorskip(backend if backend != "sapien" else "sapien")
+    raster = tc.render.raster
+    rendered = raster.ortho_depth
+    touched = []
+
+    def checked(view, vertices, faces):
+        got = rendered(view, vertices, faces)
+        np.testing.assert_array_equal(got, _ortho_depth_unculled(view, vertices, faces))
+        touched.append(int(np.isfinite(got).sum()))
+        return got
+
+    monkeypatch.setattr(raster, "ortho_depth", checked)
+    env = TactileGraspEnv(backend=backend, image_size=64, seed=0)
+    try:
+        obs, _ = env.reset(seed=1)
+        policy = tc.ScriptedGraspPolicy.for_env(env)
+        for _ in range(40 if backend == "sapien" else 30):
+            obs, _, terminated, truncated, _ = env.step(policy(obs))
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    assert max(touched) > 50  # the pads did touch the object (not a test of empty images)

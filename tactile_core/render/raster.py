@@ -208,6 +208,33 @@ def cull_depth_range(z_faces: NDArray[np.float64], near: float, far: float) -> N
     return (_max3(z_faces) >= near) & (_min3(z_faces) <= far)
 
 
+def _cull_ortho(
+    view: OrthoView,
+    col: NDArray[np.float64],
+    row: NDArray[np.float64],
+    z: NDArray[np.float64],
+    faces: NDArray[np.int64],
+) -> NDArray[np.bool_]:
+    """Mask of the faces that can give a depth: inside the depth range and over the image.
+
+    Outcodes per vertex (one bit per side: nearer, further, left, right, above, below): a face
+    whose three vertices share a bit lies wholly beyond that side. Exactly the faces that
+    :func:`cull_depth_range` and the bounding-box test of :func:`scan_triangles` drop, so the
+    image is the same bit for bit; but a pad sees a few hundred of an object's ~20,000
+    triangles, and one byte per vertex and face is far cheaper than per-face float corners."""
+    code = (z < view.z_near_m).astype(np.uint8)
+    code |= (z > view.z_far_m).astype(np.uint8) << 1
+    # Pixel centres span 0..cols-1 and 0..rows-1; a vertex beyond them by more than the edge
+    # tolerance is outside every covered span (scan_triangles' ceil/floor bounds). Twice the
+    # tolerance: rounding at the boundary can then only keep a face scan_triangles drops.
+    margin = 2.0 * _EDGE_EPS_PX
+    code |= (col < -margin).astype(np.uint8) << 2
+    code |= (col > view.cols - 1.0 + margin).astype(np.uint8) << 3
+    code |= (row < -margin).astype(np.uint8) << 4
+    code |= (row > view.rows - 1.0 + margin).astype(np.uint8) << 5
+    return (code[faces[:, 0]] & code[faces[:, 1]] & code[faces[:, 2]]) == 0
+
+
 def ortho_depth(
     view: OrthoView, vertices: NDArray[np.float64], faces: NDArray[np.int64]
 ) -> NDArray[np.float64]:
@@ -217,12 +244,12 @@ def ortho_depth(
     """
     zbuf = np.full(view.rows * view.cols, np.inf)
     if len(faces):
-        fz = vertices[:, 2][faces]
-        keep = cull_depth_range(fz, view.z_near_m, view.z_far_m)
+        col, row = view.to_pixels(vertices[:, :2])
+        keep = _cull_ortho(view, col, row, vertices[:, 2], faces)
         if keep.any():
             faces = faces[keep]
-            col, row = view.to_pixels(vertices[:, :2])
-            flat, z, _ = scan_triangles(col[faces], row[faces], fz[keep], view.rows, view.cols)
+            fz = vertices[:, 2][faces]
+            flat, z, _ = scan_triangles(col[faces], row[faces], fz, view.rows, view.cols)
             # Per-pixel near test: exactly what clipping at a near plane does for an
             # orthographic projection, so it matches the GL renderer's near plane.
             ok = z >= view.z_near_m
