@@ -446,3 +446,13 @@ def test_a_smoke_report_has_a_banner_exact_intervals_and_one_verdict_per_scenari
     verdicts = [line for line in text.splitlines() if line.startswith("| ") and "order" in line]
     assert len(verdicts) == 3  # basic, random_move, all scenarios: one each
     assert all("cannot decide" in line for line in verdicts)
+
+
+def test_identical_training_curves_are_named_on_the_plot() -> None:
+    from benchmarks.grasp.report import coinciding_curves
+
+    a = (np.array([1.0, 2.0]), np.array([0.1, 0.2]))
+    b = (np.array([1.0, 2.0]), np.array([0.1, 0.3]))
+    curves = {"DRQ-CMA": a, "DRQ-EF": b, "DRQ-LF": a, "DRQ-SO": a}
+    assert coinciding_curves(curves) == [["DRQ-CMA", "DRQ-LF", "DRQ-SO"]]
+    assert coinciding_curves({"DRQ-CMA": a, "DRQ-EF": b}) == []

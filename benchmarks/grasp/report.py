@@ -269,6 +269,21 @@ def _results_markdown(results: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     return "\n".join(lines), stats
 
 
+def coinciding_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[list[str]]:
+    """Groups (of two or more) of names whose (steps, values) curves are identical: a plot
+    draws them on top of each other, so it says so."""
+    groups: list[list[str]] = []
+    for name, (steps, values) in curves.items():
+        for group in groups:
+            other_steps, other_values = curves[group[0]]
+            if np.array_equal(steps, other_steps) and np.array_equal(values, other_values):
+                group.append(name)
+                break
+        else:
+            groups.append([name])
+    return [g for g in groups if len(g) > 1]
+
+
 def plot_batch_reward(results: dict[str, Any], path: Path) -> None:
     import matplotlib
 
@@ -283,6 +298,7 @@ def plot_batch_reward(results: dict[str, Any], path: Path) -> None:
             continue  # the curves of the main training set (the paper's figure)
         if run.get("status") == "ok" and run["curve"]["step"]:
             by_method[run["method"]].append(run["curve"])
+    means: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for method in METHODS:
         curves = by_method.get(method)
         if not curves:
@@ -290,11 +306,20 @@ def plot_batch_reward(results: dict[str, Any], path: Path) -> None:
         n = min(len(c["step"]) for c in curves)
         steps = np.asarray(curves[0]["step"][:n])
         values = np.stack([np.asarray(c["value"][:n]) for c in curves])
+        means[method] = (steps, values.mean(0))
         # Curves of barely trained methods often coincide: marker and dash tell them apart.
         style = STYLES[list(METHODS).index(method) % len(STYLES)]
         ax.plot(steps, values.mean(0), label=method, markevery=max(1, n // 12), **style)
         if len(curves) > 1:
             ax.fill_between(steps, values.min(0), values.max(0), alpha=0.2)
+    for group in coinciding_curves(means):
+        ax.text(
+            0.01,
+            0.01,
+            f"identical curves, drawn on top of each other: {', '.join(group)}",
+            transform=ax.transAxes,
+            fontsize=7,
+        )
     ax.set_xlabel("environment step")
     ax.set_ylabel("batch reward")
     ax.set_title(f"Batch reward during training ({results['train_backend']})")
