@@ -40,15 +40,16 @@ and sharp edges, which then stay where they are."""
 
 
 MAX_MESHER_RUNS = 12
-"""fTetWild runs the node-count search may take; it stops at the first good mesh (usually the
-first or second run). fTetWild is random: one CI run of the L-shaped test prism (budget 100)
-found no mesh within 25% in 8 runs, against 0 failures in 50 repeats here, so the search keeps
-going a little longer before it gives up."""
+"""fTetWild runs the node-count search may take at one budget; it stops at the first good mesh
+(usually the first or second run). A run whose node count is right but whose mesh fails a
+check is repeated with the next seed (each run's seed is its index, so the search is the same
+in every process). Before seeding, one CI run of the L-shaped test prism (budget 100) found no
+mesh within 25% in 8 runs, against 0 failures in 50 repeats here, hence the margin."""
 
 
 NODE_SEARCH_TOLERANCE = 0.12
 """The search stops at a node count this close to the budget (fraction): well inside
-``QualityLimits.node_tolerance``, which fTetWild's run-to-run scatter could cross otherwise."""
+``QualityLimits.node_tolerance``, which fTetWild's seed-to-seed scatter could cross otherwise."""
 
 
 OFFSET_ABOVE = 0.005
