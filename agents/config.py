@@ -25,8 +25,10 @@ __all__ = [
     "add_config_arguments",
     "config_from_args",
     "get_preset",
+    "parse_schedule",
     "resolve_device",
     "resolve_precision",
+    "schedule_value",
 ]
 
 
@@ -210,7 +212,24 @@ class TrainConfig:
     weight_decay: float = _f(0.01, "AdamW decoupled weight decay of the networks.", low=0.0)
     init_temperature: float = _f(0.1, "Initial entropy temperature alpha.", low_open=0.0)
     target_entropy: float | None = _f(
-        None, "Target policy entropy; none means -|A| (minus the action dimension)."
+        None,
+        "Target policy entropy (nats); none (or auto on the command line) means -|A|, minus "
+        "the action dimension. A lower target lets the learned temperature shrink the policy's "
+        "noise further: a 1-D tanh-Gaussian of sigma s has entropy about 1.42 + ln(s), so "
+        "sigma 0.03 is about -2.1.",
+    )
+    learn_temperature: bool = _f(
+        True,
+        "Learn the temperature alpha towards target_entropy (SAC); false keeps it fixed at "
+        "init_temperature.",
+    )
+    std_cap_schedule: str = _f(
+        "",
+        "Cap on the actor's standard deviation (pre-tanh) over env steps, as DrQ-v2 decays its "
+        "exploration noise: a number (a constant cap, e.g. 0.05) or linear(start,end,steps) "
+        "(from start at step 0 to end at env step steps, then end). The cap replaces "
+        "log_std_max in the actor's smooth log-std bound when it is lower, for acting and for "
+        "the SAC losses alike. Caps must be in (exp(log_std_min), inf). '' = no cap (SAC).",
     )
     log_std_min: float = _f(-10.0, "Lower bound of the actor's log standard deviation.")
     log_std_max: float = _f(2.0, "Upper bound of the actor's log standard deviation.")
@@ -246,6 +265,14 @@ class TrainConfig:
     )
     update_every: int = _f(1, "Run a round of updates every k environment steps.", low=1)
     updates_per_step: int = _f(1, "Gradient updates per environment step in a round.", low=1)
+    env_steps_per_update: int = _f(
+        1,
+        "Count only every k-th env step towards the updates: updates_per_step updates per k "
+        "env steps (update-to-data ratio updates_per_step / k, below 1 for k > 1). A round "
+        "every update_every steps runs updates_per_step for each multiple of k among its "
+        "steps. 1 = updates_per_step per env step.",
+        low=1,
+    )
     replay_capacity: int = _f(
         100_000, "Replay size in stored frames (= transitions + one per episode).", low=2
     )
@@ -297,6 +324,8 @@ class TrainConfig:
                 f"TrainConfig.log_std_min={self.log_std_min} must be < "
                 f"log_std_max={self.log_std_max}"
             )
+        if self.std_cap_schedule:
+            parse_schedule(self.std_cap_schedule, "std_cap_schedule", math.exp(self.log_std_min))
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ValueError(f"TrainConfig.target_entropy={self.target_entropy} must be finite")
         if 2 * self.pad >= self.image_size:
@@ -397,6 +426,42 @@ class TrainConfig:
             kwargs["sensors"] = self.sensors
         kwargs.update(self.env_kwargs)
         return {k: v for k, v in kwargs.items() if v is not None}
+
+
+_NUMBER = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
+
+
+def parse_schedule(text: str, name: str, low_open: float = 0.0) -> tuple[float, float, int]:
+    """``(start, end, steps)`` of a schedule string: a number (constant) or
+    ``linear(start,end,steps)``; ``ValueError`` naming ``TrainConfig.name`` otherwise.
+
+    Values must be finite and above ``low_open``; ``steps`` a positive integer.
+    """
+    where = f"TrainConfig.{name}={text!r}"
+    constant = re.fullmatch(_NUMBER, text)
+    linear = re.fullmatch(rf"\s*linear\({_NUMBER},{_NUMBER},\s*(\d+)\s*\)\s*", text)
+    if constant:
+        start = end = float(constant.group(1))
+        steps = 1
+    elif linear:
+        start, end, steps = float(linear.group(1)), float(linear.group(2)), int(linear.group(3))
+    else:
+        raise ValueError(
+            f"{where}: use a number or linear(start,end,steps), e.g. linear(0.3,0.03,2000)"
+        )
+    for value in (start, end):
+        if not (math.isfinite(value) and value > low_open):
+            raise ValueError(f"{where}: values must be finite and in ({low_open:.3g}, inf)")
+    if steps < 1:
+        raise ValueError(f"{where}: steps must be >= 1")
+    return start, end, steps
+
+
+def schedule_value(schedule: tuple[float, float, int], step: int) -> float:
+    """The value of a :func:`parse_schedule` schedule at env step ``step``."""
+    start, end, steps = schedule
+    fraction = min(max(step, 0) / steps, 1.0)
+    return start + fraction * (end - start)
 
 
 def _check_type(name: str, value: Any, hint: Any) -> None:

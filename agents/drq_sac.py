@@ -43,7 +43,13 @@ from gymnasium import spaces
 from torch import Tensor, nn
 
 from agents.augment import random_shift
-from agents.config import TrainConfig, resolve_device, resolve_precision
+from agents.config import (
+    TrainConfig,
+    parse_schedule,
+    resolve_device,
+    resolve_precision,
+    schedule_value,
+)
 from agents.replay import Batch, to_uint8_image, uint8_bounds
 
 __all__ = ["Actor", "DrQSACAgent", "TwinQ", "image_max_value", "mlp"]
@@ -98,18 +104,23 @@ class Actor(nn.Module):
         self.log_std_min, self.log_std_max = log_std_min, log_std_max
         self.apply(_orthogonal_init)
 
-    def forward(self, state: Tensor) -> tuple[Tensor, Tensor]:
-        """Mean and log-std of the pre-tanh Gaussian."""
+    def forward(self, state: Tensor, log_std_max: float | None = None) -> tuple[Tensor, Tensor]:
+        """Mean and log-std of the pre-tanh Gaussian (``log_std_max`` overrides the upper
+        bound, e.g. with a decaying noise cap)."""
         mu, raw = self.net(state).chunk(2, dim=1)
+        high = self.log_std_max if log_std_max is None else log_std_max
         # A smooth bound (tanh) rather than a clamp keeps gradients alive at the limits.
-        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (
-            torch.tanh(raw) + 1.0
-        )
+        log_std = self.log_std_min + 0.5 * (high - self.log_std_min) * (torch.tanh(raw) + 1.0)
         return mu, log_std
 
-    def sample(self, state: Tensor, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:
+    def sample(
+        self,
+        state: Tensor,
+        generator: torch.Generator | None,
+        log_std_max: float | None = None,
+    ) -> tuple[Tensor, Tensor]:
         """Reparameterised action in (-1, 1) and its log-probability (B,)."""
-        mu, log_std = self(state)
+        mu, log_std = self(state, log_std_max)
         eps = torch.randn(mu.shape, device=mu.device, dtype=mu.dtype, generator=generator)
         u = mu + eps * log_std.exp()
         # log N(u; mu, std) minus the tanh Jacobian log(1 - tanh(u)^2), written stably.
@@ -230,11 +241,27 @@ class DrQSACAgent:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(config.seed)
         self.num_updates = 0
+        self._std_cap = (
+            parse_schedule(config.std_cap_schedule, "std_cap_schedule")
+            if config.std_cap_schedule
+            else None
+        )
+        #: The env step the noise cap is read at; the trainer sets it before acting and
+        #: updating (it is the trainer's step, so a resumed run sets the same values).
+        self.env_step = 0
         # EMA pairs (parameters and float buffers such as norm statistics, if any).
         self._online = _float_tensors(self.encoder, self.critic)
         self._target = _float_tensors(self.encoder_target, self.critic_target)
 
     # --- acting --------------------------------------------------------------------------------
+
+    def log_std_cap(self) -> float | None:
+        """The actor's log-std upper bound at :attr:`env_step` under ``std_cap_schedule``
+        (none without a schedule: the actor's own ``log_std_max``)."""
+        if self._std_cap is None:
+            return None
+        cap = math.log(schedule_value(self._std_cap, self.env_step))
+        return min(cap, self.config.log_std_max)
 
     @property
     def alpha(self) -> float:
@@ -260,7 +287,7 @@ class DrQSACAgent:
         if eval:
             action = torch.tanh(self.actor(state)[0])
         else:
-            action = self.actor.sample(state, self.generator)[0]
+            action = self.actor.sample(state, self.generator, self.log_std_cap())[0]
         a = action.cpu().numpy()
         a = self._action_low + 0.5 * (a + 1.0) * (self._action_high - self._action_low)
         return a if batched else a[0].reshape(self._action_shape)
@@ -280,6 +307,7 @@ class DrQSACAgent:
         seg, tac = self._augment(obs[vis_key]), self._augment(obs[tac_key])
         nseg, ntac = self._augment(nxt[vis_key]), self._augment(nxt[tac_key])
         alpha = self.log_alpha.detach().exp()
+        cap = self.log_std_cap()
 
         with torch.no_grad():
             target_state = self._state(self.encoder_target, nseg, ntac, nxt[pro_key])
@@ -287,7 +315,7 @@ class DrQSACAgent:
                 next_state = target_state  # the whole target from the target networks
             else:
                 next_state = self._state(self.encoder, nseg, ntac, nxt[pro_key])
-            next_action, next_logp = self.actor.sample(next_state, self.generator)
+            next_action, next_logp = self.actor.sample(next_state, self.generator, cap)
             tq1, tq2 = self.critic_target(target_state, next_action)
             target = reward + discount * (torch.min(tq1, tq2) - alpha * next_logp)
 
@@ -304,7 +332,7 @@ class DrQSACAgent:
             "target_q_mean": target.mean(),
         }
         if self.num_updates % cfg.actor_update_every == 0:
-            metrics.update(self._update_actor_and_alpha(state.detach()))
+            metrics.update(self._update_actor_and_alpha(state.detach(), cap))
         if self.num_updates % cfg.target_update_every == 0:
             self._update_targets()
         self.num_updates += 1
@@ -315,8 +343,8 @@ class DrQSACAgent:
         out["batch_reward"] = float(batch.step_reward.mean())  # paper's "batch reward"
         return out
 
-    def _update_actor_and_alpha(self, state: Tensor) -> dict[str, Tensor]:
-        action, logp = self.actor.sample(state, self.generator)
+    def _update_actor_and_alpha(self, state: Tensor, cap: float | None = None) -> dict[str, Tensor]:
+        action, logp = self.actor.sample(state, self.generator, cap)
         # The critic is a fixed function here: skip its weight gradients (they'd be discarded).
         self.critic.requires_grad_(False)
         q1, q2 = self.critic(state, action)
@@ -328,9 +356,10 @@ class DrQSACAgent:
 
         entropy = -logp.detach()
         alpha_loss = (self.log_alpha.exp() * (entropy - self.target_entropy)).mean()
-        self.alpha_opt.zero_grad(set_to_none=True)
-        alpha_loss.backward()
-        self.alpha_opt.step()
+        if self.config.learn_temperature:
+            self.alpha_opt.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_opt.step()
         return {
             "actor_loss": actor_loss.detach(),
             "alpha_loss": alpha_loss.detach(),

@@ -320,6 +320,7 @@ class Trainer:
         ``random_action_repeat`` steps of an episode and held between) for the steps before
         ``random_steps``, the policy's sample (one batched forward pass) after."""
         cfg, slots, space = self.config, self._slots, self.action_space
+        self.agent.env_step = self.step  # the noise cap's step (std_cap_schedule)
         actions: list[np.ndarray] = [np.empty(0)] * n
         policy = [i for i in range(n) if self.step + i >= cfg.random_steps]
         for i in range(n):
@@ -335,15 +336,19 @@ class Trainer:
         return actions
 
     def _update(self, base: int, n: int) -> None:
-        """The updates due for env steps ``base + 1 .. base + n``: a round of
-        ``update_every * updates_per_step`` at each step past ``random_steps`` that is a
-        multiple of ``update_every``."""
+        """The updates due for env steps ``base + 1 .. base + n``: at each step ``s`` past
+        ``random_steps`` that is a multiple of ``update_every``, a round of ``updates_per_step``
+        for every multiple of ``env_steps_per_update`` among steps ``s - update_every + 1 ..
+        s`` (``update_every * updates_per_step`` when ``env_steps_per_update`` is 1)."""
         cfg = self.config
-        rounds = sum(
-            s > cfg.random_steps and s % cfg.update_every == 0
+        k, every = cfg.env_steps_per_update, cfg.update_every
+        due = sum(
+            s // k - (s - every) // k
             for s in range(base + 1, base + n + 1)
+            if s > cfg.random_steps and s % every == 0
         )
-        for _ in range(rounds * cfg.update_every * cfg.updates_per_step):
+        self.agent.env_step = base + n  # the noise cap's step (std_cap_schedule)
+        for _ in range(due * cfg.updates_per_step):
             self.tracker.add(self.agent.update(self.replay.sample(cfg.batch_size)))
 
     def _log_train_row(self, sps: float) -> dict[str, Any]:
