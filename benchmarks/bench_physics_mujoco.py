@@ -45,6 +45,7 @@ from benchmarks.compliance import gap_at_force  # noqa: E402
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot  # noqa: E402
 from tactile_core.geometry import pose_from_rpy  # noqa: E402
 from tactile_core.specs import ObjectSpec, SimulationSpec  # noqa: E402
+from tactile_core.testing.common import object_height_m  # noqa: E402
 
 CLOSE_SPEED_MPS = 0.02
 CONTACT_N = 0.2
@@ -57,7 +58,7 @@ def _scene(obj: ObjectSpec, dt_s: float) -> SceneSpec:
         robot=get_robot("floating_2f85"),
         object=obj,
         simulation=SimulationSpec(physics_dt_s={"mujoco": dt_s}),
-        gripper_start_pose=(0.0, 0.0, obj.size_m[2] / 2.0, 0.0, 0.0, 0.0),
+        gripper_start_pose=(0.0, 0.0, object_height_m(obj) / 2.0, 0.0, 0.0, 0.0),
     )
 
 

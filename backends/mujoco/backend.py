@@ -20,6 +20,7 @@ object broken. A silent reset is never passed on.
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 from typing import ClassVar
@@ -55,6 +56,17 @@ _BAD_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQPOS,
 )
+_LOG = logging.getLogger(__name__)
+
+
+def _log_engine_warning(message: str) -> None:
+    _LOG.warning("MuJoCo: %s", message.strip())
+
+
+# MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the working
+# directory; the backend reports the faults itself (see the module doc), so the engine's own
+# line goes to this module's logger instead.
+mujoco.set_mju_user_warning(_log_engine_warning)
 _MODEL_CACHE: dict[tuple[object, ...], BuiltModel] = {}
 _MODEL_CACHE_SIZE = 16
 
