@@ -119,14 +119,35 @@ def episodes(n_transitions: int, size: int, seed: int = 0):
         f += 1
 
 
+def encoder_spec(text: str) -> tuple[str, dict[str, Any]]:
+    """``"csca"`` or ``"csca:num_blocks=2;num_filters=24"``: the encoder's name and integer
+    (or ``None``) keyword arguments, so that settings of one encoder time in the same run."""
+    name, _, rest = text.partition(":")
+    kwargs: dict[str, Any] = {}
+    for item in filter(None, rest.split(";")):
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ValueError(f"--encoders entry {text!r}: expected name:key=value;key=value")
+        try:
+            kwargs[key] = None if value == "None" else int(value)
+        except ValueError:
+            raise ValueError(
+                f"--encoders entry {text!r}: {key} must be an integer or None, got {value!r}"
+            ) from None
+    return name, kwargs
+
+
 def ours(
     encoder: str, size: int, batch: int, n: int, precision: str = "fp32"
 ) -> tuple[Callable[[int], None], int]:
-    """A function running ``k`` of our updates, and the buffer's bytes per slot."""
+    """A function running ``k`` of our updates, and the buffer's bytes per slot (``encoder``
+    as :func:`encoder_spec` reads it)."""
     pad = 6 if size >= 128 else 4
+    name, kwargs = encoder_spec(encoder)
     config = get_preset(
-        "paper", encoder=encoder, image_size=size, pad=pad, batch_size=batch, precision=precision
-    )
+        "paper", encoder=name, image_size=size, pad=pad, batch_size=batch, precision=precision,
+        encoder_kwargs=kwargs,
+    )  # fmt: skip
     agent = DrQSACAgent(obs_space(size), ACTION_SPACE, config)
     buf = ReplayBuffer(obs_space(size), 1, capacity=n + n // EPISODE_LENGTH + 2)
     for i, (obs, action, reward, nxt, term, trunc) in enumerate(episodes(n, size)):
@@ -216,8 +237,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--warmup", type=int, default=1, help="untimed updates per method")
     parser.add_argument("--transitions", type=int, default=1000, help="replay fill per method")
     parser.add_argument(
-        "--encoders", default=",".join(ENCODERS), help="comma-separated encoders of ours"
-    )
+        "--encoders", default=",".join(ENCODERS),
+        help="comma-separated encoders of ours; arguments as in csca:num_blocks=2;num_filters=24",
+    )  # fmt: skip
     parser.add_argument(
         "--sb3-extractors", default="default,ef",
         help="SB3 runs: 'default' (its NatureCNN extractor) and/or our encoder names",

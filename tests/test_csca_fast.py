@@ -155,3 +155,18 @@ def test_csca_trains_under_bfloat16_autocast() -> None:
         # bfloat16 keeps ~3 significant digits: the gradients point the same way.
         cosine = F.cosine_similarity(p.grad.flatten(), ref.flatten(), dim=0)
         assert cosine > 0.9 or ref.abs().max() < 1e-6, cosine
+
+
+def test_bench_agent_reads_encoder_settings_and_refuses_bad_ones() -> None:
+    # The CSCA cost benchmark times settings side by side as "name:key=value;key=value".
+    from benchmarks.bench_agent import encoder_spec
+
+    assert encoder_spec("csca") == ("csca", {})
+    assert encoder_spec("csca:num_filters=24;query_grid=None") == (
+        "csca",
+        {"num_filters": 24, "query_grid": None},
+    )
+    with pytest.raises(ValueError, match="num_blocks must be an integer"):
+        encoder_spec("csca:num_blocks=two")
+    with pytest.raises(ValueError, match="expected name:key=value"):
+        encoder_spec("csca:num_blocks")

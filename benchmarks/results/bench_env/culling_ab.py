@@ -1,0 +1,48 @@
+"""Env step CPU time with the pads' depth rendered with and without the outcode cull of
+``tactile_core.render.raster.ortho_depth``, alternating episode by episode on the same seeds in
+one process (SAPIEN, default sensors, 64 px, numpy renderer, bench_env's timers).
+
+    .venv/bin/python benchmarks/results/bench_env/culling_ab.py 4
+"""
+
+import sys
+
+import numpy as np
+
+import tactile_core.render.raster as R
+from benchmarks.bench_env import Run
+from tactile_core.observation import DEFAULT_SENSORS
+
+
+def unculled(view, vertices, faces):
+    zbuf = np.full(view.rows * view.cols, np.inf)
+    if len(faces):
+        fz = vertices[:, 2][faces]
+        keep = R.cull_depth_range(fz, view.z_near_m, view.z_far_m)
+        if keep.any():
+            faces = faces[keep]
+            col, row = view.to_pixels(vertices[:, :2])
+            flat, z, _ = R.scan_triangles(col[faces], row[faces], fz[keep], view.rows, view.cols)
+            ok = z >= view.z_near_m
+            np.minimum.at(zbuf, flat[ok], z[ok])
+    return zbuf.reshape(view.rows, view.cols)
+
+
+culled = R.ortho_depth
+episodes = int(sys.argv[1]) if len(sys.argv) > 1 else 4
+runs = {
+    "unculled (before)": Run("sapien", DEFAULT_SENSORS, 64, "numpy"),
+    "culled (after)": Run("sapien", DEFAULT_SENSORS, 64, "numpy"),
+}
+for ep in range(episodes):
+    for name, run in runs.items():
+        R.ortho_depth = unculled if name.startswith("unculled") else culled
+        run.episode(ep, None)
+for name, run in runs.items():
+    s = run.summary()
+    print(
+        f"{name}: env {s['env_ms_per_step']:.2f} ms CPU/step, "
+        f"backend {s['backend_ms_per_env_step']:.2f}, "
+        f"core {s['core_ms_per_env_step']:.2f} ({100 * s['core_fraction_of_env_step']:.1f}%), "
+        + ", ".join(f"{k} {v:.2f}" for k, v in s["sensor_ms_per_env_step"].items())
+    )
