@@ -1,8 +1,10 @@
 """The one policy loader, and the evaluation of agents and policies.
 
 * :func:`load_policy`: a policy (a callable ``obs -> action``) by name: ``scripted`` (the
-  library's baseline for the env's robot), ``random`` (uniform actions, seeded), ``close``
-  (always +1), ``open`` (always -1), or ``checkpoint:PATH`` (a policy saved by
+  library's baseline for the env's robot), ``blind`` (close to the fitted jaw travel and hold,
+  from proprioception only) or ``blind:TRAVEL_M`` (to a given travel in metres), ``random``
+  (uniform actions, seeded), ``close`` (always +1), ``open`` (always -1), or
+  ``checkpoint:PATH`` (a policy saved by
   ``python -m agents.train``); every command line and benchmark that takes a policy name goes
   through it;
 * :func:`load_agent`: the :class:`~agents.drq_sac.DrQSACAgent` saved in a checkpoint, built for
@@ -39,9 +41,9 @@ __all__ = [
 #: Boolean ``info`` keys reported at an episode's end; their means become ``<flag>_rate``.
 OUTCOME_FLAGS = ("success", "dropped", "broken", "sim_error")
 #: What :attr:`PolicySpec.kind` may be.
-POLICY_KINDS = ("scripted", "random", "close", "open", "checkpoint")
+POLICY_KINDS = ("scripted", "blind", "random", "close", "open", "checkpoint")
 #: The written forms :meth:`PolicySpec.parse` accepts (for error messages and ``--help``).
-POLICY_FORMS = ("scripted", "random", "close", "open", "checkpoint:PATH")
+POLICY_FORMS = ("scripted", "blind", "blind:TRAVEL_M", "random", "close", "open", "checkpoint:PATH")
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,8 @@ class PolicySpec:
 
     kind: str
     checkpoint: str | None = None
+    travel_m: float | None = None
+    """Kind ``"blind"`` only: the jaw travel to close to (m); None: the fitted one."""
 
     def __post_init__(self) -> None:
         if self.kind not in POLICY_KINDS:
@@ -66,10 +70,16 @@ class PolicySpec:
                 f"PolicySpec.checkpoint={self.checkpoint!r}: only kind 'checkpoint' takes a path "
                 f"(kind is {self.kind!r})"
             )
+        if self.travel_m is not None and (self.kind != "blind" or not 0.0 < self.travel_m <= 0.5):
+            raise ValueError(
+                f"PolicySpec.travel_m={self.travel_m!r}: only kind 'blind' takes a travel, in "
+                f"(0, 0.5] m (kind is {self.kind!r})"
+            )
 
     @classmethod
     def parse(cls, text: str) -> PolicySpec:
-        """``"scripted"``, ``"random"``, ``"close"``, ``"open"`` or ``"checkpoint:PATH"``."""
+        """``"scripted"``, ``"blind"``, ``"blind:TRAVEL_M"``, ``"random"``, ``"close"``,
+        ``"open"`` or ``"checkpoint:PATH"``."""
         if not isinstance(text, str):
             raise ValueError(f"policy {text!r} is not a string; valid: {', '.join(POLICY_FORMS)}")
         if text.startswith("checkpoint:"):
@@ -77,11 +87,23 @@ class PolicySpec:
             if not path:
                 raise ValueError("policy 'checkpoint:' has no path; write checkpoint:PATH")
             return cls("checkpoint", path)
+        if text.startswith("blind:"):
+            value = text.split(":", 1)[1]
+            try:
+                travel = float(value)
+            except ValueError:
+                raise ValueError(
+                    f"policy {text!r}: the travel after 'blind:' must be a number of metres in "
+                    "(0, 0.5], e.g. blind:0.0155"
+                ) from None
+            return cls("blind", travel_m=travel)
         if text not in POLICY_KINDS or text == "checkpoint":
             raise ValueError(f"unknown policy {text!r}; valid: {', '.join(POLICY_FORMS)}")
         return cls(text)
 
     def __str__(self) -> str:
+        if self.kind == "blind" and self.travel_m is not None:
+            return f"blind:{self.travel_m:g}"
         return f"checkpoint:{self.checkpoint}" if self.kind == "checkpoint" else self.kind
 
 
@@ -148,6 +170,10 @@ def load_policy(policy: str | PolicySpec, env: gym.Env, device: str = "auto", se
 
     if spec.kind == "scripted":
         return tc.ScriptedGraspPolicy.for_env(env)
+    if spec.kind == "blind":
+        from tactile_core.policies import BLIND_TRAVEL_M
+
+        return tc.BlindGraspPolicy(BLIND_TRAVEL_M if spec.travel_m is None else spec.travel_m)
     return tc.ConstantPolicy(1.0 if spec.kind == "close" else -1.0)
 
 

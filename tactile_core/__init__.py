@@ -84,7 +84,7 @@ __all__ = [
 
 import gymnasium as _gym
 
-from .policies import ConstantPolicy, ScriptedGraspPolicy
+from .policies import BlindGraspPolicy, ConstantPolicy, ScriptedGraspPolicy
 from .task import SCENARIOS, GraspTaskConfig
 
 ENV_ID = "TactileGrasp-v0"
@@ -104,4 +104,5 @@ if ENV_ID not in _gym.registry:
         disable_env_checker=True,
     )
 
-__all__ += ["ENV_ID", "SCENARIOS", "ConstantPolicy", "GraspTaskConfig", "ScriptedGraspPolicy"]
+__all__ += ["ENV_ID", "SCENARIOS", "BlindGraspPolicy", "ConstantPolicy", "GraspTaskConfig"]
+__all__ += ["ScriptedGraspPolicy"]

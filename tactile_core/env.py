@@ -46,7 +46,7 @@ from .task.grasp import Outcome
 from .task.state_check import state_fault
 from .urdf import robot_link_names, robot_visuals
 from .validation import require_choice, require_instance, require_int_range, spec_from_mapping
-from .variation import Variation, VariationSpec, resolve_variation
+from .variation import VARIATIONS, Variation, VariationSpec, resolve_variation
 
 SIM_ERROR_REWARD = 0.0
 """Reward of the step on which a simulation fault ends the episode."""
@@ -459,6 +459,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             if "variation" in options
             else self.variation
         )
+        if self.scenario.variation is not None:
+            # The scenario's own ranges, widened by the env's where those are wider.
+            spec = VARIATIONS.get(self.scenario.variation).union(spec)
         mesh = object_mesh(obj)  # the backend loads this same mesh, in this node order
         cfg = self.task
 
@@ -477,8 +480,15 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         # path, engine seed) and so an episode without variation stay exactly as they were.
         self._variation = None if spec is None else spec.draw(self.np_random)
         if self._variation is not None:
-            # Only material and mass change: the mesh and the grasp height stay the object's.
-            obj = self._variation.apply(obj)
+            varied = self._variation.apply(obj)
+            if varied.size_m != obj.size_m:
+                # A new size is a new geometry: its own mesh, and the grasp (the path drawn
+                # above, shifted: no new draws) at its new mid-height.
+                mesh = object_mesh(varied)
+                lift = np.array([0.0, 0.0, self.grasp_height_m(varied) - grasp[2]])
+                grasp, start = grasp + lift, start + lift
+                self._targets = self._targets + lift
+            obj = varied
         scene = SceneSpec(
             robot=self.robot,
             object=obj,

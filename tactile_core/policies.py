@@ -345,3 +345,53 @@ class ConstantPolicy:
 
     def __call__(self, obs: Mapping[str, NDArray]) -> NDArray[np.float32]:
         return np.array([self.action], dtype=np.float32)
+
+
+BLIND_CLOSING_ACTION = 0.4
+"""The blind baseline's closing action (a fraction of the gripper's top speed)."""
+BLIND_TRAVEL_M = 0.0155
+"""The blind baseline's fitted jaw travel (m per jaw, 2F-85): the best travel of
+``python -m benchmarks.blind_fit`` on the training objects (``basic``, ``trial`` variation,
+SAPIEN), copied here from ``benchmarks/results/blind_fit/basic/best.json``; what
+``load_policy("blind")`` closes to."""
+
+
+class BlindGraspPolicy:
+    """The blind baseline: proprioception only. It closes at ``closing_action`` until the jaw
+    travel in ``proprio`` (its last entry, mean travel per jaw) reaches ``travel_m``, then holds
+    (action 0) for the rest of the episode. It never reads touch or vision, so it bounds what
+    a fixed squeeze achieves: the travel is fitted by ``python -m benchmarks.blind_fit``.
+
+    The step that would pass ``travel_m`` closes only the travel left (from the travel per
+    unit of action measured on the step before), so the hold starts on target within a small
+    fraction of a millimetre. Call :meth:`reset` at every episode start (the library's
+    evaluation loop does); an observation with fully open jaws also resets it.
+    """
+
+    def __init__(self, travel_m: float, closing_action: float = BLIND_CLOSING_ACTION) -> None:
+        self.travel_m = require_range("travel_m", travel_m, 0.0, 0.5, low_inclusive=False)
+        self.closing_action = require_range(
+            "closing_action", closing_action, 0.0, 1.0, low_inclusive=False
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        self._holding = False
+        self._last: tuple[float, float] | None = None  # travel, action of the step before
+        self._per_action_m = 0.0  # jaw travel per step per unit of action, as measured
+
+    def __call__(self, obs: Mapping[str, NDArray]) -> NDArray[np.float32]:
+        travel = float(obs["proprio"][-1])
+        if travel < 1e-4:
+            self.reset()  # jaws fully open: a new episode
+        last = self._last
+        if last is not None and last[1] > 0.0 and travel - last[0] > 1e-6:
+            self._per_action_m = (travel - last[0]) / last[1]
+        if self._holding or travel >= self.travel_m:
+            self._holding = True  # once there, hold: the object pushing back is not re-closed
+            return np.array([0.0], dtype=np.float32)
+        action = self.closing_action
+        if self._per_action_m > 0.0:
+            action = min(action, (self.travel_m - travel) / self._per_action_m)
+        self._last = (travel, action)
+        return np.array([action], dtype=np.float32)

@@ -3,10 +3,11 @@
 A :class:`VariationSpec` holds one ``(low, high)`` range per quantity; ``reset`` draws each
 value uniformly from the episode's seeded RNG and applies it through the specs the backends
 already load (``dataclasses.replace`` on the :class:`~tactile_core.specs.ObjectSpec`'s
-``material`` and ``mass_kg``, and the :class:`~tactile_core.specs.SceneSpec`'s
+``material``, ``mass_kg`` and ``size_m``, and the :class:`~tactile_core.specs.SceneSpec`'s
 ``object_position_m`` / ``object_yaw_rad``), so every backend varies the same way without
-backend code. Field names follow the fields they change; material and mass ranges are
-*relative*: a draw u gives ``value * (1 + u)``.
+backend code. Field names follow the fields they change; material, mass and size ranges are
+*relative*: a draw u gives ``value * (1 + u)``. A size draw scales all three extents of the
+object's bounding box (a new geometry: the env meshes it and grasps it at its new mid-height).
 
 Two named levels (:data:`VARIATIONS`):
 
@@ -41,10 +42,16 @@ RANGE_LIMITS: dict[str, Range] = {
     "youngs_modulus_rel": (-0.9, 9.0),
     "friction_rel": (-1.0, 9.0),
     "mass_rel": (-0.9, 9.0),
+    "size_rel": (-0.3, 0.3),
+    "burst_force_rel": (-0.9, 9.0),
 }
 """Bounds of each range: beyond them the task changes (the object leaves the pads at 2 cm, a
 box turned 45 deg is another width) or a value reaches 0 (mass and stiffness must stay > 0,
-friction may)."""
+friction may; an object scaled by more than 30% leaves the catalogue's grasp range)."""
+
+_LATER_FIELDS: tuple[str, ...] = ("size_rel", "burst_force_rel")
+"""Ranges drawn after the others, and only when one of them is non-zero, so that a spec
+without them draws exactly what it drew before they existed."""
 
 
 @dataclass(frozen=True)
@@ -66,6 +73,11 @@ class VariationSpec:
     """Relative change of ``material.friction``."""
     mass_rel: Range = (0.0, 0.0)
     """Relative change of ``mass_kg``."""
+    size_rel: Range = (0.0, 0.0)
+    """Relative change of every extent of ``size_m`` (one factor: the shape is kept), within
+    [-0.3, 0.3]. The scaled object must still fit the gripper."""
+    burst_force_rel: Range = (0.0, 0.0)
+    """Relative change of ``material.burst_force_n`` (the pad force that breaks the object)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -87,13 +99,33 @@ class VariationSpec:
         """True when every range is (0, 0): nothing is drawn, nothing changes."""
         return all(getattr(self, f) == (0.0, 0.0) for f in RANGE_LIMITS)
 
+    def union(self, other: VariationSpec | None) -> VariationSpec:
+        """The spec whose every range spans both ``self``'s and ``other``'s (``self`` when
+        ``other`` is None): how a scenario's own variation meets the env's."""
+        if other is None:
+            return self
+        spans = {
+            f: (
+                min(getattr(self, f)[0], getattr(other, f)[0]),
+                max(getattr(self, f)[1], getattr(other, f)[1]),
+            )
+            for f in RANGE_LIMITS
+        }
+        return VariationSpec(name=f"{other.name}+{self.name}", **spans)
+
     def draw(self, rng: np.random.Generator) -> Variation:
         """One episode's values, in a fixed order (so a seed always gives the same ones)."""
         if self.is_zero:
             return Variation(self.name)
-        # One vector draw in field order, so a seed always gives the same values.
-        ranges = np.array([getattr(self, f) for f in RANGE_LIMITS])
+        # One vector draw in field order, so a seed always gives the same values; the later
+        # fields in a second draw, only when set, so older specs draw what they always drew.
+        first = [f for f in RANGE_LIMITS if f not in _LATER_FIELDS]
+        ranges = np.array([getattr(self, f) for f in first])
         u = rng.uniform(ranges[:, 0], ranges[:, 1])
+        later = dict.fromkeys(_LATER_FIELDS, 0.0)
+        if any(getattr(self, f) != (0.0, 0.0) for f in _LATER_FIELDS):
+            bounds = np.array([getattr(self, f) for f in _LATER_FIELDS])
+            later = dict(zip(_LATER_FIELDS, rng.uniform(bounds[:, 0], bounds[:, 1]), strict=True))
         return Variation(
             self.name,
             object_position_m=(float(u[0]), float(u[1]), 0.0),
@@ -101,6 +133,8 @@ class VariationSpec:
             youngs_modulus_rel=float(u[3]),
             friction_rel=float(u[4]),
             mass_rel=float(u[5]),
+            size_rel=float(later["size_rel"]),
+            burst_force_rel=float(later["burst_force_rel"]),
         )
 
 
@@ -114,18 +148,38 @@ class Variation:
     youngs_modulus_rel: float = 0.0
     friction_rel: float = 0.0
     mass_rel: float = 0.0
+    size_rel: float = 0.0
+    burst_force_rel: float = 0.0
 
     def apply(self, obj: ObjectSpec) -> ObjectSpec:
-        """``obj`` with its material and mass changed (the same spec when nothing changes, so
-        the backends' caches keyed by spec are hit)."""
-        if (self.youngs_modulus_rel, self.friction_rel, self.mass_rel) == (0.0, 0.0, 0.0):
+        """``obj`` with its material, mass and size changed (the same spec when nothing
+        changes, so the backends' caches keyed by spec are hit)."""
+        relative = (
+            self.youngs_modulus_rel,
+            self.friction_rel,
+            self.mass_rel,
+            self.size_rel,
+            self.burst_force_rel,
+        )
+        if relative == (0.0, 0.0, 0.0, 0.0, 0.0):
             return obj
         material = replace(
             obj.material,
             youngs_modulus_pa=obj.material.youngs_modulus_pa * (1.0 + self.youngs_modulus_rel),
             friction=obj.material.friction * (1.0 + self.friction_rel),
+            burst_force_n=obj.material.burst_force_n * (1.0 + self.burst_force_rel),
         )
-        return replace(obj, material=material, mass_kg=obj.mass_kg * (1.0 + self.mass_rel))
+        varied = replace(obj, material=material, mass_kg=obj.mass_kg * (1.0 + self.mass_rel))
+        if self.size_rel == 0.0:
+            return varied
+        if obj.size_m is None:
+            raise ValueError(
+                f"size_rel={self.size_rel:g} needs the object's size_m; object {obj.name!r} has "
+                "none (resolve it first: tactile_core.resolve.resolve_object)"
+            )
+        scale = 1.0 + self.size_rel
+        size = tuple(round(extent * scale, 6) for extent in obj.size_m)
+        return replace(varied, size_m=size)  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -163,6 +217,24 @@ VARIATIONS.add(
         mass_rel=(-20 * _PERCENT, 20 * _PERCENT),
     ),
 )
+
+
+VARIATIONS.add(
+    "varied",
+    VariationSpec(
+        name="varied",
+        # trial's pose offsets, so that trial within varied is varied itself (union).
+        object_x_m=(-0.0005, 0.0005),
+        object_y_m=(-0.003, 0.003),
+        object_yaw_rad=(-math.radians(3), math.radians(3)),
+        youngs_modulus_rel=(-30 * _PERCENT, 30 * _PERCENT),
+        friction_rel=(-5 * _PERCENT, 5 * _PERCENT),
+        mass_rel=(-20 * _PERCENT, 20 * _PERCENT),
+        size_rel=(-10 * _PERCENT, 10 * _PERCENT),
+        burst_force_rel=(-20 * _PERCENT, 20 * _PERCENT),
+    ),
+)
+"""The ``varied`` scenario's ranges (docs/scenarios.md says why these)."""
 
 
 def resolve_variation(field: str, value: object) -> VariationSpec | None:

@@ -147,9 +147,16 @@ class Scenario:
     path: str = "straight"
     """A registered lift path (:data:`LIFT_PATHS`): ``"straight"`` (vertical lift),
     ``"zigzag"`` (three random way points, random goal), or one of your own."""
+    variation: str | None = None
+    """A level of :data:`tactile_core.variation.VARIATIONS` every episode of the scenario
+    varies by at least (its ranges joined with the env's ``variation``), or None."""
 
     def __post_init__(self) -> None:
         require_name("name", self.name)
+        if self.variation is not None:
+            from ..variation import VARIATIONS
+
+            VARIATIONS.get(self.variation)  # raises ValueError listing the valid names
         if not callable(self.objects):
             objects = require_names("objects", self.objects)
             if not objects:
@@ -245,3 +252,6 @@ register_scenario("basic", TRAIN_OBJECTS, "straight")
 register_scenario("random_move", TRAIN_OBJECTS, "zigzag")
 register_scenario("more_objects", Graspable(), "straight")
 register_scenario("novel_shapes", InGroup("everyday"), "straight")
+# Not one of the paper's: the catalogue's objects, each episode of a drawn size, stiffness,
+# mass and burst force, so that no fixed squeeze holds most episodes (docs/scenarios.md).
+SCENARIOS.add("varied", Scenario("varied", Graspable(), "straight", variation="varied"))
