@@ -549,6 +549,19 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
 }
 
+# cpu-small with exploration fit for a narrow success window (the box's 2.25 mm of jaw travel,
+# which policy noise of sigma 0.1 overshoots): the actor's sigma capped from 0.3 down to 0.03 by
+# step 1,500, a target entropy the capped policy can reach (about -2.1 at sigma 0.03), and
+# warm-up actions held for 8 steps, so that warm-up episodes squeeze and break instead of only
+# dropping. See docs/training.md, "Exploration for narrow success windows".
+PRESETS["cpu-explore"] = {
+    **PRESETS["cpu-small"],
+    "std_cap_schedule": "linear(0.3,0.03,1500)",
+    "target_entropy": -3.0,
+    "random_action_repeat": 8,
+    "out": "runs/cpu-explore",
+}
+
 
 def get_preset(name: str, **overrides: Any) -> TrainConfig:
     """The named preset, with ``overrides`` applied (validated)."""

@@ -14,7 +14,7 @@ import torch
 from fake_envs import TactileSignEnv
 from test_agent_drq import _all_state, _assert_same, _filled_buffer, tiny_config
 
-from agents.config import TrainConfig, parse_schedule, schedule_value
+from agents.config import TrainConfig, get_preset, parse_schedule, schedule_value
 from agents.drq_sac import DrQSACAgent
 from agents.training import Trainer
 
@@ -241,3 +241,14 @@ def test_warm_up_action_held_for_a_whole_episode(tmp_path: Path) -> None:
     assert [len(e) for e in episodes] == [8, 8, 8, 8]
     assert all(len(set(e)) == 1 for e in episodes), episodes
     assert len({e[0] for e in episodes}) == 4  # a fresh draw each episode
+
+
+def test_paper_and_cpu_small_keep_sac_defaults_and_cpu_explore_adds_only_exploration() -> None:
+    for name in ("paper", "cpu-small"):
+        config = get_preset(name)
+        assert (config.std_cap_schedule, config.learn_temperature) == ("", True)
+        assert (config.env_steps_per_update, config.target_entropy) == (1, None)
+        assert config.random_action_repeat == 1
+    small, explore = get_preset("cpu-small").to_dict(), get_preset("cpu-explore").to_dict()
+    changed = {k for k in small if small[k] != explore[k]}
+    assert changed == {"std_cap_schedule", "target_entropy", "random_action_repeat", "out"}
