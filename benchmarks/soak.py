@@ -117,11 +117,13 @@ def soak(
     env.close()
     episode_s = time.perf_counter() - start
     cycle_before = resources()
+    cycle_rss_mb = []  # after each cycle: a one-off jump and a steady leak look different
     for k in range(cycles):
         e = gym.make(tc.ENV_ID, backend=backend, image_size=image_size)
         e.reset(seed=k)
         e.step(np.zeros(1, np.float32))
         e.close()
+        cycle_rss_mb.append(round(resources()["rss_mb"], 1))
     cycle_after = resources()
     measured = max(1, episodes - warmup)
     return {
@@ -140,6 +142,7 @@ def soak(
         "threads": [before.get("threads", 0.0), after["threads"]],
         "cycles": cycles,
         "cycle_rss_growth_mb": cycle_after["rss_mb"] - cycle_before["rss_mb"],
+        "cycle_rss_mb": [round(cycle_before["rss_mb"], 1), *cycle_rss_mb],
         "cycle_fd_growth": cycle_after["fds"] - cycle_before["fds"],
         "cycle_thread_growth": cycle_after["threads"] - cycle_before["threads"],
     }
