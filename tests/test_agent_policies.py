@@ -36,7 +36,9 @@ def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
         trainer.close()
 
 
-@pytest.mark.parametrize("text", ["scripted", "random", "close", "open", "checkpoint:a/b:c.pt"])
+@pytest.mark.parametrize(
+    "text", ["scripted", "blind", "blind:0.0155", "random", "close", "open", "checkpoint:a/b:c.pt"]
+)
 def test_every_written_form_parses_and_prints_back(text: str) -> None:
     spec = PolicySpec.parse(text)
     assert str(spec) == text and PolicySpec.parse(str(spec)) == spec
@@ -45,7 +47,8 @@ def test_every_written_form_parses_and_prints_back(text: str) -> None:
 
 @pytest.mark.parametrize("text", ["nope", "checkpoint", "Scripted", "", "random:3"])
 def test_unknown_names_list_the_valid_forms(text: str) -> None:
-    with pytest.raises(ValueError, match="valid: scripted, random, close, open, checkpoint:PATH"):
+    valid = "valid: scripted, blind, blind:TRAVEL_M, random, close, open, checkpoint:PATH"
+    with pytest.raises(ValueError, match=valid):
         load_policy(text, TactileSignEnv())
 
 
@@ -121,7 +124,9 @@ def test_the_benchmarks_use_the_loader(checkpoint: Path, capsys: Any) -> None:
     with pytest.raises(SystemExit) as exit:  # refused while parsing, before any env is built
         policy_report.main(["--policies", "scripted", "best", "--episodes", "1"])
     assert exit.value.code == 2
-    assert "unknown policy 'best'; valid: scripted, random" in capsys.readouterr().err
+    assert "unknown policy 'best'; valid: scripted, blind, blind:TRAVEL_M, random" in (
+        capsys.readouterr().err
+    )
     env = _RobotSignEnv()
     assert isinstance(jobs._policy({"policy": "scripted"}, env), tc.ScriptedGraspPolicy)
     learned = jobs._policy({"policy": "ef", "checkpoint": str(checkpoint)}, env)

@@ -78,7 +78,7 @@ def test_load_policy_names_the_blind_baseline() -> None:
     assert str(PolicySpec.parse("blind:0.012")) == "blind:0.012"
     assert str(PolicySpec.parse("blind")) == "blind"
     for bad in ("blind:abc", "blind:0", "blind:0.9", "blind:nan"):
-        with pytest.raises(ValueError, match="blind|travel"):
+        with pytest.raises(ValueError, match=r"travel"):
             PolicySpec.parse(bad)
     with pytest.raises(ValueError, match="only kind 'blind' takes a travel"):
         PolicySpec("scripted", travel_m=0.01)

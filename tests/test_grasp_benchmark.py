@@ -16,7 +16,14 @@ import pytest
 from agents import load_checkpoint
 from agents.config import get_preset
 from benchmarks.grasp import jobs, report, sweep
-from benchmarks.grasp.presets import BASELINE, METHODS, PRESETS, SweepPreset, get_sweep_preset
+from benchmarks.grasp.presets import (
+    BASELINE,
+    BASELINES,
+    METHODS,
+    PRESETS,
+    SweepPreset,
+    get_sweep_preset,
+)
 from benchmarks.grasp.report import results_markdown, write_report
 from benchmarks.grasp.sweep import Sweep
 
@@ -38,7 +45,8 @@ def test_every_preset_builds_valid_training_configs(name: str, tmp_path) -> None
     extra = len(train) - len(main)
     # Both engines: every scenario for the main set, the transfer scenarios for the others.
     expected = 2 * (
-        (1 + len(main)) * len(preset.scenarios) + extra * len(preset.train_set_scenarios)
+        (len(BASELINES) + len(main)) * len(preset.scenarios)
+        + extra * len(preset.train_set_scenarios)
     )
     assert len(evals) == expected
     assert {e["variation"] for e in evals} == {preset.eval_variation}
@@ -169,7 +177,7 @@ def test_sweep_records_a_failure_goes_on_and_resumes(tmp_path, monkeypatch) -> N
     run = Sweep(tiny_preset(), tmp_path, "sapien", ["sapien"], isolate=False)
     results = json.loads(run.run().read_text())
     status = {e["policy"]: e["status"] for e in results["evaluations"]}
-    assert status == {"scripted": "failed", "DRQ-EF": "ok"}
+    assert status == {"scripted": "failed", "blind": "ok", "DRQ-EF": "ok"}
     failed = next(e for e in results["evaluations"] if e["status"] == "failed")
     assert "simulated crash" in failed["error"]
     assert results["runs"][0]["status"] == "ok" and results["runs"][0]["curve"]["step"]

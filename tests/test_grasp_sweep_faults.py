@@ -45,11 +45,11 @@ def test_a_worker_killed_by_sigsegv_fails_only_its_own_job(tmp_path, calls, monk
     status = _statuses(results)
     failed = [k for k, v in status.items() if v != "ok"]
     assert failed == ["eval-scripted-train_sapien-on_sapien-random_move"], status
-    assert len(status) == 7  # 1 training run, 6 evaluations: the other 6 all ok
+    assert len(status) == 10  # 1 training run, 9 evaluations (2 baselines, EF): 9 ok
     job = next(e for e in results["evaluations"] if e["status"] == "failed")
     assert "WorkerDied" in job["error"] and "SIGSEGV" in job["error"]
     # The jobs queued after the crash ran on a fresh worker: every job ran exactly once.
-    assert sorted(Counter(calls.read_text().split()).values()) == [1] * 7
+    assert sorted(Counter(calls.read_text().split()).values()) == [1] * 10
 
 
 def test_a_job_past_its_wall_time_is_killed_and_the_sweep_goes_on(
@@ -143,7 +143,7 @@ def test_a_sweep_into_a_folder_another_process_holds_is_refused_in_one_line(
         holder.wait()
     assert not calls.exists()  # no job ran
     sweep_fake_jobs.sweep(out).run()  # released: the folder is usable again
-    assert len(calls.read_text().split()) == 7
+    assert len(calls.read_text().split()) == 10
 
 
 def test_two_sweeps_into_one_folder_write_every_job_once(tmp_path, calls) -> None:
@@ -167,7 +167,7 @@ def test_two_sweeps_into_one_folder_write_every_job_once(tmp_path, calls) -> Non
     assert second.returncode == 2
     assert second.stderr.count("\n") == 1 and "another sweep is writing" in second.stderr
     ids = calls.read_text().split()
-    assert len(ids) == 7 and len(set(ids)) == 7
+    assert len(ids) == 10 and len(set(ids)) == 10
 
 
 @pytest.mark.parametrize(

@@ -132,11 +132,12 @@ def read_curve(path: Path, column: str) -> dict[str, list[float]]:
 
 
 def _policy(spec: dict[str, Any], env: Any) -> Any:
-    """The job's policy: ``scripted``, or the encoder trained into ``spec["checkpoint"]``."""
+    """The job's policy: a baseline (``scripted``, ``blind``), or the encoder trained into
+    ``spec["checkpoint"]``."""
     from agents.policies import PolicySpec, load_policy
 
-    if spec["policy"] == "scripted":
-        return load_policy("scripted", env)
+    if spec["policy"] in ("scripted", "blind"):
+        return load_policy(spec["policy"], env)
     if spec.get("threads"):
         import torch
 

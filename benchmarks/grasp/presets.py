@@ -44,6 +44,10 @@ from tactile_core.variation import VARIATIONS
 METHODS: dict[str, str] = {"DRQ-CMA": "csca", "DRQ-EF": "ef", "DRQ-LF": "lf", "DRQ-SO": "so"}
 """Paper name -> encoder registry name."""
 BASELINE = "scripted"
+BASELINES: tuple[str, ...] = (BASELINE, "blind")
+"""The untrained policies evaluated beside the methods: the scripted tactile baseline, and the
+blind one (proprio only, closing to the jaw travel fitted on the training objects and engine
+by ``python -m benchmarks.blind_fit``)."""
 DEFAULT_JOB_TIMEOUT_S = 3 * 3600.0
 """A job's wall-time limit unless its preset sets one: three times the longest job of the
 ``cpu`` preset (a DRQ-CMA training run, about an hour on a busy 2-core CPU)."""

@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from .presets import BASELINE, METHODS
+from .presets import BASELINES, METHODS
 from .stats import Estimate, estimate, order_summary, order_verdict
 
-ORDER = [*METHODS, BASELINE]
+ORDER = [*METHODS, *BASELINES]
 STYLES: list[dict[str, Any]] = [
     {"marker": "o", "linestyle": "-"},
     {"marker": "s", "linestyle": "--", "markerfacecolor": "none"},
@@ -174,7 +174,7 @@ def transfer_table(results: dict[str, Any]) -> list[dict[str, Any]]:
                 if (policy, train_set, backend) in groups
             }
             if cells:
-                trained_on = "-" if policy == BASELINE else train_set
+                trained_on = "-" if policy in BASELINES else train_set
                 rows.append(
                     {"policy": policy, "trained_on": trained_on, "scenario": scenario, **cells}
                 )

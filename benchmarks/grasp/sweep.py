@@ -42,7 +42,7 @@ from tqdm import tqdm
 from tactile_core.atomic import atomic_write
 
 from .jobs import eval_job, train_job
-from .presets import BASELINE, METHODS, SweepPreset
+from .presets import BASELINES, METHODS, SweepPreset
 
 EVAL_SEED = 10_000
 """First reset seed of evaluation trials (training episodes use other seeds)."""
@@ -322,7 +322,7 @@ class Sweep:
         """Evaluation jobs for the baseline and each trained policy (``trained``: id -> spec)."""
         main = train_set_label(self.train_sets[0])
         # The baseline is trained on nothing: it sits in the main set's rows on every engine.
-        policies: list[tuple[str, Any, Any, str]] = [(BASELINE, None, None, main)] + [
+        policies: list[tuple[str, Any, Any, str]] = [(b, None, None, main) for b in BASELINES] + [
             (job["method"], job["seed"], job["id"], job["train_set"]) for job in self.train_jobs()
         ]
         jobs = []
@@ -332,8 +332,8 @@ class Sweep:
             if train_set != main:
                 scenarios = self.preset.train_set_scenarios
             for backend in self.eval_backends:
-                cross = backend not in trained_on and method != BASELINE
-                cross = cross or (method == BASELINE and backend != self.train_backend)
+                cross = backend not in trained_on and method not in BASELINES
+                cross = cross or (method in BASELINES and backend != self.train_backend)
                 episodes = (
                     self.preset.cross_engine_episodes or self.preset.eval_episodes
                     if cross
@@ -469,7 +469,7 @@ class Sweep:
         for job in self.eval_jobs(trained):
             if self._done(job["id"]) is not None:
                 continue
-            if job["policy"] != BASELINE and job["checkpoint"] is None:
+            if job["policy"] not in BASELINES and job["checkpoint"] is None:
                 self._record(
                     job,
                     {"status": "failed", "error": f"training run {job['train_id']} did not finish"},
