@@ -118,8 +118,11 @@ class ScriptedGraspPolicy:
     ``[min_hold_force_n, max_hold_force_n]``: a wider object is taken to be a heavier one
     (the observation carries no mass). It keeps closing, each step slowed in proportion to
     the force still missing (from the force gained per travel on the step before), until the
-    weaker pad reads the hold force, or until it has squeezed the object by ``max_squeeze``
-    of w (a soft object is held by squeezing, not by force), then holds (action 0). When the
+    weaker pad reads the hold force; an object wider than ``reference_width_m`` is then
+    squeezed on by ``squeeze_gain * (w - reference_width_m)`` of travel per jaw (the force a
+    heavy one needs is past what a flat face shows on the image). It never squeezes the
+    object by more than ``max_squeeze`` of w (a soft object is held by squeezing, not by
+    force), and then holds (action 0). When the
     force sags below ``regrip_fraction`` of the hold force later (the lift) it closes again,
     within the same squeeze limit.
 
