@@ -22,10 +22,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -184,27 +185,42 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     points: list[float | None] = [*travels, *([None] if args.scripted else [])]
     jobs = [{**base, "travel_m": t} for t in points]
-    if args.workers == 1:
-        rows = [_run(job) for job in jobs]
-    else:
-        with ProcessPoolExecutor(args.workers) as pool:
-            rows = list(pool.map(_run, jobs))
-    for row in rows:
-        row["summary"] = summarise(row)
-        print(row["policy"], row["summary"]["per_object"], row["summary"]["success_rate"])
     out = args.out or RESULTS / args.scenario
     out.mkdir(parents=True, exist_ok=True)
-    argv_text = " ".join(argv) if argv is not None else None
-    import sys
+    shown = " ".join(argv) if argv is not None else " ".join(sys.argv[1:])
+    command = "python -m benchmarks.blind_fit " + shown
+    rows: list[dict[str, Any]] = []
 
-    command = "python -m benchmarks.blind_fit " + (argv_text or " ".join(sys.argv[1:]))
+    def finished(row: dict[str, Any]) -> None:
+        # Written after every grid point, so an interrupted fit keeps the points so far.
+        row["summary"] = summarise(row)
+        print(row["policy"], row["summary"]["per_object"], row["summary"]["success_rate"])
+        rows.append(row)
+        rows.sort(key=lambda r: (r["travel_m"] is None, r["travel_m"] or 0.0))
+        if any(r["travel_m"] is not None for r in rows):
+            write(out, rows, {**base, "variation": args.variation, "command": command})
+
+    if args.workers == 1:
+        for job in jobs:
+            finished(_run(job))
+    else:
+        with ProcessPoolExecutor(args.workers) as pool:
+            for future in as_completed([pool.submit(_run, job) for job in jobs]):
+                finished(future.result())
     best = best_travel(rows)
-    meta = {**base, "variation": args.variation, "command": command, "best": best}
-    (out / "results.json").write_text(json.dumps({**meta, "rows": rows}, indent=1) + "\n")
-    (out / "best.json").write_text(json.dumps({**best, "command": command}, indent=1) + "\n")
-    (out / "table.md").write_text(table(rows, meta))
     print(f"best travel {best['travel_m']:g} m: {best['success_rate']:.0%}; wrote {out}")
     return 0
+
+
+def write(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> None:
+    """``results.json``, ``best.json`` and ``table.md`` of the grid points so far."""
+    best = best_travel(rows)
+    meta = {**meta, "best": best, "points_done": len(rows)}
+    (out / "results.json").write_text(json.dumps({**meta, "rows": rows}, indent=1) + "\n")
+    (out / "best.json").write_text(
+        json.dumps({**best, "command": meta["command"]}, indent=1) + "\n"
+    )
+    (out / "table.md").write_text(table(rows, meta))
 
 
 if __name__ == "__main__":
