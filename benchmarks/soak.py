@@ -92,9 +92,12 @@ def soak(
     image_size: int,
     warmup: int,
     progress_every: int = 0,
+    cycle_warmup: int = 0,
 ) -> dict[str, Any]:
     """Run the soak; ``progress_every`` > 0 prints a line (episodes, env steps, seconds,
-    resident memory) every that many episodes, for logs of long runs."""
+    resident memory) every that many episodes, for logs of long runs. ``cycle_warmup``
+    make/close cycles run before the measured ``cycles`` (a short soak's first few cycles
+    still make one-off allocations, e.g. a PyBullet step of about 20 MB at the second)."""
     env = gym.make(tc.ENV_ID, backend=backend, image_size=image_size, scenario="more_objects")
     outcomes: dict[str, int] = {}
     bad, steps = 0, 0
@@ -116,6 +119,11 @@ def soak(
     after = resources()
     env.close()
     episode_s = time.perf_counter() - start
+    for k in range(cycle_warmup):
+        e = gym.make(tc.ENV_ID, backend=backend, image_size=image_size)
+        e.reset(seed=cycles + k)
+        e.step(np.zeros(1, np.float32))
+        e.close()
     cycle_before = resources()
     cycle_rss_mb = []  # after each cycle: a one-off jump and a steady leak look different
     for k in range(cycles):
@@ -141,6 +149,7 @@ def soak(
         "fds": [before.get("fds", 0.0), after["fds"]],
         "threads": [before.get("threads", 0.0), after["threads"]],
         "cycles": cycles,
+        "cycle_warmup": cycle_warmup,
         "cycle_rss_growth_mb": cycle_after["rss_mb"] - cycle_before["rss_mb"],
         "cycle_rss_mb": [round(cycle_before["rss_mb"], 1), *cycle_rss_mb],
         "cycle_fd_growth": cycle_after["fds"] - cycle_before["fds"],

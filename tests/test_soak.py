@@ -23,7 +23,11 @@ pytestmark = pytest.mark.slow
 )
 def test_short_soak(backend: str, episodes: int, warmup: int, cycles: int) -> None:
     # Each policy twice in the warm-up (every lazily made buffer exists before the counts are
-    # taken), then each at least twice more; the cycles make and close fresh envs.
-    row = soak(backend, episodes=episodes, cycles=cycles, image_size=64, warmup=warmup)
+    # taken), then each at least twice more; the cycles make and close fresh envs, measured
+    # after three unmeasured ones (PyBullet's resident memory steps up once, by about 20 MB, at
+    # the second cycle and is flat after it; the long soak's 20-200 cycles carry that step).
+    row = soak(
+        backend, episodes=episodes, cycles=cycles, image_size=64, warmup=warmup, cycle_warmup=3
+    )
     print(row)
     assert check(row, max_growth_mb_per_1000=None) == [], row
