@@ -187,3 +187,14 @@ def test_blind_fit_grid_and_best_travel() -> None:
         for t, r in ((0.013, 0.5), (0.014, 1.0), (0.015, 1.0), (0.016, 1.0), (0.017, 0.2))
     ]
     assert best_travel(rows)["travel_m"] == 0.015  # the middle of the tied best
+
+
+def test_policy_report_takes_the_blind_names(capsys: pytest.CaptureFixture[str]) -> None:
+    from benchmarks import policy_report
+
+    with pytest.raises(SystemExit) as exit:  # refused while parsing, before any env is built
+        policy_report.main(["--policies", "blind", "blind:0.0155", "blind:abc"])
+    assert exit.value.code == 2
+    err = capsys.readouterr().err
+    # The first two parse; the third is refused for its travel.
+    assert "policy 'blind:abc': the travel after 'blind:' must be a number" in err
