@@ -255,7 +255,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
       friction and mass, for evaluation;
       ``"domain_randomization"``: +-20%, for training) or a dict of the spec's fields (JSON
       env kwargs). Drawn at ``reset`` from ``np_random``; None or all-zero ranges draw nothing
-      and give the episodes of an env without it.
+      and give the episodes of an env without it. A scenario with a variation of its own
+      (``varied``) joins its ranges with these (each range spans both).
 
     ## Reset options
 
@@ -279,9 +280,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     - ``object``: str, the episode's object;
     - ``phase``: str, ``"grasp"``, ``"lift"`` or ``"hold"`` for the step just taken (``"grasp"``
       after ``reset()``).
-    - ``variation``: only when a variation is set: dict of the values applied this episode
-      (``name``, ``object_position_m``, ``object_yaw_rad`` and the relative changes
-      ``youngs_modulus_rel``, ``friction_rel``, ``mass_rel``).
+    - ``variation``: only when a variation is set (by ``variation`` or by the scenario): dict
+      of the values applied this episode (``name``, ``object_position_m``, ``object_yaw_rad``
+      and the relative changes ``youngs_modulus_rel``, ``friction_rel``, ``mass_rel``,
+      ``size_rel``, ``burst_force_rel``).
 
     ## Rendering
 
