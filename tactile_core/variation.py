@@ -9,12 +9,15 @@ backend code. Field names follow the fields they change; material, mass and size
 *relative*: a draw u gives ``value * (1 + u)``. A size draw scales all three extents of the
 object's bounding box (a new geometry: the env meshes it and grasps it at its new mid-height).
 
-Two named levels (:data:`VARIATIONS`):
+Three named levels (:data:`VARIATIONS`):
 
 - ``trial``: a few percent (+-0.5 mm across and +-3 mm along the pads, +-3 deg, +-5%
   stiffness, friction and mass), for
   evaluation: 20 seeded trials are 20 different episodes, each reproducible from its seed;
 - ``domain_randomization``: +-20% material and mass, +-2 / +-5 mm, +-5 deg, for training.
+- ``varied``: the ``varied`` scenario's: ``trial``'s pose and friction ranges, and +-10% size,
+  +-30% stiffness, +-20% mass and +-20% burst force, so that no fixed squeeze holds most
+  episodes (docs/scenarios.md).
 
 An all-zero spec (and ``variation=None``) draws nothing from the RNG, so episodes are
 bit-identical to an env without variation (the paper's ``basic``).
