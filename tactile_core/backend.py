@@ -130,6 +130,28 @@ class BackendState:
     object_com: NDArray[np.float64]
     """(3,) object centre of mass (world)."""
 
+    def blown_up(self) -> BackendState:
+        """The same snapshot with every physical quantity NaN (time kept): what a backend
+        reports after a numerical blow-up it detected itself, so that the core's state check
+        ends the episode under the fault contract (``sim_error``) rather than the engine
+        raising."""
+
+        def nan(a: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.full_like(np.asarray(a, dtype=np.float64), np.nan)
+
+        return BackendState(
+            time_s=self.time_s,
+            tcp_pose=nan(self.tcp_pose),
+            finger_positions_m=nan(self.finger_positions_m),
+            finger_velocities_mps=nan(self.finger_velocities_mps),
+            pad_gap_m=float("nan"),
+            pad_forces_n=nan(self.pad_forces_n),
+            pad_poses=nan(self.pad_poses),
+            link_poses=nan(self.link_poses),
+            object_vertices=nan(self.object_vertices),
+            object_com=nan(self.object_com),
+        )
+
 
 @runtime_checkable
 class PhysicsBackend(Protocol):

@@ -51,3 +51,16 @@ def invert(m: Matrix4) -> Matrix4:
 def transform_points(m: Matrix4, points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Apply a transform to an (N, 3) array of points."""
     return points @ m[:3, :3].T + m[:3, 3]
+
+
+def pose_to_xyz_ypr(pose: Matrix4, near: ArrayLike | None = None) -> NDArray[np.float64]:
+    """The six coordinates (x, y, z, yaw, pitch, roll) of a pose, for a floating base driven by
+    three slides and three hinges applied as T(x, y, z) Rz Ry Rx. With ``near`` (six such
+    values), the angles are unwrapped to lie within pi of its angles, so that a drive following
+    them never takes the long way round."""
+    roll, pitch, yaw = Rotation.from_matrix(np.asarray(pose)[:3, :3]).as_euler("xyz")
+    q = np.array([pose[0, 3], pose[1, 3], pose[2, 3], yaw, pitch, roll], dtype=np.float64)
+    if near is not None:
+        ref = np.asarray(near, dtype=np.float64)
+        q[3:] = ref[3:] + (q[3:] - ref[3:] + np.pi) % (2 * np.pi) - np.pi
+    return q

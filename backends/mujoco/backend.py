@@ -39,7 +39,7 @@ from tactile_core.backend import (
     require_command,
 )
 from tactile_core.calibration import scene_modulus_factor
-from tactile_core.geometry import pose_from_rpy
+from tactile_core.geometry import pose_from_rpy, pose_to_xyz_ypr
 from tactile_core.meshing import TetMesh, object_mesh
 from tactile_core.specs import GripperSpec, SceneSpec
 
@@ -268,7 +268,7 @@ class MujocoBackend:
             object_vertices=nodes,
             object_com=masses @ nodes / masses.sum(),
         )
-        return _nan_state(state) if self._blown else state
+        return state.blown_up() if self._blown else state
 
     def link_names(self) -> list[str]:
         """The URDF links, in ``link_poses`` order."""
@@ -424,13 +424,9 @@ class MujocoBackend:
     def _pose_to_base_q(
         pose: NDArray[np.float64], near: NDArray[np.float64] | None = None
     ) -> NDArray[np.float64]:
-        """Virtual joint values (x, y, z, yaw, pitch, roll) of a palm pose; angles unwrapped
-        to lie nearest ``near`` so the drives never take the long way round."""
-        roll, pitch, yaw = Rotation.from_matrix(pose[:3, :3]).as_euler("xyz")
-        q = np.array([pose[0, 3], pose[1, 3], pose[2, 3], yaw, pitch, roll])
-        if near is not None:
-            q[3:] = near[3:] + (q[3:] - near[3:] + np.pi) % (2 * np.pi) - np.pi
-        return q
+        """Virtual joint values (x, y, z, yaw, pitch, roll) of a palm pose, angles nearest
+        ``near`` (:func:`tactile_core.geometry.pose_to_xyz_ypr`)."""
+        return pose_to_xyz_ypr(pose, near)
 
     def _fk(self, q: NDArray[np.float64]) -> mujoco.MjData:
         built = self._built
@@ -483,23 +479,3 @@ def _body_poses(d: mujoco.MjData, bodies: tuple[int, ...]) -> NDArray[np.float64
     out[:, :3, 3] = d.xpos[idx]
     out[:, 3, 3] = 1.0
     return out
-
-
-def _nan_state(state: BackendState) -> BackendState:
-    """The same snapshot with every physical quantity NaN (time kept)."""
-
-    def nan(a: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.full_like(np.asarray(a, dtype=np.float64), np.nan)
-
-    return BackendState(
-        time_s=state.time_s,
-        tcp_pose=nan(state.tcp_pose),
-        finger_positions_m=nan(state.finger_positions_m),
-        finger_velocities_mps=nan(state.finger_velocities_mps),
-        pad_gap_m=float("nan"),
-        pad_forces_n=nan(state.pad_forces_n),
-        pad_poses=nan(state.pad_poses),
-        link_poses=nan(state.link_poses),
-        object_vertices=nan(state.object_vertices),
-        object_com=nan(state.object_com),
-    )

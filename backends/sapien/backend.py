@@ -302,7 +302,7 @@ class SapienBackend:
             object_com=masses @ vertices / masses.sum(),
         )
         if self._blown:
-            state = _nan_state(state)
+            state = state.blown_up()
         return state
 
     def link_names(self) -> list[str]:
@@ -426,23 +426,3 @@ class SapienBackend:
                 f"its tetrahedral mesh (largest mismatch {error:.3g} m); cannot report them "
                 f"in TetMesh order"
             )
-
-
-def _nan_state(state: BackendState) -> BackendState:
-    """The same snapshot with every physical quantity NaN (time kept)."""
-
-    def nan(a: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.full_like(np.asarray(a, dtype=np.float64), np.nan)
-
-    return BackendState(
-        time_s=state.time_s,
-        tcp_pose=nan(state.tcp_pose),
-        finger_positions_m=nan(state.finger_positions_m),
-        finger_velocities_mps=nan(state.finger_velocities_mps),
-        pad_gap_m=float("nan"),
-        pad_forces_n=nan(state.pad_forces_n),
-        pad_poses=nan(state.pad_poses),
-        link_poses=nan(state.link_poses),
-        object_vertices=nan(state.object_vertices),
-        object_com=nan(state.object_com),
-    )

@@ -28,8 +28,8 @@ import numpy as np
 import sapien
 import sapien.physx as physx
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
+from tactile_core.geometry import pose_to_xyz_ypr
 from tactile_core.specs import GripperSpec
 from tactile_core.urdf import write_urdf_without_visuals
 
@@ -275,13 +275,9 @@ class FloatingGripper(GripperArticulation):
     def pose_to_base_q(
         self, pose: NDArray[np.float64], near: NDArray[np.float64] | None = None
     ) -> NDArray[np.float64]:
-        """Virtual joint values (x, y, z, yaw, pitch, roll) of a palm pose; angles unwrapped
-        to lie nearest ``near`` so the drives never take the long way round."""
-        roll, pitch, yaw = Rotation.from_matrix(pose[:3, :3]).as_euler("xyz")
-        q = np.array([pose[0, 3], pose[1, 3], pose[2, 3], yaw, pitch, roll])
-        if near is not None:
-            q[3:] = near[3:] + (q[3:] - near[3:] + np.pi) % (2 * np.pi) - np.pi
-        return q
+        """Virtual joint values (x, y, z, yaw, pitch, roll) of a palm pose, angles nearest
+        ``near`` (:func:`tactile_core.geometry.pose_to_xyz_ypr`)."""
+        return pose_to_xyz_ypr(pose, near)
 
     def _set_base_targets(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> None:
         for j, target, vel in zip(self.base_joints, q, qd, strict=True):
