@@ -343,8 +343,13 @@ class ReplayBuffer:
         )
         from tactile_core.atomic import atomic_write  # lazy: keeps `import agents` light
 
-        with atomic_write(path) as fh:  # a file object: np.savez would otherwise append ".npz"
-            np.savez(fh, **arrays)
+        try:
+            with atomic_write(path) as fh:  # a file object: np.savez would append ".npz"
+                np.savez(fh, **arrays)
+        except OSError as exc:  # a full disk: name the file (the old one is kept)
+            raise OSError(
+                exc.errno, f"cannot write replay buffer {path}: {exc.strerror or exc}"
+            ) from exc
 
     def load(self, path: str | os.PathLike[str]) -> None:
         """Restore a buffer written by :meth:`save` into this (same-shaped) buffer."""

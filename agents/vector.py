@@ -13,8 +13,11 @@ engine and switch at a reset. Each worker builds its envs with :func:`agents.env
 from the configs it is given (one per engine), lazily, on the first reset that asks for one;
 every env a worker builds must have the spaces of its first.
 
-A worker whose env raises sends the traceback back and the parent raises ``RuntimeError``
-with it; a worker whose parent dies (even by SIGKILL) sees its pipe close and exits.
+A worker whose env raises sends the error back: the parent raises a
+:class:`tactile_core.SimulationError` or a ``ValueError`` (bad input) as the same type with the
+worker's message, so that the command lines answer them in one line as for an in-process env,
+and any other error as ``RuntimeError`` with the worker's traceback; a worker whose parent dies
+(even by SIGKILL) sees its pipe close and exits.
 """
 
 from __future__ import annotations
@@ -78,12 +81,22 @@ def _worker(conn: Connection, configs: Sequence[TrainConfig]) -> None:
                     return
                 else:
                     raise ValueError(f"unknown command {command!r}")
-            except Exception:  # reported to the parent, which raises it
-                conn.send(("error", traceback.format_exc()))
+            except Exception as exc:  # reported to the parent, which raises it
+                conn.send(("error", (_error_kind(exc), str(exc), traceback.format_exc())))
     finally:
         for env in envs.values():
             env.close()
         conn.close()
+
+
+def _error_kind(exc: Exception) -> str:
+    """How the parent re-raises a worker's error: ``"simulation"`` (the engine failed),
+    ``"value"`` (bad input) or ``"other"`` (a bug: the traceback travels)."""
+    from tactile_core.backend import SimulationError
+
+    if isinstance(exc, SimulationError):
+        return "simulation"
+    return "value" if isinstance(exc, ValueError) else "other"
 
 
 class EnvWorkers:
@@ -135,7 +148,14 @@ class EnvWorkers:
                 f"env worker {i} died (exit code {self._procs[i].exitcode})"
             ) from None
         if status == "error":
-            raise RuntimeError(f"env worker {i} failed:\n{data}")
+            kind, message, trace = data
+            if kind == "simulation":
+                from tactile_core.backend import SimulationError
+
+                raise SimulationError(f"env worker {i}: {message}")
+            if kind == "value":
+                raise ValueError(f"env worker {i}: {message}")
+            raise RuntimeError(f"env worker {i} failed:\n{trace}")
         return data
 
     def reset(

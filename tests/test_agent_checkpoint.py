@@ -197,3 +197,23 @@ def test_resume_refuses_malformed_state_before_building_anything(
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "bad.pt: counters lack 'step'" in err, err
+
+
+def test_a_full_disk_during_a_replay_write_names_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from gymnasium import spaces
+
+    from agents.replay import ReplayBuffer
+
+    space = spaces.Dict({"proprio": spaces.Box(-1.0, 1.0, (3,), np.float32)})
+    buf = ReplayBuffer(space, 1, capacity=8, n_step=1)
+    path = tmp_path / "replay_8.npz"
+    buf.save(path)  # the old file, which a failed write must keep
+    before = path.read_bytes()
+    hit = _enospc_for("replay_8", monkeypatch)
+    with pytest.raises(OSError, match="cannot write replay buffer .*replay_8.npz") as info:
+        buf.save(path)
+    assert hit and info.value.errno == errno.ENOSPC
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["replay_8.npz"]  # no temporary left

@@ -158,3 +158,28 @@ def test_a_single_env_is_a_vector_of_one(tmp_path: Path) -> None:
         assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
     with pytest.raises(ValueError, match="one in-process env"):
         InProcessEnvs(engine_configs(config)).step_async([action, action], envs=[0, 1])
+
+
+def test_a_worker_error_reaches_the_parent_as_its_kind() -> None:
+    # An engine failure in a worker must reach the command line as a SimulationError (one
+    # line, exit 1) and bad input as a ValueError (one line, exit 2), as in-process; anything
+    # else is a bug and brings the worker's traceback.
+    from multiprocessing import Pipe
+
+    from agents.vector import EnvWorkers, _error_kind
+    from tactile_core import SimulationError
+
+    workers = EnvWorkers.__new__(EnvWorkers)
+    parent, child = Pipe()
+    workers._conns, workers._procs = [parent], [None]
+    cases = [
+        (SimulationError("solver diverged"), SimulationError, "solver diverged"),
+        (ValueError("object 'x' is too low"), ValueError, "too low"),
+        (KeyError("oops"), RuntimeError, "Traceback (most recent call last)"),
+    ]
+    for exc, kind, text in cases:
+        child.send(("error", (_error_kind(exc), str(exc), "Traceback (most recent call last)")))
+        with pytest.raises(kind, match="env worker 0") as info:
+            workers._receive(0)
+        assert text in str(info.value)
+        assert isinstance(info.value, SimulationError) == (kind is SimulationError)
