@@ -212,7 +212,7 @@ def test_a_full_disk_during_a_replay_write_names_the_file(
     buf.save(path)  # the old file, which a failed write must keep
     before = path.read_bytes()
     hit = _enospc_for("replay_8", monkeypatch)
-    with pytest.raises(OSError, match="cannot write replay buffer .*replay_8.npz") as info:
+    with pytest.raises(OSError, match=r"cannot write replay buffer .*replay_8\.npz") as info:
         buf.save(path)
     assert hit and info.value.errno == errno.ENOSPC
     assert path.read_bytes() == before
