@@ -26,10 +26,10 @@ import datetime as dt
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -67,7 +67,7 @@ def steps(out: Path, test_files: list[str]) -> list[Step]:
         Step(
             f"tests_{Path(path).stem}",
             (python, "-m", "pytest", "-q", "-m", "nightly", "-p", "no:cacheprovider", "-rA",
-             f"--junitxml={out / 'junit' / (Path(path).stem + '.xml')}", path),
+             "--durations=0", "--durations-min=0", path),
             "tests",
         )
         for path in test_files
@@ -89,25 +89,22 @@ def steps(out: Path, test_files: list[str]) -> list[Step]:
     return found
 
 
-def junit_tests(path: Path) -> list[dict[str, Any]]:
-    """Each test case of a JUnit XML report: its id, outcome and duration in seconds."""
-    if not path.is_file():
-        return []
-    cases = []
-    for case in ET.parse(path).getroot().iter("testcase"):
-        outcome = "passed"
-        for child in case:
-            if child.tag in ("failure", "error"):
-                outcome = "failed" if child.tag == "failure" else "error"
-            elif child.tag == "skipped":
-                outcome = "skipped"
-        cases.append(
-            {
-                "test": f"{case.get('classname', '')}::{case.get('name', '')}",
-                "outcome": outcome,
-                "duration_s": round(float(case.get("time", 0.0)), 1),
-            }
-        )
+_OUTCOME = re.compile(r"^(PASSED|FAILED|ERROR|XFAIL|XPASS) (\S+)")
+_DURATION = re.compile(r"^\s*([0-9.]+)s (?:setup|call|teardown)\s+(\S+)")
+
+
+def pytest_outcomes(log: str) -> list[dict[str, Any]]:
+    """Each test of a pytest log written with ``-rA --durations=0``: its id, outcome and
+    duration in seconds (setup, call and teardown summed), in the order of the summary."""
+    seconds: dict[str, float] = {}
+    cases: list[dict[str, Any]] = []
+    for line in log.splitlines():
+        if match := _DURATION.match(line):
+            seconds[match[2]] = seconds.get(match[2], 0.0) + float(match[1])
+        elif match := _OUTCOME.match(line):
+            cases.append({"test": match[2], "outcome": match[1].lower()})
+    for case in cases:
+        case["duration_s"] = round(seconds.get(case["test"], 0.0), 1)
     return cases
 
 
@@ -138,7 +135,6 @@ def machine() -> str:
 def run_step(step: Step, out: Path) -> dict[str, Any]:
     """Run one step with its output in ``logs/<step>.log``; return its record."""
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    (out / "junit").mkdir(parents=True, exist_ok=True)
     log = out / "logs" / f"{step.name}.log"
     started = dt.datetime.now(dt.timezone.utc)
     t0 = time.perf_counter()
@@ -159,7 +155,7 @@ def run_step(step: Step, out: Path) -> dict[str, Any]:
         "log": str(log.relative_to(out)),
     }
     if step.kind == "tests":
-        record["tests"] = junit_tests(out / "junit" / f"{step.name.removeprefix('tests_')}.xml")
+        record["tests"] = pytest_outcomes(log.read_text(errors="replace"))
     else:
         backend = step.name.removeprefix("soak_")
         soak_json = out / "soak" / f"soak_{backend}.json"

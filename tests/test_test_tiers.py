@@ -108,17 +108,21 @@ def test_setup_keeps_a_working_environment_and_rebuilds_a_stale_one(tmp_path: Pa
 
 
 def test_the_nightly_report_shows_partial_results(tmp_path: Path) -> None:
-    junit = tmp_path / "junit.xml"
-    junit.write_text(
-        '<testsuites><testsuite name="pytest">'
-        '<testcase classname="tests.test_x" name="test_a" time="12.34"/>'
-        '<testcase classname="tests.test_x" name="test_b" time="1.0"><failure message="no"/>'
-        "</testcase></testsuite></testsuites>"
+    log = "\n".join(
+        [
+            "============ slowest durations ============",
+            "12.00s call     tests/test_x.py::test_a",
+            "0.34s setup    tests/test_x.py::test_a",
+            "1.00s call     tests/test_x.py::test_b",
+            "========= short test summary info =========",
+            "PASSED tests/test_x.py::test_a",
+            "FAILED tests/test_x.py::test_b - AssertionError: no",
+        ]
     )
-    tests = nightly.junit_tests(junit)
+    tests = nightly.pytest_outcomes(log)
     assert tests == [
-        {"test": "tests.test_x::test_a", "outcome": "passed", "duration_s": 12.3},
-        {"test": "tests.test_x::test_b", "outcome": "failed", "duration_s": 1.0},
+        {"test": "tests/test_x.py::test_a", "outcome": "passed", "duration_s": 12.3},
+        {"test": "tests/test_x.py::test_b", "outcome": "failed", "duration_s": 1.0},
     ]
     record = {
         "step": "tests_test_x",

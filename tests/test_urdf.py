@@ -21,7 +21,7 @@ from tactile_core.urdf import (
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 # The library's packages (benchmarks are tools on top of it, not robot-file readers).
-LIBRARY = ("tactile_registry", "tactile_core", "backends", "agents", "encoders")
+LIBRARY = ("tactile_registry", "tactile_core", "backends", "agents", "encoders", "benchmarks")
 XML_PARSERS = re.compile(r"^\s*(?:import|from)\s+(?:xml\b|lxml\b|defusedxml\b)", re.MULTILINE)
 
 URDF = """<robot name="r">
