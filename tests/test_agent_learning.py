@@ -44,6 +44,8 @@ EPISODE_LENGTH = 8
 CASES = [
     ("ef", ENV_ID, "fp32", 500),
     ("csca", ENV_ID, "fp32", 600),
+    ("lf", ENV_ID, "fp32", 500),
+    ("so", SEGMENTATION_ENV_ID, "fp32", 400),
     ("ef", ENV_ID, "bf16", 500),
     ("csca", ENV_ID, "bf16", 600),
     ("lf", ENV_ID, "bf16", 500),
@@ -92,10 +94,11 @@ def test_every_built_in_encoder_has_a_bf16_case_it_can_solve() -> None:
         assert env_id == expected, encoder
 
 
-#: Cases left to the nightly tier: CI has every encoder learn once and each precision run
-#: (EF and CSCA in fp32, the precision ``auto`` gives on CPUs without bfloat16 units; LF and SO
-#: in bf16); these repeat EF and CSCA in bf16.
-NIGHTLY_CASES = {("ef", "bf16"), ("csca", "bf16")}
+#: Cases left to the nightly tier: CI has every encoder learn once in fp32 (the precision
+#: ``auto`` gives on CPUs without native bfloat16; emulated, an LF run in bf16 took 11 min of
+#: CI's 25); the bf16 repeats of every encoder run nightly, and the default suite checks the
+#: bf16 path itself (tests/test_agent_precision.py).
+NIGHTLY_CASES = {(encoder, "bf16") for encoder in ("ef", "csca", "lf", "so")}
 
 
 @pytest.mark.parametrize(

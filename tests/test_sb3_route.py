@@ -275,7 +275,7 @@ def test_package_data_is_the_runtime_assets_only(tmp_path: Path) -> None:
     assert assets and assets <= installed, sorted(assets - installed)
     assert "tactile_core/assets/robots/panda/LICENSE.txt" in installed
     assert not [p for p in installed if p.startswith("benchmarks/results")]
-    tables = {f"backends/{b}/stiffness_calibration.json" for b in ("pybullet", "sapien")}
+    tables = {f"backends/{b}/stiffness_calibration.json" for b in ("pybullet", "sapien", "mujoco")}
     assert tables <= installed, sorted(tables - installed)
     data = sorted(p for p in installed if not p.endswith(".py") and p not in assets | tables)
     assert not data, data
