@@ -32,7 +32,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from .atomic import atomic_write
 from .geometry import transform_points
-from .meshing import object_surface
+from .meshing.surface import note_derived_surface, object_surface
 from .specs import ObjectSpec
 
 __all__ = ["STABLE_TIE_TOLERANCE", "rest_object", "rest_size_m", "rest_transform",
@@ -161,6 +161,7 @@ def rest_object(obj: ObjectSpec) -> ObjectSpec:
     if not path.is_file():
         with atomic_write(path, unique=True) as fh:  # concurrent workers may race here
             turned.export(file_obj=fh, file_type="ply")
+    note_derived_surface(path, obj)
     # The file as read back (float32 vertices) fixes size_m, so meshing it scales by 1.
     read = trimesh.load(str(path), force="mesh")
     lo, hi = read.bounds

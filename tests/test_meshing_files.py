@@ -485,3 +485,17 @@ def test_a_directory_and_a_non_finite_vertex_are_named_as_such(tmp_path) -> None
     with pytest.raises(ValueError, match=r"1 vertices that are not finite numbers") as err:
         resolve_object(file_object(path))
     assert "watertight" not in str(err.value)
+
+
+def test_a_message_about_a_turned_surface_names_the_users_file(tmp_path) -> None:
+    # A mesh turned to its stable rest pose is meshed from a file the library writes; what
+    # goes wrong with it must still name the user's file.
+    from tactile_core.meshing.surface import mesh_source
+    from tactile_core.rest_pose import rest_object
+
+    path = tmp_path / "tall_block.stl"
+    trimesh.creation.box(extents=(0.03, 0.04, 0.09)).export(path)  # stands on its small face
+    spec = resolve_object(replace(file_object(path), rest_pose="stable"))
+    turned = rest_object(spec)
+    assert turned.mesh_file != spec.mesh_file  # the library's own copy, lying down
+    assert mesh_source(turned) == f"mesh_file {str(path)!r} (turned to its rest pose)"

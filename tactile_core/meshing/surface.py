@@ -50,10 +50,24 @@ def load_scaled_mesh(path: str | Path, size_m: tuple[float, float, float]) -> tr
 _SNAP_M = 1e-9  # input vertices are rounded to this grid (m): hashes agree across machines
 
 
+#: Surface files the library writes for a turned copy of an object (its rest pose, see
+#: :func:`tactile_core.rest_pose.rest_object`), by path: how messages name the user's original.
+_DERIVED_SOURCES: dict[str, str] = {}
+
+
+def note_derived_surface(path: str | Path, original: ObjectSpec) -> None:
+    """Record that the surface file ``path`` was written from ``original``'s, so that a
+    message about it names the user's file (or generator), not a temporary one."""
+    _DERIVED_SOURCES[str(path)] = mesh_source(original)
+
+
 def mesh_source(spec: ObjectSpec) -> str:
     """How error messages name the surface of a ``shape="mesh"`` spec."""
     if spec.mesh_generator is not None:
         return f"mesh_generator {spec.mesh_generator!r}"
+    original = _DERIVED_SOURCES.get(str(spec.mesh_file))
+    if original is not None:
+        return f"{original} (turned to its rest pose)"
     return f"mesh_file {str(spec.mesh_file)!r}"
 
 
