@@ -50,6 +50,24 @@ AGENT_ENCODER_ARGS: dict[str, str] = {
 }
 
 
+def lazy_attributes(
+    module: str, homes: Mapping[str, str], namespace: dict[str, Any]
+) -> Callable[[str], Any]:
+    """A module ``__getattr__`` (PEP 562) that imports ``name`` from the module
+    ``homes[name]`` on first use and caches it in ``namespace`` (the module's ``globals()``), so
+    that ``import agents`` or ``python -m agents.train --help`` imports no torch until a name
+    that needs it is used."""
+
+    def __getattr__(name: str) -> Any:
+        if name not in homes:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(homes[name]), name)
+        namespace[name] = value  # later look-ups skip this function
+        return value
+
+    return __getattr__
+
+
 def one_line(message: object) -> str:
     """``message`` with its lines joined, so that an error is always one line."""
     return " ".join(part.strip() for part in str(message).splitlines() if part.strip())

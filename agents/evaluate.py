@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 # Only what parsing and checking the arguments needs: `--help` and a mistake on the command
 # line answer without importing torch or an engine (the checkpoint, networks and env are
@@ -27,6 +27,7 @@ from agents.cli import (
     check_env,
     check_writable_dir,
     int_at_least,
+    lazy_attributes,
     simulation_errors,
     user_errors,
 )
@@ -49,12 +50,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _FROM_POLICIES:
-        import agents.policies
-
-        return getattr(agents.policies, name)
-    raise AttributeError(f"module 'agents.evaluate' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, dict.fromkeys(_FROM_POLICIES, "agents.policies"), globals())
 
 
 def _markdown(rows: dict[str, float], title: str) -> str:

@@ -70,12 +70,9 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _FROM_TRAINING:
-        import agents.training
-
-        return getattr(agents.training, name)
-    raise AttributeError(f"module 'agents.train' has no attribute {name!r}")
+__getattr__ = cli.lazy_attributes(
+    __name__, dict.fromkeys(_FROM_TRAINING, "agents.training"), globals()
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
