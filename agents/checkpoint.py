@@ -2,7 +2,7 @@
 
 A checkpoint is a ``torch.save`` of a dict holding only tensors and plain containers of
 primitives, so it loads with ``torch.load(..., weights_only=True)`` (no arbitrary unpickling).
-Files are written with :func:`tactile_core.atomic.atomic_write_bytes` (a temporary sibling,
+Files are written with :func:`tactile_core.base.atomic.atomic_write_bytes` (a temporary sibling,
 fsync'ed, moved into place with ``os.replace``): a crash leaves either the old or the new file,
 never a torn one, and a failed write (a full disk) raises ``OSError`` and leaves no temporary
 file behind.
@@ -57,7 +57,7 @@ def save_checkpoint(path: str | os.PathLike[str], payload: dict[str, Any]) -> Pa
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **payload}
     # Imported here, not at the top: `import agents` stays free of tactile_core (trimesh...).
-    from tactile_core.atomic import atomic_write_bytes
+    from tactile_core.base.atomic import atomic_write_bytes
 
     # Serialised in memory first: torch's zip writer reports a failed write (ENOSPC) as a
     # RuntimeError with the errno lost, while a plain file write raises the OSError itself.

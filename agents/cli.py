@@ -105,7 +105,7 @@ def simulation_errors(parser: argparse.ArgumentParser) -> Iterator[None]:
     except RuntimeError as exc:
         # Looked up, not imported: a process that never imported tactile_core cannot have
         # raised its SimulationError, and importing it here would slow every command line.
-        backend = sys.modules.get("tactile_core.backend")
+        backend = sys.modules.get("tactile_core.physics.backend")
         if backend is None or not isinstance(exc, backend.SimulationError):
             raise
         parser.exit(1, f"{parser.prog}: error: simulation failed: {one_line(exc)}\n")
@@ -219,8 +219,8 @@ def _check_env_keywords(spec: Any, make_kwargs: Mapping[str, Any]) -> None:
 
 def _check_tactile_names(kwargs: Mapping[str, Any]) -> None:
     import tactile_core as tc
+    from tactile_core.base.validation import require_choice
     from tactile_core.sensors import resolve_spec
-    from tactile_core.validation import require_choice
 
     if "backend" in kwargs:
         require_choice("backend", kwargs["backend"], tc.backend_names())

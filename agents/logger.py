@@ -130,7 +130,7 @@ class RunLogger:
         with open(path, newline="") as fh:
             rows = list(csv.DictReader(fh))
         # Imported on use: `import agents` stays free of tactile_core (trimesh, scipy: ~1 s).
-        from tactile_core.atomic import atomic_write
+        from tactile_core.base.atomic import atomic_write
 
         # Its temporary sibling is ``<name>.tmp``: __init__ removes one a crash left behind.
         with atomic_write(path, "w", newline="") as fh:
@@ -164,7 +164,8 @@ def truncate_csv(path: str | os.PathLike[str], step: int) -> None:
     Files whose first column is not ``step`` (not a :class:`RunLogger` log) are left alone. A
     last line without its newline (a write cut short by a crash) is dropped, as is a row whose
     step does not parse. A file left without even a complete header is removed. The file is
-    rewritten through :func:`tactile_core.atomic.atomic_write`, and only when something changes.
+    rewritten through :func:`tactile_core.base.atomic.atomic_write`, and only when something
+    changes.
     """
     path = Path(path)
     with open(path, newline="") as fh:
@@ -182,7 +183,7 @@ def truncate_csv(path: str | os.PathLike[str], step: int) -> None:
     kept = [row for row in body if row and _step_of(row[0]) <= step]
     if len(kept) == len(body) and complete == text:
         return
-    from tactile_core.atomic import atomic_write  # on use: keeps `import agents` light
+    from tactile_core.base.atomic import atomic_write  # on use: keeps `import agents` light
 
     with atomic_write(path, "w", newline="") as fh:
         writer = csv.writer(fh)  # the dialect csv.DictWriter wrote the rows with

@@ -171,7 +171,7 @@ def load_policy(policy: str | PolicySpec, env: gym.Env, device: str = "auto", se
     if spec.kind == "scripted":
         return tc.ScriptedGraspPolicy.for_env(env)
     if spec.kind == "blind":
-        from tactile_core.policies import BLIND_TRAVEL_M
+        from tactile_core.envs.policies import BLIND_TRAVEL_M
 
         return tc.BlindGraspPolicy(BLIND_TRAVEL_M if spec.travel_m is None else spec.travel_m)
     return tc.ConstantPolicy(1.0 if spec.kind == "close" else -1.0)
@@ -186,13 +186,13 @@ def evaluate_policy(
     ``obs -> action`` (e.g. from :func:`load_policy`; one with a ``reset()`` is reset at each
     episode start). Episode ``i`` resets with seed ``seed + i``, so two evaluations with the
     same seed see the same initial states. The episode loop is the library's one
-    (:func:`tactile_core.evaluation.evaluate`), which works on any env.
+    (:func:`tactile_core.envs.evaluation.evaluate`), which works on any env.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     from tqdm import tqdm
 
-    from tactile_core.evaluation import evaluate
+    from tactile_core.envs.evaluation import evaluate
 
     act = AgentPolicy(policy) if hasattr(policy, "act") else policy
     with tqdm(total=episodes, desc="eval", disable=not progress, leave=False) as bar:

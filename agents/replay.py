@@ -341,7 +341,7 @@ class ReplayBuffer:
             next_slot=self.next_slot[:n],
             meta=np.array(json.dumps(self._meta())),
         )
-        from tactile_core.atomic import atomic_write  # lazy: keeps `import agents` light
+        from tactile_core.base.atomic import atomic_write  # lazy: keeps `import agents` light
 
         try:
             with atomic_write(path) as fh:  # a file object: np.savez would append ".npz"

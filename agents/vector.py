@@ -92,7 +92,7 @@ def _worker(conn: Connection, configs: Sequence[TrainConfig]) -> None:
 def _error_kind(exc: Exception) -> str:
     """How the parent re-raises a worker's error: ``"simulation"`` (the engine failed),
     ``"value"`` (bad input) or ``"other"`` (a bug: the traceback travels)."""
-    from tactile_core.backend import SimulationError
+    from tactile_core.physics.backend import SimulationError
 
     if isinstance(exc, SimulationError):
         return "simulation"
@@ -150,7 +150,7 @@ class EnvWorkers:
         if status == "error":
             kind, message, trace = data
             if kind == "simulation":
-                from tactile_core.backend import SimulationError
+                from tactile_core.physics.backend import SimulationError
 
                 raise SimulationError(f"env worker {i}: {message}")
             if kind == "value":

@@ -28,7 +28,7 @@ or as one pytest test per check, in your own test file::
     test_myengine = backend_conformance_test("myengine")
 
 The check names in the docstrings below are those of ``tactile_core.testing.backend_checks()``.
-Conventions (:mod:`tactile_core.backend`): world z up, floor at z = 0, metres, newtons,
+Conventions (:mod:`tactile_core.physics.backend`): world z up, floor at z = 0, metres, newtons,
 seconds, 4x4 poses; the TCP midway between the pad surfaces, fingers along -z, closing along
 x, the left finger on -x.
 """
@@ -51,7 +51,7 @@ class TemplateBackend:
     name: ClassVar[str] = BACKEND_NAME
     """The name it is registered under (``backend="template"``)."""
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base"})
-    """What it can run (names from ``tactile_core.backend.CAPABILITIES``): the env refuses a
+    """What it can run (names from ``tactile_core.physics.backend.CAPABILITIES``): the env refuses a
     robot or object needing anything else before any world is built. Add ``"arm"`` and
     ``"mesh_objects"`` once ``load`` builds them."""
 

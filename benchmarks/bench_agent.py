@@ -18,7 +18,8 @@ from other processes hits all of them alike):
 
 SB3 is configured like ours where it has the knob: AdamW, lr 1e-4, gamma 0.99, tau 0.01, initial
 temperature 0.1, MLP width/depth of our config. SB3 only treats ``Box(0, 255, uint8)`` keys as
-images, so its runs see the env layout through :class:`tactile_core.wrappers.SB3ImageObservation`
+images, so its runs see the env layout through
+:class:`tactile_core.envs.wrappers.SB3ImageObservation`
 (what a user of SB3 wraps the env in): segmentation labels 0, 1, 2 as 0, 127, 254, the tactile
 image and proprio unchanged, every observation mapped by the wrapper before it enters SB3's
 buffer. (Until this was changed, the script re-declared the segmentation space as
@@ -53,7 +54,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script 
 from agents import DrQSACAgent, ReplayBuffer, get_preset
 from agents.config import resolve_device, resolve_precision
 from agents.malloc import tune_malloc
-from tactile_core.wrappers import SB3ImageObservation
+from tactile_core.envs.wrappers import SB3ImageObservation
 
 ENCODERS = ("csca", "ef", "lf", "so")
 EPISODE_LENGTH = 50  # for the per-transition cost of our one extra frame per episode

@@ -29,8 +29,8 @@ from dataclasses import replace
 from typing import Any
 
 import tactile_core as tc
-from tactile_core.env import TactileGraspEnv
-from tactile_core.observation import DEFAULT_SENSORS
+from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.envs.observation import DEFAULT_SENSORS
 from tactile_core.sensors.base import sensor_names_with_distinct_keys
 
 from .common import markdown_table, write_outputs

@@ -43,7 +43,7 @@ from backends.mujoco.model import ContactParams  # noqa: E402
 from benchmarks.common import markdown_table, write_outputs  # noqa: E402
 from benchmarks.compliance import gap_at_force  # noqa: E402
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot  # noqa: E402
-from tactile_core.geometry import pose_from_rpy  # noqa: E402
+from tactile_core.base.geometry import pose_from_rpy  # noqa: E402
 from tactile_core.specs import ObjectSpec, SimulationSpec  # noqa: E402
 from tactile_core.testing.common import object_height_m  # noqa: E402
 

@@ -36,8 +36,8 @@ if str(REPO_ROOT) not in sys.path:
 
 from benchmarks.common import markdown_table, write_outputs  # noqa: E402
 from tactile_core import CameraSpec, TactileSensorSpec, get_object, tetrahedralize  # noqa: E402
-from tactile_core.geometry import invert, transform_points  # noqa: E402
-from tactile_core.render import RendererUnavailableError  # noqa: E402
+from tactile_core.base.geometry import invert, transform_points  # noqa: E402
+from tactile_core.sensing.render import RendererUnavailableError  # noqa: E402
 from tactile_core.sensors import (  # noqa: E402
     OBJECT_LABEL,
     ROBOT_LABEL,

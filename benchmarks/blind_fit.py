@@ -7,7 +7,7 @@ the table gives its success per object and overall. The best travel is the one o
 overall success (ties: the middle one of the tied travels, the farthest from both edges of the
 window). Written under ``--out`` (default ``benchmarks/results/blind_fit/<scenario>``):
 ``table.md``, ``results.json`` (every episode) and ``best.json`` (``travel_m``, its success).
-``load_policy("blind")`` closes to :data:`tactile_core.policies.BLIND_TRAVEL_M`, the best
+``load_policy("blind")`` closes to :data:`tactile_core.envs.policies.BLIND_TRAVEL_M`, the best
 travel of the fit on ``basic`` (copied from its ``best.json``)::
 
     python -m benchmarks.blind_fit --backend sapien --episodes 8
@@ -60,7 +60,7 @@ def _run(job: dict[str, Any]) -> dict[str, Any]:
     import gymnasium as gym
 
     import tactile_core as tc
-    from tactile_core.evaluation import evaluate
+    from tactile_core.envs.evaluation import evaluate
 
     env = gym.make(
         "TactileGrasp-v0",

@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot, make_backend  # noqa: E402
-from tactile_core.backend import BackendState, PhysicsBackend, backend_names  # noqa: E402
+from tactile_core.physics.backend import BackendState, PhysicsBackend, backend_names  # noqa: E402
 from tactile_core.specs import ObjectSpec, ObjectStiffness, RobotSpec, SimulationSpec  # noqa: E402
 
 try:  # the shared helpers, when the benchmarks package has them
@@ -223,7 +223,7 @@ def squeeze_curve(
         "rest_width_m": obj.rest_width_m,
         "nodes": nodes,
         "calibration": None if calibration is None else float(calibration),
-        # The engine's modulus factor against the FEM reference (tactile_core.calibration).
+        # The engine's modulus factor against the FEM reference (tactile_core.physics.calibration).
         "modulus_factor": float(getattr(backend, "modulus_factor", 1.0)),
     }
     if observe is not None:
@@ -235,7 +235,7 @@ def grasp_height_m(robot: RobotSpec, obj: ObjectSpec) -> float:
     """The env's grasp height: mid-height, raised so that the fingertips clear the floor
     (objects under ~56 mm tall); mid-height where the placement rules are not there."""
     try:
-        from tactile_core.placement import GraspLimits
+        from tactile_core.scene.placement import GraspLimits
     except ImportError:  # pragma: no cover - an older core
         return obj.size_m[2] / 2.0
     return GraspLimits.for_robot(robot).grasp_height_m(obj)

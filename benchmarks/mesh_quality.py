@@ -6,7 +6,7 @@ boundary-area error against the input surface, surface deviation (two-sided dist
 the boundary and the input, an estimate of the Hausdorff distance), smallest and largest
 dihedral angle, and the time to mesh.
 
-- Shipped shapes (``tactile_core.shapes``): the mesh is the one :func:`tetrahedralize` returns
+- Shipped shapes (``tactile_core.scene.shapes``): the mesh is the one :func:`tetrahedralize` returns
   (pinned in ``tactile_core/assets/tetmesh``); the time is that of one fresh, uncached run of
   the pipeline on one thread.
 - ``cylinder`` and ``box``: the structured extrusion mesher, against the exact cylinder (a
@@ -49,7 +49,6 @@ if str(REPO_ROOT) not in sys.path:
 
 from benchmarks.common import markdown_table, write_outputs  # noqa: E402
 from tactile_core import ObjectSpec, get_object, tetrahedralize  # noqa: E402
-from tactile_core.catalogue import SOFT_SHELL  # noqa: E402
 from tactile_core.meshing import (  # noqa: E402
     PINNED_MESH_DIR,
     clear_mesh_cache,
@@ -59,7 +58,8 @@ from tactile_core.meshing import (  # noqa: E402
     save_tet_mesh,
     timed_tetrahedralize_surface,
 )
-from tactile_core.shapes import NOVEL_SHAPES, SURFACES, prism  # noqa: E402
+from tactile_core.scene.catalogue import SOFT_SHELL  # noqa: E402
+from tactile_core.scene.shapes import NOVEL_SHAPES, SURFACES, prism  # noqa: E402
 
 HEADERS = [
     "object",

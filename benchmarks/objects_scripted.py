@@ -28,11 +28,11 @@ from pathlib import Path
 from typing import Any
 
 import tactile_core as tc
-from tactile_core.catalogue import SOFT_SHELL
-from tactile_core.env import TactileGraspEnv
-from tactile_core.evaluation import evaluate, summarise
-from tactile_core.shapes import NOVEL_SHAPES
-from tactile_core.validation import require_positive
+from tactile_core.base.validation import require_positive
+from tactile_core.envs.evaluation import evaluate, summarise
+from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.scene.catalogue import SOFT_SHELL
+from tactile_core.scene.shapes import NOVEL_SHAPES
 
 from .common import markdown_table, write_outputs
 

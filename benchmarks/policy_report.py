@@ -28,9 +28,9 @@ from tqdm import tqdm
 import tactile_core as tc
 from agents.config import parse_json_dict
 from agents.policies import POLICY_FORMS, PolicySpec, load_policy
-from tactile_core.env import TactileGraspEnv
-from tactile_core.evaluation import evaluate, summarise
-from tactile_core.validation import spec_from_mapping
+from tactile_core.base.validation import spec_from_mapping
+from tactile_core.envs.evaluation import evaluate, summarise
+from tactile_core.envs.grasp_env import TactileGraspEnv
 
 from .common import markdown_table, write_outputs
 

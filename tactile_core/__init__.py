@@ -3,9 +3,12 @@
 Importing it never imports a physics engine: backends load on first use by name.
 """
 
-from . import shapes as shapes  # registers the shipped everyday shapes in OBJECTS
-from . import validation as validation  # public: the require_* helpers that specs use
-from .backend import (
+from tactile_core.base import (
+    validation as validation,  # public: the require_* helpers that specs use
+)
+from tactile_core.base.registry import Registry
+from tactile_core.meshing import TetMesh, object_mesh, tetrahedralize
+from tactile_core.physics.backend import (
     BACKENDS,
     BackendState,
     GripperCommand,
@@ -17,7 +20,8 @@ from .backend import (
     register_backend,
     require_command,
 )
-from .catalogue import (
+from tactile_core.scene import shapes as shapes  # registers the shipped everyday shapes in OBJECTS
+from tactile_core.scene.catalogue import (
     OBJECTS,
     ROBOTS,
     TRAIN_OBJECTS,
@@ -27,12 +31,10 @@ from .catalogue import (
     register_object,
     register_robot,
 )
-from .meshing import TetMesh, object_mesh, tetrahedralize
-from .registry import Registry
-from .resolve import resolve_object, resolve_robot
-from .robot_checks import check_robot_files as _check_robot_files  # noqa: F401
-from .sensing_surface import SensingSurface, sensing_surface
-from .specs import (
+from tactile_core.scene.resolve import resolve_object, resolve_robot
+from tactile_core.scene.robot_checks import check_robot_files as _check_robot_files  # noqa: F401
+from tactile_core.sensing.surface import SensingSurface, sensing_surface
+from tactile_core.specs import (
     ArmSpec,
     CameraSpec,
     GripperSpec,
@@ -84,15 +86,15 @@ __all__ = [
 
 import gymnasium as _gym
 
-from .policies import BlindGraspPolicy, ConstantPolicy, ScriptedGraspPolicy
-from .task import SCENARIOS, GraspTaskConfig
+from tactile_core.envs.policies import BlindGraspPolicy, ConstantPolicy, ScriptedGraspPolicy
+from tactile_core.task import SCENARIOS, GraspTaskConfig
 
 ENV_ID = "TactileGrasp-v0"
 if ENV_ID not in _gym.registry:
     # Registration is gymnasium's documented plug-in mechanism; it touches only its registry.
     _gym.register(
         id=ENV_ID,
-        entry_point="tactile_core.env:TactileGraspEnv",
+        entry_point="tactile_core.envs.grasp_env:TactileGraspEnv",
         # The default task's horizon, so time-limit-aware tools see it. gymnasium hides the
         # limit from the env itself: a task of another horizon needs
         # gym.make(..., max_episode_steps=task.max_steps) (documented in the env).

@@ -20,7 +20,7 @@ or let a package register it by entry point (a zero-argument function returning 
 The file must follow the library's frames: the ``base_link`` frame is the TCP, midway between
 the pad surfaces, fingers along -z, closing along x, the left finger on -x; each pad link has a
 box whose +z face is the pad surface, +z pointing at the other pad (see
-``tactile_core.urdf.check_robot_urdf``). Importing this module registers nothing. As shipped,
+``tactile_core.scene.urdf.check_robot_urdf``). Importing this module registers nothing. As shipped,
 it describes the library's own 2F-85-like gripper.
 """
 

@@ -7,7 +7,8 @@ number never reaches a physics engine. Specs are immutable: derive variants with
 
 Specs are pure data: constructing one reads no file. What needs a file (a mesh object's own
 size and closed surface, a gripper's pad size in its URDF) is filled in and checked by
-:func:`tactile_core.resolve.resolve_object` and :func:`tactile_core.resolve.resolve_robot`,
+:func:`tactile_core.scene.resolve.resolve_object` and
+:func:`tactile_core.scene.resolve.resolve_robot`,
 which the env calls once at construction (``gym.make``) and ``register_object`` calls when it
 registers.
 """
@@ -20,7 +21,7 @@ from dataclasses import dataclass, field
 from numbers import Real
 from typing import Literal
 
-from .validation import (
+from tactile_core.base.validation import (
     require_choice,
     require_finite,
     require_instance,
@@ -118,7 +119,7 @@ class ObjectSpec:
     x == y (its diameter). A ``shape="mesh"`` surface is scaled to it; each extent in
     :data:`MESH_EXTENT_RANGE_M`. ``None`` (mesh objects only): the surface's own size, its
     coordinates read as metres (refused outside that range, e.g. a file in millimetres),
-    filled in when the spec is resolved (:func:`tactile_core.resolve.resolve_object`: by
+    filled in when the spec is resolved (:func:`tactile_core.scene.resolve.resolve_object`: by
     ``register_object`` and at env construction)."""
     mass_kg: float
     """Total mass (kg), > 0."""
@@ -137,7 +138,7 @@ class ObjectSpec:
     """A box's or cylinder's tetrahedral edge length (m) where the pads press it, in
     [0.001, ``mesh_resolution_m``]: on the faces normal to the closing axis x (a cylinder's
     mantle about the x axis) over ``contact_patch_m``, growing away from it up to
-    ``mesh_resolution_m`` (:mod:`tactile_core.grading`), with node lines at the patch's
+    ``mesh_resolution_m`` (:mod:`tactile_core.physics.grading`), with node lines at the patch's
     edges. ``None`` (the default): uniform at ``mesh_resolution_m``. Its linear FEM
     approaches the reference steadily, where a uniform refinement's jumps with how its nodes
     fall against the pad; each step costs more (README, "Graded simulation meshes").
@@ -149,7 +150,7 @@ class ObjectSpec:
     20 x 40 mm by default). Unused when ``contact_resolution_m`` is None."""
     rest_pose: RestPose = "stable"
     """How a ``shape="mesh"`` object is set on the floor: ``"stable"`` turns it onto its most
-    stable face (:mod:`tactile_core.placement`; ``size_m`` is then the bounding box in the
+    stable face (:mod:`tactile_core.scene.placement`; ``size_m`` is then the bounding box in the
     file's orientation, before the turn), ``"as_given"`` keeps the file's orientation. Boxes
     and cylinders always stand upright on their base."""
     group: str | None = None
@@ -157,7 +158,7 @@ class ObjectSpec:
     ``novel_shapes``), or None."""
     mesh_generator: str | None = None
     """For ``shape="mesh"`` instead of ``mesh_file``: the name of a closed surface built in
-    memory by code, registered in :data:`tactile_core.shapes.SURFACES` (e.g. ``"ball"``);
+    memory by code, registered in :data:`tactile_core.scene.shapes.SURFACES` (e.g. ``"ball"``);
     scaled to size_m."""
     node_budget: int = 100
     """Target number of FEM nodes (tetrahedral mesh vertices) of a ``shape="mesh"`` object, an
@@ -172,7 +173,7 @@ class ObjectSpec:
     :data:`SENSING_RESOLUTION_RANGE_M` (:data:`SENSING_RESOLUTION_M` by default). It is built
     from the true shape (a round cylinder, flat box faces, the file's or generator's surface,
     subdivided) and moves with the simulation's tetrahedral nodes
-    (:mod:`tactile_core.sensing_surface`), so touch images do not show the coarse mesh's
+    (:mod:`tactile_core.sensing.surface`), so touch images do not show the coarse mesh's
     facets. ``None``: render the boundary of the tetrahedral mesh itself (the behaviour before
     sensing surfaces). Physics never uses it."""
 
@@ -184,7 +185,7 @@ class ObjectSpec:
         if self.shape == "mesh":
             self._check_mesh_source()
         # A mesh object's size_m=None stays None here: the surface's own size needs its file,
-        # read by tactile_core.resolve.resolve_object.
+        # read by tactile_core.scene.resolve.resolve_object.
         size: tuple[float, ...] | None = None
         if self.size_m is not None or self.shape != "mesh":
             size = require_vector("size_m", self.size_m, 3)  # type: ignore[arg-type]
@@ -239,7 +240,7 @@ class ObjectSpec:
         if (self.mesh_file is None) == (self.mesh_generator is None):
             raise ValueError(
                 'shape="mesh" needs exactly one of mesh_file (a closed triangle mesh file) and '
-                "mesh_generator (a surface registered in tactile_core.shapes.SURFACES), got "
+                "mesh_generator (a surface registered in tactile_core.scene.shapes.SURFACES), got "
                 f"mesh_file={self.mesh_file!r}, mesh_generator={self.mesh_generator!r}"
             )
 
@@ -276,12 +277,12 @@ class ObjectSpec:
 
     @property
     def resolved_size_m(self) -> tuple[float, float, float]:
-        """``size_m`` of a resolved spec (:func:`tactile_core.resolve.resolve_object` fills a
+        """``size_m`` of a resolved spec (:func:`tactile_core.scene.resolve.resolve_object` fills a
         mesh object's ``None`` with its surface's own size); this narrows its type."""
         if self.size_m is None:
             raise ValueError(
                 f"object {self.name!r}: size_m is unset (None: the surface's own size); "
-                "resolve the spec first with tactile_core.resolve.resolve_object(spec)"
+                "resolve the spec first with tactile_core.scene.resolve.resolve_object(spec)"
             )
         return self.size_m
 
@@ -402,7 +403,7 @@ class GripperSpec:
     pad_size_m: tuple[float, float] | None = None
     """(width along x, length along y) of the left pad link's box in :attr:`urdf`, in the pad
     frame (m), each > 0; a gel sensor may not exceed it. ``None`` (the default): read from
-    the file by :func:`tactile_core.resolve.resolve_robot`, which also refuses a given value
+    the file by :func:`tactile_core.scene.resolve.resolve_robot`, which also refuses a given value
     that differs from the file's."""
 
     def __post_init__(self) -> None:
@@ -432,12 +433,12 @@ class GripperSpec:
 
     @property
     def resolved_pad_size_m(self) -> tuple[float, float]:
-        """``pad_size_m`` of a resolved gripper (:func:`tactile_core.resolve.resolve_robot`
+        """``pad_size_m`` of a resolved gripper (:func:`tactile_core.scene.resolve.resolve_robot`
         reads it from the URDF); this narrows its type."""
         if self.pad_size_m is None:
             raise ValueError(
                 f"gripper {self.urdf!r}: pad_size_m is unset (None: the URDF's pad box); "
-                "resolve the robot first with tactile_core.resolve.resolve_robot(robot)"
+                "resolve the robot first with tactile_core.scene.resolve.resolve_robot(robot)"
             )
         return self.pad_size_m
 
@@ -574,7 +575,7 @@ class SimulationSpec:
     (PyBullet's FEM, SAPIEN's springs matched to it), too stiff on the catalogue meshes (they
     squeeze 0.5-0.8x as far as the converged FEM); what every result here used.
     ``"reference"``: the modulus scaled by the backend's factor fitted against that FEM
-    (:mod:`tactile_core.calibration`), so a catalogue object squeezes like the reference
+    (:mod:`tactile_core.physics.calibration`), so a catalogue object squeezes like the reference
     within 15 % from 1 N to 5 % strain, at no extra cost per step. Not the default because
     the scripted baseline's width-based squeeze, tuned on the stiffer objects, then drops
     the softened box on SAPIEN; retuned to hold it, it breaks the stiffer uncalibrated mesh
@@ -584,7 +585,8 @@ class SimulationSpec:
     """A quality setting: when set (m, in [0.001, 0.02]), every box and cylinder object that
     does not set its own ``ObjectSpec.contact_resolution_m`` is meshed graded, this fine
     under the robot's pads (their footprint as the patch) and as coarse as its
-    ``mesh_resolution_m`` away from them (:func:`tactile_core.grading.graded_object`). ``None``
+    ``mesh_resolution_m`` away from them (:func:`tactile_core.physics.grading.graded_object`).
+    ``None``
     (the default): the objects' meshes as registered. With ``stiffness="reference"`` and
     0.008 (the base box and cylinder have factors fitted for it) their compression follows
     the FEM reference within 15 % from 1 N to 10 N on both engines, at 3-9x the cost of a

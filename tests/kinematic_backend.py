@@ -16,10 +16,10 @@ import numpy as np
 
 import tactile_core as tc
 from tactile_core import BackendState, GripperCommand, SceneSpec
-from tactile_core.backend import pad_gap, require_command
-from tactile_core.geometry import pose_from_rpy
+from tactile_core.base.geometry import pose_from_rpy
 from tactile_core.meshing import object_mesh
-from tactile_core.urdf import robot_file, urdf_link_poses
+from tactile_core.physics.backend import pad_gap, require_command
+from tactile_core.scene.urdf import robot_file, urdf_link_poses
 
 HOLD_FORCE_N = 0.5
 LINKS = ("palm", "left_finger", "left_pad", "right_finger", "right_pad")

@@ -10,7 +10,7 @@ import trimesh
 from numpy.typing import ArrayLike
 
 import tactile_core as tc
-from tactile_core.backend import BackendState
+from tactile_core.physics.backend import BackendState
 from tactile_core.sensors import SceneGeometry
 
 FAR = np.eye(4)

@@ -16,8 +16,8 @@ import numpy as np
 
 import tactile_core as tc
 from tactile_core import BackendState, GripperCommand, SceneSpec
-from tactile_core.backend import pad_gap
-from tactile_core.geometry import pose_from_rpy
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.physics.backend import pad_gap
 
 LINKS = ("palm", "left_pad", "right_pad")
 

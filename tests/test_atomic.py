@@ -1,4 +1,4 @@
-"""tactile_core.atomic: the one atomic-write helper (temporary sibling, fsync, os.replace)."""
+"""tactile_core.base.atomic: the one atomic-write helper (temporary sibling, fsync, os.replace)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tactile_core import atomic
-from tactile_core.atomic import (
+from tactile_core.base import atomic
+from tactile_core.base.atomic import (
     atomic_path,
     atomic_write,
     atomic_write_bytes,

@@ -13,9 +13,9 @@ from kinematic_backend import register
 import tactile_core as tc
 from agents.policies import PolicySpec, load_policy
 from benchmarks.blind_fit import best_travel, parse_travels
-from tactile_core.policies import BLIND_TRAVEL_M, BlindGraspPolicy
+from tactile_core.envs.policies import BLIND_TRAVEL_M, BlindGraspPolicy
+from tactile_core.scene.variation import VARIATIONS, VariationSpec
 from tactile_core.task.scenarios import SCENARIOS, Graspable, Scenario
-from tactile_core.variation import VARIATIONS, VariationSpec
 
 BACKEND = register()
 LEGACY_FIELDS = (

@@ -1,4 +1,4 @@
-"""The engines' modulus factors fitted against the FEM reference (tactile_core.calibration).
+"""The engines' modulus factors fitted against the FEM reference (tactile_core.physics.calibration).
 
 The table matches specs by mesh geometry and Poisson ratio, never by name; the backends apply
 it; the shipped tables cover the training objects; the fit's arithmetic recovers a known
@@ -23,13 +23,13 @@ from benchmarks.fidelity.calibrate import (
 )
 from benchmarks.fidelity.engine_curves import centre_line_width_m
 from tactile_core import get_object
-from tactile_core.calibration import (
+from tactile_core.physics.calibration import (
     entry_for,
     load_table,
     modulus_factor,
     write_table,
 )
-from tactile_core.catalogue import TRAIN_OBJECTS, UNSEEN_OBJECTS
+from tactile_core.scene.catalogue import TRAIN_OBJECTS, UNSEEN_OBJECTS
 
 
 def test_an_entry_matches_by_geometry_not_by_name() -> None:
@@ -84,7 +84,7 @@ UNCALIBRATED = {("sapien", "box_large")}
 def test_the_shipped_tables_calibrate_the_catalogue_objects(backend: str) -> None:
     """The training objects within 15 % of the reference, every entry within the write
     limit, every catalogue object but the known gap calibrated, none twice."""
-    from tactile_core.backend import backend_class
+    from tactile_core.physics.backend import backend_class
 
     path = backend_class(backend).stiffness_calibration_path  # type: ignore[attr-defined]
     table = load_table(path)
@@ -103,7 +103,7 @@ def test_the_shipped_tables_calibrate_the_catalogue_objects(backend: str) -> Non
 def test_the_table_applies_only_with_reference_stiffness(backend: str) -> None:
     """A loaded box gets its table factor with ``stiffness="reference"`` and 1.0 with
     ``"engine"`` (the default); a subclass with no table gets 1.0 either way."""
-    from tactile_core.backend import backend_class
+    from tactile_core.physics.backend import backend_class
     from tactile_core.specs import SceneSpec, SimulationSpec
 
     cls = backend_class(backend)

@@ -19,7 +19,7 @@ import pytest
 from stub_backend import StubBackend, ToyPhysicsBackend
 
 import tactile_core as tc
-from tactile_core.backend import PROTOCOL_METHODS, PhysicsBackend
+from tactile_core.physics.backend import PROTOCOL_METHODS, PhysicsBackend
 from tactile_core.testing import (
     ConformanceError,
     SensorEpisodes,

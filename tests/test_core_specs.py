@@ -11,9 +11,9 @@ import pytest
 import trimesh
 
 import tactile_core as tc
-from tactile_core.backend import pad_gap
 from tactile_core.meshing import object_mesh, tetrahedralize, write_vtk
-from tactile_core.resolve import resolve_object, resolve_robot
+from tactile_core.physics.backend import pad_gap
+from tactile_core.scene.resolve import resolve_object, resolve_robot
 from tactile_core.task import (
     SCENARIOS,
     EpisodeMonitor,
@@ -37,10 +37,10 @@ def test_import_tactile_core_imports_no_engine() -> None:
 
 def test_catalogue_has_the_papers_six_objects() -> None:
     papers = {"cylinder", "box", "cylinder_small", "box_small", "cylinder_large", "box_large"}
-    # Besides them: the shipped everyday shapes (tactile_core.shapes), in their own group, and
+    # Besides them: the shipped everyday shapes (tactile_core.scene.shapes), in their own group, and
     # whatever installed plugins declare (the example plugin of tests/plugin_pkg in CI).
     shipped = set(tc.OBJECTS.names()) - set(tc.OBJECTS.entry_point_names())
-    assert shipped == papers | set(tc.shapes.NOVEL_SHAPES)
+    assert shipped == papers | set(tc.scene.shapes.NOVEL_SHAPES)
     assert all(tc.get_object(n).group is None for n in papers)
     assert set(tc.TRAIN_OBJECTS) == {"cylinder", "box"}
     assert set(tc.TRAIN_OBJECTS).isdisjoint(tc.UNSEEN_OBJECTS)
@@ -160,7 +160,7 @@ def test_object_mesh_is_one_read_only_mesh_per_geometry() -> None:
 
 
 def test_pad_gap_is_measured_along_the_tcp_closing_axis() -> None:
-    tcp = tc.geometry.pose_from_rpy((0.1, 0.2, 0.3), (0.0, 0.0, np.pi / 2))  # x along world y
+    tcp = tc.base.geometry.pose_from_rpy((0.1, 0.2, 0.3), (0.0, 0.0, np.pi / 2))  # x along world y
     pads = np.repeat(tcp[None], 2, axis=0)
     pads[0, :3, 3] -= 0.03 * tcp[:3, 0]
     pads[1, :3, 3] += 0.03 * tcp[:3, 0] + [0.0, 0.0, 0.01]  # an offset along z is no gap
@@ -398,8 +398,8 @@ def test_the_scripted_squeeze_eases_in_to_end_on_target() -> None:
 
 
 def test_the_scripted_baseline_follows_the_gel_model_of_the_observed_tactile_image() -> None:
-    from tactile_core.env import TactileGraspEnv
-    from tactile_core.policies import TOUCH_PRESETS
+    from tactile_core.envs.grasp_env import TactileGraspEnv
+    from tactile_core.envs.policies import TOUCH_PRESETS
     from tactile_core.sensors import GelDepthSpec, ProprioSpec
 
     for model in ("indentation", "proximity"):
@@ -432,9 +432,16 @@ def test_specs_are_pure_data(tmp_path) -> None:
     local = {
         node.module
         for node in ast.walk(tree)
-        if isinstance(node, ast.ImportFrom) and node.level > 0
+        if isinstance(node, ast.ImportFrom)
+        and (node.level > 0 or str(node.module).startswith("tactile"))
+    } | {
+        alias.name
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Import)
+        for alias in node.names
+        if alias.name.startswith("tactile")
     }
-    assert local == {"validation"}, local
+    assert local == {"tactile_core.base.validation"}, local
     nowhere = str(tmp_path / "nowhere.obj")
     obj = tc.ObjectSpec(
         "nowhere", "mesh", None, 0.2, tc.get_object("box").material, mesh_file=nowhere

@@ -12,10 +12,10 @@ from kinematic_backend import register as register_kinematic
 
 import tactile_core as tc
 from tactile_core import make_backend
-from tactile_core.backend import pad_gap
-from tactile_core.env import TactileGraspEnv
+from tactile_core.envs.grasp_env import TactileGraspEnv
 from tactile_core.meshing import object_mesh
-from tactile_core.sensing_surface import sensing_surface
+from tactile_core.physics.backend import pad_gap
+from tactile_core.sensing.surface import sensing_surface
 
 BACKENDS = ["pybullet", "sapien"]  # shipped engines; plugins: tests/test_backend_conformance.py
 
@@ -49,7 +49,7 @@ def test_gymnasium_env_checker_passes_without_warnings(backend: str) -> None:
 def test_bad_configuration_is_refused_with_the_valid_choices(kwargs: dict, pattern: str) -> None:
     kwargs = {"backend": "pybullet", **kwargs}
     with pytest.raises(ValueError, match=pattern):
-        tc.env.TactileGraspEnv(**kwargs)
+        tc.envs.grasp_env.TactileGraspEnv(**kwargs)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -154,7 +154,7 @@ def test_env_and_backend_share_one_mesh_and_its_node_order(backend: str) -> None
         state = engine.state()
     finally:
         engine.close()
-    pose = tc.geometry.pose_from_rpy(scene.object_position_m, (0.0, 0.0, yaw))
+    pose = tc.base.geometry.pose_from_rpy(scene.object_position_m, (0.0, 0.0, yaw))
     placed = mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
     distance = np.linalg.norm(state.object_vertices[:, None] - placed[None], axis=2)
     np.testing.assert_array_equal(distance.argmin(axis=1), np.arange(len(placed)))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import tactile_core as tc
-from tactile_core.env import TactileGraspEnv
+from tactile_core.envs.grasp_env import TactileGraspEnv
 from tactile_core.task import contact_fraction
 
 FULL_SCALE_N = 10.0  # GelDepthSpec.full_scale_force_n

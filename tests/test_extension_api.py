@@ -77,7 +77,7 @@ def test_plugin_helpers_are_exported(name: str) -> None:
 def test_validation_helpers_and_require_command_are_public() -> None:
     assert "require_command" in tc.__all__
     with pytest.raises(ValueError, match="max_force_n"):
-        tc.validation.require_positive("max_force_n", -1.0)
+        tc.base.validation.require_positive("max_force_n", -1.0)
 
 
 def test_calibration_names_still_import_from_gel_rgb() -> None:
@@ -131,7 +131,7 @@ def test_digit_like_preset_fits_the_2f85_pad_and_is_refused_on_a_smaller_one() -
 
 def test_register_robot_refuses_a_urdf_the_env_would_refuse(tmp_path) -> None:
     base = tc.get_robot("floating_2f85")
-    source = tc.catalogue.resolve_robot_file(base.gripper.urdf).read_text()
+    source = tc.scene.catalogue.resolve_robot_file(base.gripper.urdf).read_text()
     good, bad = tmp_path / "good.urdf", tmp_path / "bad.urdf"
     good.write_text(source)
     bad.write_text(source.replace('"right_pad"', '"right_pad_renamed"'))

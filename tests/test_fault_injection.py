@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import tactile_core as tc
-from tactile_core.backend import BACKENDS, BackendState, SimulationError
-from tactile_core.evaluation import evaluate
+from tactile_core.envs.evaluation import evaluate
+from tactile_core.physics.backend import BACKENDS, BackendState, SimulationError
 
 STATE_FIELDS = [f.name for f in fields(BackendState)]
 FAULTS = [(name, v) for name in STATE_FIELDS for v in ("nan", "inf")] + [

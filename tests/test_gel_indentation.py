@@ -11,8 +11,8 @@ import pytest
 import trimesh
 from pad_scenes import pad_scene, pad_state
 
-from tactile_core.backend import BackendState
-from tactile_core.observation import SensorSuite
+from tactile_core.envs.observation import SensorSuite
+from tactile_core.physics.backend import BackendState
 from tactile_core.sensors import GelDepthSpec, SensorContext, build_sensors
 from tactile_core.sensors.indentation import indentation_m
 

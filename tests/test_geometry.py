@@ -1,11 +1,11 @@
-"""The pose helpers the backends share (tactile_core.geometry)."""
+"""The pose helpers the backends share (tactile_core.base.geometry)."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tactile_core.geometry import pose_to_xyz_ypr
+from tactile_core.base.geometry import pose_to_xyz_ypr
 
 
 def _pose(xyz: tuple[float, float, float], yaw: float, pitch: float, roll: float) -> np.ndarray:

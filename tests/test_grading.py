@@ -1,4 +1,4 @@
-"""Simulation meshes graded where the pads press (tactile_core.grading, ObjectSpec fields).
+"""Simulation meshes graded where the pads press (tactile_core.physics.grading, ObjectSpec fields).
 
 The layouts put node lines at the pad patch's edges and on the axes, are fine at the contact
 faces and coarse away from them; the meshes are valid; the spec refuses bad settings naming
@@ -22,11 +22,11 @@ from backends.sapien.backend import SapienBackend
 from benchmarks.fidelity import grading as grading_benchmark
 from benchmarks.fidelity.engine_curves import load_reference
 from benchmarks.fidelity.grading import linear_fem_from_contact_mm
-from tactile_core.calibration import entry_for, modulus_factor
-from tactile_core.env import TactileGraspEnv
-from tactile_core.grading import box_axes, cylinder_axes, graded_axis, graded_object
+from tactile_core.envs.grasp_env import TactileGraspEnv
 from tactile_core.meshing import object_mesh, tetrahedralize
-from tactile_core.sensing_surface import sensing_surface
+from tactile_core.physics.calibration import entry_for, modulus_factor
+from tactile_core.physics.grading import box_axes, cylinder_axes, graded_axis, graded_object
+from tactile_core.sensing.surface import sensing_surface
 
 PATCH = (0.02, 0.04)
 

@@ -54,16 +54,16 @@ def test_every_preset_builds_valid_training_configs(name: str, tmp_path) -> None
 
 
 def test_a_proximity_sweep_trains_and_evaluates_on_the_papers_image(tmp_path, monkeypatch) -> None:
-    import tactile_core.env
+    import tactile_core.envs.grasp_env
 
     seen: list[str] = []
-    original = tactile_core.env.TactileGraspEnv.__init__
+    original = tactile_core.envs.grasp_env.TactileGraspEnv.__init__
 
     def spy(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
         seen.append(kwargs.get("gel_model", "indentation"))
         original(self, *args, **kwargs)
 
-    monkeypatch.setattr(tactile_core.env.TactileGraspEnv, "__init__", spy)
+    monkeypatch.setattr(tactile_core.envs.grasp_env.TactileGraspEnv, "__init__", spy)
     preset = replace(get_sweep_preset("smoke"), gel_model="proximity")
     plan = Sweep(preset, tmp_path, "sapien", ["sapien"])
     for job in plan.train_jobs():

@@ -65,9 +65,11 @@ def _plant(copy: Path, module: str, code: str) -> str:
 
 def test_an_upward_import_inside_a_function_breaks_the_layers(copy: Path) -> None:
     out = _plant(
-        copy, "tactile_core/specs.py", "def _planted():\n    import tactile_core.env  # noqa\n"
+        copy,
+        "tactile_core/specs.py",
+        "def _planted():\n    import tactile_core.envs.grasp_env  # noqa\n",
     )
-    assert "tactile_core.specs is not allowed to import tactile_core.env" in out
+    assert "tactile_core.specs is not allowed to import tactile_core.envs" in out
 
 
 def test_an_engine_import_in_the_encoders_breaks_a_contract(copy: Path) -> None:
@@ -76,5 +78,8 @@ def test_an_engine_import_in_the_encoders_breaks_a_contract(copy: Path) -> None:
 
 
 def test_type_checking_imports_are_left_out(copy: Path) -> None:
-    code = "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import tactile_core.env\n"
+    code = (
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    import tactile_core.envs.grasp_env\n"
+    )
     assert _plant(copy, "tactile_core/specs.py", code) == ""

@@ -21,7 +21,6 @@ import pytest
 import trimesh
 
 import tactile_core as tc
-from tactile_core.catalogue import SOFT_SHELL
 from tactile_core.meshing import (
     CACHE_ENV,
     QUALITY_LIMITS,
@@ -30,8 +29,9 @@ from tactile_core.meshing import (
     pinned_mesh_path,
     tetrahedralize,
 )
-from tactile_core.resolve import resolve_object
-from tactile_core.shapes import NOVEL_SHAPES, SURFACES, prism
+from tactile_core.scene.catalogue import SOFT_SHELL
+from tactile_core.scene.resolve import resolve_object
+from tactile_core.scene.shapes import NOVEL_SHAPES, SURFACES, prism
 
 MIN_DIHEDRAL_DEG = 5.0
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -161,7 +161,7 @@ def test_meshes_are_the_same_in_every_call_and_every_process(fresh_cache, tmp_pa
     np.testing.assert_array_equal(second.vertices, third.vertices)
     np.testing.assert_array_equal(second.tets, third.tets)
     code = (
-        "import hashlib, sys; import tactile_core as tc; from tactile_core.catalogue import "
+        "import hashlib, sys; import tactile_core as tc; from tactile_core.scene.catalogue import "
         "SOFT_SHELL\n"
         "s = tc.ObjectSpec('torus', 'mesh', None, 0.2, SOFT_SHELL, mesh_file=sys.argv[1], "
         "rest_pose='as_given')\n"
@@ -186,7 +186,7 @@ def test_the_shipped_shapes_are_pinned_and_identical_in_a_fresh_process(tmp_path
     here = {n: tc.tetrahedralize(tc.get_object(n)) for n in NOVEL_SHAPES}
     code = (
         "import hashlib; import tactile_core as tc\n"
-        "for n in tc.shapes.NOVEL_SHAPES:\n"
+        "for n in tc.scene.shapes.NOVEL_SHAPES:\n"
         "    m = tc.tetrahedralize(tc.get_object(n))\n"
         "    print(n, hashlib.sha256(m.vertices.tobytes() + m.tets.tobytes()).hexdigest())\n"
     )
@@ -209,7 +209,7 @@ def test_importing_the_library_writes_nothing(tmp_path) -> None:
     env = {**os.environ, "HOME": str(tmp_path), "XDG_CACHE_HOME": str(tmp_path / "xdg")}
     env.pop(CACHE_ENV, None)
     subprocess.run(
-        [sys.executable, "-c", "import tactile_core, tactile_core.shapes"],
+        [sys.executable, "-c", "import tactile_core, tactile_core.scene.shapes"],
         check=True,
         env=env,
         cwd=tmp_path,
@@ -329,7 +329,7 @@ def test_the_shipped_shapes_fit_the_gripper_and_are_well_meshed() -> None:
 @pytest.mark.parametrize("backend", ["pybullet", "sapien"])
 def test_a_mesh_file_object_loads_and_steps_on_each_engine(fresh_cache, tmp_path, backend) -> None:
     pytest.importorskip(backend)
-    from tactile_core.geometry import pose_from_rpy
+    from tactile_core.base.geometry import pose_from_rpy
 
     path = tmp_path / "l_shape.obj"
     l_shape().export(path)
@@ -359,7 +359,7 @@ def test_a_mesh_file_object_loads_and_steps_on_each_engine(fresh_cache, tmp_path
 # --------------------------------------------------------------------------- reproducible meshes
 
 MESH_HASH_CODE = (
-    "import hashlib, sys, trimesh; import tactile_core as tc; from tactile_core.catalogue "
+    "import hashlib, sys, trimesh; import tactile_core as tc; from tactile_core.scene.catalogue "
     "import SOFT_SHELL\n"
     "if sys.argv[2] == 'other first':  # another history in this process: another mesh first\n"
     "    trimesh.creation.icosphere(subdivisions=2, radius=0.03).export(sys.argv[1] + '.stl')\n"
@@ -466,7 +466,7 @@ def test_a_surface_of_two_parts_is_refused_on_pybullet_at_gym_make(fresh_cache, 
         assert not any(fresh_cache.glob("*.npz")), "refused before it was meshed"
     finally:
         tc.OBJECTS.remove(name)
-    from tactile_core.resolve import check_object_for_backend
+    from tactile_core.scene.resolve import check_object_for_backend
 
     check_object_for_backend("pybullet", tc.get_object("ball"))  # one part: fine
 
@@ -491,7 +491,7 @@ def test_a_message_about_a_turned_surface_names_the_users_file(tmp_path) -> None
     # A mesh turned to its stable rest pose is meshed from a file the library writes; what
     # goes wrong with it must still name the user's file.
     from tactile_core.meshing.surface import mesh_source
-    from tactile_core.rest_pose import rest_object
+    from tactile_core.scene.rest_pose import rest_object
 
     path = tmp_path / "tall_block.stl"
     trimesh.creation.box(extents=(0.03, 0.04, 0.09)).export(path)  # stands on its small face

@@ -15,9 +15,9 @@ import gymnasium as gym  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import tactile_core as tc  # noqa: E402
-from tactile_core.backend import GripperCommand, make_backend  # noqa: E402
-from tactile_core.geometry import pose_from_rpy  # noqa: E402
+from tactile_core.base.geometry import pose_from_rpy  # noqa: E402
 from tactile_core.meshing import object_mesh  # noqa: E402
+from tactile_core.physics.backend import GripperCommand, make_backend  # noqa: E402
 from tactile_core.task.state_check import state_fault  # noqa: E402
 from tactile_core.testing import backend_checks, check_backend  # noqa: E402
 from tactile_core.testing.common import grasp_scene  # noqa: E402

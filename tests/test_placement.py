@@ -1,4 +1,4 @@
-"""Placement and reachability (tactile_core.placement) and backend capabilities: mesh objects
+"""Placement and reachability (tactile_core.scene.placement) and backend capabilities: mesh objects
 rest on their most stable face, the grasp height accounts for the finger length, and objects
 or robots that cannot work are refused when the env is built, with the numbers."""
 
@@ -14,9 +14,9 @@ import trimesh
 from kinematic_backend import KinematicBackend, register
 
 import tactile_core as tc
-from tactile_core.env import TactileGraspEnv
-from tactile_core.geometry import pose_from_rpy
-from tactile_core.placement import (
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.scene.placement import (
     FLOOR_CLEARANCE_M,
     GraspLimits,
     gripper_reach,
@@ -267,8 +267,8 @@ def test_a_mesh_object_is_refused_by_a_backend_without_mesh_objects(
 
 
 def test_the_engines_declare_what_they_run() -> None:
-    known = set(tc.backend.CAPABILITIES)
-    assert tc.backend.declared_capabilities("pybullet") == known
-    sapien = tc.backend.declared_capabilities("sapien")
+    known = set(tc.physics.backend.CAPABILITIES)
+    assert tc.physics.backend.declared_capabilities("pybullet") == known
+    sapien = tc.physics.backend.declared_capabilities("sapien")
     assert {"floating_base", "mesh_objects"} <= sapien <= known
-    assert tc.backend.declared_capabilities(KINEMATIC) is None  # undeclared: not checked
+    assert tc.physics.backend.declared_capabilities(KINEMATIC) is None  # undeclared: not checked

@@ -182,7 +182,7 @@ def test_import_tactile_core_imports_no_engine_and_no_plugin(plugin_path: Path) 
     result = run_python(
         f"""
         import json, sys
-        import tactile_core, tactile_core.sensors, tactile_core.env
+        import tactile_core, tactile_core.sensors, tactile_core.envs.grasp_env
         bad = [m for m in sys.modules
                if m.split(".")[0] in ("pybullet", "sapien", "backends", "{MODULE}")]
         print(json.dumps(bad))

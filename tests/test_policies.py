@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import tactile_core as tc
-from tactile_core.catalogue import ROBOTS_DIR
-from tactile_core.env import TactileGraspEnv
+from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.envs.policies import pad_force_from_image, pad_forces_from_image
 from tactile_core.meshing import object_mesh
-from tactile_core.policies import pad_force_from_image, pad_forces_from_image
+from tactile_core.scene.catalogue import ROBOTS_DIR
 from tactile_core.sensors import ProprioSpec
 from tactile_core.sensors.gel_depth import GelDepthSpec
 from tactile_core.sensors.indentation import indentation_m

@@ -32,7 +32,7 @@ from tactile_core import (
     make_backend,
     tetrahedralize,
 )
-from tactile_core.urdf import robot_visuals
+from tactile_core.scene.urdf import robot_visuals
 
 DT = SimulationSpec().control_dt_s
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import tactile_core as tc
-from tactile_core.registry import Registry
+from tactile_core.base.registry import Registry
 
 GROUP = "tactile_grasp_test.things"
 
@@ -142,9 +142,9 @@ def test_overwrite_refusal_type_check_remove_and_unknown_names(things: Registry[
 
 def test_every_registry_is_the_one_type_with_an_entry_point_group() -> None:
     from encoders.registry import ENCODERS
-    from tactile_core.render import RENDERERS
+    from tactile_core.scene.shapes import SURFACES
+    from tactile_core.sensing.render import RENDERERS
     from tactile_core.sensors import SENSORS
-    from tactile_core.shapes import SURFACES
     from tactile_core.task import LIFT_PATHS
 
     registries = {
@@ -166,11 +166,11 @@ def test_every_registry_is_the_one_type_with_an_entry_point_group() -> None:
 def test_register_object_and_robot_decorators() -> None:
     spec = replace(tc.get_object("box"), name="registry_test_box", mass_kg=0.3)
     try:
-        assert tc.catalogue.register_object(spec) is spec
+        assert tc.scene.catalogue.register_object(spec) is spec
         with pytest.raises(ValueError, match="already registered"):
-            tc.catalogue.register_object(spec)
+            tc.scene.catalogue.register_object(spec)
 
-        @tc.catalogue.register_object(overwrite=True)
+        @tc.scene.catalogue.register_object(overwrite=True)
         def heavier() -> tc.ObjectSpec:
             return replace(spec, mass_kg=0.6)
 
@@ -178,13 +178,13 @@ def test_register_object_and_robot_decorators() -> None:
         with pytest.raises(ValueError, match="registered as 'other' is named 'registry_test_box'"):
             tc.OBJECTS.add("other", spec)
         with pytest.raises(ValueError, match="must be a ObjectSpec"):
-            tc.catalogue.register_object(lambda: 3)
+            tc.scene.catalogue.register_object(lambda: 3)
     finally:
         tc.OBJECTS.remove("registry_test_box")
     robot = replace(tc.get_robot("floating_2f85"), name="registry_test_robot")
     try:
 
-        @tc.catalogue.register_robot
+        @tc.scene.catalogue.register_robot
         def make_robot() -> tc.RobotSpec:
             return robot
 
@@ -258,10 +258,10 @@ def test_scenario_path_is_checked_against_the_live_lift_paths() -> None:
 
 
 def test_one_registry_type_importable_without_the_core() -> None:
-    # tactile_core.registry re-exports the dependency-free leaf: one class, both names work.
+    # tactile_core.base.registry re-exports the dependency-free leaf: one class, both names work.
     import doctest
 
-    import tactile_core.registry as core_registry
+    import tactile_core.base.registry as core_registry
     import tactile_registry
 
     assert tc.Registry is core_registry.Registry is tactile_registry.Registry
@@ -273,7 +273,5 @@ def test_one_registry_type_importable_without_the_core() -> None:
         "print(sorted(m for m in sys.modules if m.split('.')[0] in\n"
         "             {'tactile_core', 'encoders', 'numpy', 'torch'}))\n"
     )
-    proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True
-    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert proc.stdout.strip() == "[]"

@@ -17,14 +17,12 @@ import pytest
 
 import tactile_core as tc
 from tactile_core import GripperCommand, SceneSpec, get_object, get_robot, make_backend
-from tactile_core.catalogue import ROBOTS_DIR
-from tactile_core.env import TactileGraspEnv
+from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.envs.observation import SensorSuite, scene_geometry
 from tactile_core.meshing import object_mesh
-from tactile_core.observation import SensorSuite, scene_geometry
-from tactile_core.resolve import resolve_robot
-from tactile_core.sensors.base import SensorContext
-from tactile_core.task.grasp import grasp_steps_for
-from tactile_core.urdf import (
+from tactile_core.scene.catalogue import ROBOTS_DIR
+from tactile_core.scene.resolve import resolve_robot
+from tactile_core.scene.urdf import (
     check_pad_spec,
     check_robot_urdf,
     finger_joint_limits,
@@ -35,6 +33,8 @@ from tactile_core.urdf import (
     urdf_pad_size,
     urdf_visuals,
 )
+from tactile_core.sensors.base import SensorContext
+from tactile_core.task.grasp import grasp_steps_for
 
 F2F85 = get_robot("floating_2f85")
 PANDA = get_robot("panda")

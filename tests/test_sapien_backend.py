@@ -17,8 +17,8 @@ if importlib.util.find_spec("sapien") is None:
 
 import tactile_core as tc
 from tactile_core import GripperCommand, SceneSpec
-from tactile_core.geometry import pose_from_rpy
-from tactile_core.urdf import robot_visuals
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.scene.urdf import robot_visuals
 
 ROBOT = tc.get_robot("floating_2f85")
 

@@ -1,4 +1,4 @@
-"""The Stable-Baselines3 route (``tactile_core.wrappers.SB3ImageObservation``) and what the
+"""The Stable-Baselines3 route (``tactile_core.envs.wrappers.SB3ImageObservation``) and what the
 package installs.
 
 The mapping tests run on spaces alone; the SB3 tests on the real env (PyBullet, 64 px): SB3's
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from tactile_core.wrappers import ImageMapping, SB3ImageObservation, image_keys_of
+from tactile_core.envs.wrappers import ImageMapping, SB3ImageObservation, image_keys_of
 
 SIZE = 64
 REPO = Path(__file__).resolve().parents[1]

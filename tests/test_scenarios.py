@@ -89,7 +89,9 @@ def test_novel_shapes_draws_the_everyday_group(registered, monkeypatch) -> None:
     assert set(SCENARIOS.get("novel_shapes").object_names(ROBOT)) >= {a, b}
     # A module may list a group by name; read lazily, and a missing module lists nothing.
     monkeypatch.setitem(
-        scenarios_module.GROUP_SOURCES, "from_module", ("tactile_core.catalogue", "TRAIN_OBJECTS")
+        scenarios_module.GROUP_SOURCES,
+        "from_module",
+        ("tactile_core.scene.catalogue", "TRAIN_OBJECTS"),
     )
     monkeypatch.setitem(
         scenarios_module.GROUP_SOURCES, "no_module", ("tactile_core.no_such_module", "NAMES")

@@ -16,12 +16,13 @@ import pytest
 import trimesh
 
 import tactile_core as tc
-from tactile_core.backend import BackendState
-from tactile_core.catalogue import SOFT_SHELL
-from tactile_core.env import TactileGraspEnv
+from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.envs.observation import scene_geometry
 from tactile_core.meshing import CACHE_ENV, clear_mesh_cache, object_mesh, object_surface
-from tactile_core.observation import scene_geometry
-from tactile_core.sensing_surface import (
+from tactile_core.physics.backend import BackendState
+from tactile_core.scene.catalogue import SOFT_SHELL
+from tactile_core.scene.urdf import robot_link_names, robot_visuals
+from tactile_core.sensing.surface import (
     REST_TOLERANCE_M,
     SensingSurface,
     sensing_surface,
@@ -31,7 +32,6 @@ from tactile_core.sensors import GelDepthSpec, GelMarkersSpec, SensorContext, bu
 from tactile_core.sensors.cameras import CAMERA_OBJECT_RESOLUTION_M, SegmentationSpec
 from tactile_core.sensors.tracking import shared_tracker
 from tactile_core.specs import SENSING_RESOLUTION_M, SENSING_RESOLUTION_RANGE_M
-from tactile_core.urdf import robot_link_names, robot_visuals
 
 ROBOT = tc.get_robot("floating_2f85")
 LINKS = tuple(robot_link_names(ROBOT))
@@ -465,9 +465,9 @@ def _ortho_depth_unculled(view, vertices, faces):
     """The pad depth with no culling before the scan: the depth range test, then every face."""
     zbuf = np.full(view.rows * view.cols, np.inf)
     fz = vertices[:, 2][faces]
-    keep = tc.render.raster.cull_depth_range(fz, view.z_near_m, view.z_far_m)
+    keep = tc.sensing.render.raster.cull_depth_range(fz, view.z_near_m, view.z_far_m)
     col, row = view.to_pixels(vertices[:, :2])
-    flat, z, _ = tc.render.raster.scan_triangles(
+    flat, z, _ = tc.sensing.render.raster.scan_triangles(
         col[faces[keep]], row[faces[keep]], fz[keep], view.rows, view.cols
     )
     ok = z >= view.z_near_m
@@ -476,7 +476,7 @@ def _ortho_depth_unculled(view, vertices, faces):
 
 
 def test_culling_outside_the_pad_keeps_a_soup_of_edge_straddling_triangles_bit_for_bit() -> None:
-    from tactile_core.render.raster import OrthoView, ortho_depth
+    from tactile_core.sensing.render.raster import OrthoView, ortho_depth
 
     view = OrthoView(rows=16, cols=8, width_m=0.02, length_m=0.04, z_near_m=-0.001, z_far_m=0.003)
     rng = np.random.default_rng(3)
@@ -502,7 +502,7 @@ def test_pad_images_of_scripted_episodes_are_those_of_the_unculled_renderer(
     # Every pad depth the default sensors render in a scripted episode (64 px), checked against
     # the rendering of every face: the tactile image must not move by even one uint8 step.
     pytest.importorskip(backend if backend != "sapien" else "sapien")
-    raster = tc.render.raster
+    raster = tc.sensing.render.raster
     rendered = raster.ortho_depth
     touched = []
 

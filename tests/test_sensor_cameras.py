@@ -12,9 +12,10 @@ import pytest
 import trimesh
 
 import tactile_core as tc
-from tactile_core.backend import BackendState
-from tactile_core.geometry import pose_from_rpy
-from tactile_core.render.raster import perspective_labels, perspective_surface
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.physics.backend import BackendState
+from tactile_core.scene.urdf import robot_link_names
+from tactile_core.sensing.render.raster import perspective_labels, perspective_surface
 from tactile_core.sensors import (
     OBJECT_LABEL,
     ROBOT_LABEL,
@@ -31,7 +32,6 @@ from tactile_core.sensors import (
 )
 from tactile_core.sensors.camera_rgbd import FLOOR_LABEL, WRIST_CAMERA
 from tactile_core.specs import CameraSpec
-from tactile_core.urdf import robot_link_names
 
 FAR = 3.0
 LINKS = ("palm", "finger")
@@ -496,7 +496,7 @@ def test_the_wrist_camera_sees_the_object_during_the_grasp(backend):
 @pytest.mark.parametrize("backend", ["pybullet", "sapien"])
 def test_back_face_culling_is_exact_over_an_episode(backend: str) -> None:
     """Culled and unculled surfaces agree on every pixel of a scripted grasp."""
-    from tactile_core.render.raster import perspective_surface
+    from tactile_core.sensing.render.raster import perspective_surface
 
     env = gym.make(
         tc.ENV_ID,

@@ -53,6 +53,6 @@ def test_explicit_default_specs_give_the_same_episode() -> None:
 
 
 def test_default_keys_and_space() -> None:
-    env = tc.env.TactileGraspEnv(backend="sapien", image_size=64)
+    env = tc.envs.grasp_env.TactileGraspEnv(backend="sapien", image_size=64)
     assert list(env.observation_space.spaces) == ["proprio", "segmentation", "tactile"]
     env.close()

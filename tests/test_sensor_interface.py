@@ -127,6 +127,6 @@ def test_sensor_names_include_the_paper_defaults() -> None:
 def test_agents_default_sensor_tuple_is_the_envs() -> None:
     """agents stays importable without tactile_core, so it keeps its own copy: kept equal."""
     from agents.config import DEFAULT_SENSORS as AGENT_DEFAULT
-    from tactile_core.observation import DEFAULT_SENSORS
+    from tactile_core.envs.observation import DEFAULT_SENSORS
 
     assert AGENT_DEFAULT == DEFAULT_SENSORS

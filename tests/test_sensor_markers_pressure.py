@@ -17,10 +17,11 @@ from pad_scenes import pad_state
 
 import tactile_core as tc
 from tactile_core import GripperCommand, SceneSpec, make_backend
-from tactile_core.backend import BackendState
-from tactile_core.geometry import invert, pose_from_rpy
+from tactile_core.base.geometry import invert, pose_from_rpy
+from tactile_core.envs.observation import scene_geometry
 from tactile_core.meshing import object_mesh
-from tactile_core.observation import scene_geometry
+from tactile_core.physics.backend import BackendState
+from tactile_core.scene.urdf import robot_visuals
 from tactile_core.sensors import (
     GelMarkersSensor,
     GelMarkersSpec,
@@ -30,7 +31,6 @@ from tactile_core.sensors import (
     SensorContext,
 )
 from tactile_core.sensors.tracking import shared_tracker
-from tactile_core.urdf import robot_visuals
 
 CONTEXT = SensorContext(image_size_px=64)
 GEL = 0.003

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 import trimesh
 
-import tactile_core.render as render
-from tactile_core.render import (
+import tactile_core.sensing.render as render
+from tactile_core.sensing.render import (
     RENDERERS,
     RendererBackend,
     RendererUnavailableError,
     renderer_names,
 )
-from tactile_core.render.raster import NumpyCameraRenderer, NumpyTactileRenderer
+from tactile_core.sensing.render.raster import NumpyCameraRenderer, NumpyTactileRenderer
 from tactile_core.sensors import OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera, TactileSensor
 from tactile_core.specs import CameraSpec, TactileSensorSpec
 
@@ -389,7 +389,7 @@ def test_auto_falls_back_to_numpy_with_one_warning(monkeypatch):
 
 def test_import_has_no_gl_side_effects():
     code = (
-        "import os, sys, tactile_core, tactile_core.sensors, tactile_core.render;"
+        "import os, sys, tactile_core, tactile_core.sensors, tactile_core.sensing.render;"
         "assert 'pyrender' not in sys.modules and 'OpenGL' not in sys.modules, 'GL imported';"
         "assert 'PYOPENGL_PLATFORM' not in os.environ, 'env var set'"
     )
@@ -401,7 +401,7 @@ def test_broken_gl_platform_forced_error_and_auto_fallback():
     # A GL platform that cannot make a context here: "pyrender" fails clearly, "auto" warns once.
     code = (
         "import warnings\n"
-        "from tactile_core.render import RendererUnavailableError\n"
+        "from tactile_core.sensing.render import RendererUnavailableError\n"
         "from tactile_core.sensors import TactileSensor\n"
         "from tactile_core.specs import TactileSensorSpec\n"
         "try:\n"

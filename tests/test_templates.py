@@ -143,7 +143,7 @@ def test_robot_template_copy_registers_and_passes_the_interface_checks(tmp_path:
     assert len(out["checks"]) == 6
 
 
-PUBLIC_MODULES_WITHOUT_ALL = ("tactile_core.validation", "tactile_core.backend")
+PUBLIC_MODULES_WITHOUT_ALL = ("tactile_core.base.validation", "tactile_core.physics.backend")
 """Documented public modules whose every name without a leading underscore is public."""
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from tactile_core.urdf import (
+from tactile_core.scene.urdf import (
     link_geometry_points,
     urdf_joint_limits,
     write_urdf_without_visuals,
@@ -57,7 +57,7 @@ def test_only_the_urdf_reader_parses_xml() -> None:
         for path in (REPO_ROOT / package).rglob("*.py")
         if XML_PARSERS.search(path.read_text(encoding="utf-8"))
     )
-    assert parsers == ["tactile_core/urdf.py"]
+    assert parsers == ["tactile_core/scene/urdf.py"]
 
 
 @pytest.mark.parametrize("mesh", ["package://pkg/meshes/cube.obj", "../meshes/cube.obj"])

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import tactile_core as tc
-from tactile_core.env import TactileGraspEnv
-from tactile_core.variation import VARIATIONS, VariationSpec, resolve_variation
+from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.scene.variation import VARIATIONS, VariationSpec, resolve_variation
 
 BACKENDS = ["pybullet", "sapien"]
 

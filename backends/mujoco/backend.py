@@ -30,7 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from tactile_core.backend import (
+from tactile_core.base.geometry import pose_from_rpy, pose_to_xyz_ypr
+from tactile_core.meshing import TetMesh, object_mesh
+from tactile_core.physics.backend import (
     BackendState,
     GripperCommand,
     SimulationError,
@@ -38,15 +40,13 @@ from tactile_core.backend import (
     register_backend,
     require_command,
 )
-from tactile_core.calibration import scene_modulus_factor
-from tactile_core.geometry import pose_from_rpy, pose_to_xyz_ypr
-from tactile_core.meshing import TetMesh, object_mesh
+from tactile_core.physics.calibration import scene_modulus_factor
 from tactile_core.specs import GripperSpec, SceneSpec
 
 from .model import BuiltModel, ContactParams, DriveGains, build_model
 
 STIFFNESS_CALIBRATION_PATH = Path(__file__).with_name("stiffness_calibration.json")
-"""The MuJoCo table of :mod:`tactile_core.calibration` (shipped with the backend)."""
+"""The MuJoCo table of :mod:`tactile_core.physics.calibration` (shipped with the backend)."""
 BLOW_UP_DISTANCE_M = 100.0
 """A node beyond this distance (m) from the origin means the simulation has exploded."""
 ARM_START_TOLERANCE_M = 0.005
@@ -91,7 +91,7 @@ class MujocoBackend:
 
     name: ClassVar[str] = "mujoco"
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
-    """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
+    """What this engine runs (see :data:`tactile_core.physics.backend.CAPABILITIES`)."""
     default_physics_dt_s: ClassVar[float] = 0.002
     """Physics step (s) where the spec gives none for :attr:`name`: the longest at which the
     contacts stay stable; ``benchmarks/bench_physics_mujoco.py`` tabulates what a shorter
@@ -107,7 +107,8 @@ class MujocoBackend:
     ik_damping: ClassVar[float] = 1e-4
     stiffness_calibration_path: ClassVar[Path | None] = STIFFNESS_CALIBRATION_PATH
     """This engine's table of modulus factors fitted against the FEM reference
-    (:mod:`tactile_core.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes it),
+    (:mod:`tactile_core.physics.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes
+    it),
     applied with ``SimulationSpec.stiffness="reference"``."""
 
     def __init__(self) -> None:
@@ -425,7 +426,7 @@ class MujocoBackend:
         pose: NDArray[np.float64], near: NDArray[np.float64] | None = None
     ) -> NDArray[np.float64]:
         """Virtual joint values (x, y, z, yaw, pitch, roll) of a palm pose, angles nearest
-        ``near`` (:func:`tactile_core.geometry.pose_to_xyz_ypr`)."""
+        ``near`` (:func:`tactile_core.base.geometry.pose_to_xyz_ypr`)."""
         return pose_to_xyz_ypr(pose, near)
 
     def _fk(self, q: NDArray[np.float64]) -> mujoco.MjData:

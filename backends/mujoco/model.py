@@ -27,8 +27,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tactile_core.catalogue import resolve_robot_file
 from tactile_core.meshing import TetMesh
+from tactile_core.scene.catalogue import resolve_robot_file
 from tactile_core.specs import SceneSpec
 
 # Collision bits. A pair collides when (contype_a & conaffinity_b) or (contype_b &

@@ -1,4 +1,4 @@
-"""PyBullet implementation of :class:`tactile_core.backend.PhysicsBackend`.
+"""PyBullet implementation of :class:`tactile_core.physics.backend.PhysicsBackend`.
 
 One backend instance owns one ``DIRECT`` physics client; every PyBullet call passes its id, so
 several backends can live in one process. ``load`` resets the whole deformable world and
@@ -15,7 +15,9 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation, Slerp
 
-from tactile_core.backend import (
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.meshing import TetMesh
+from tactile_core.physics.backend import (
     BackendState,
     GripperCommand,
     SimulationError,
@@ -23,10 +25,8 @@ from tactile_core.backend import (
     register_backend,
     require_command,
 )
-from tactile_core.calibration import scene_modulus_factor
-from tactile_core.catalogue import resolve_robot_file
-from tactile_core.geometry import pose_from_rpy
-from tactile_core.meshing import TetMesh
+from tactile_core.physics.calibration import scene_modulus_factor
+from tactile_core.scene.catalogue import resolve_robot_file
 from tactile_core.specs import PHYSICS_DT_S, SceneSpec
 
 from .arm import ArmDrive
@@ -41,7 +41,7 @@ from .gripper import (
 from .softbody import SoftObject, load_soft_object, quiet_stdout
 
 STIFFNESS_CALIBRATION_PATH = Path(__file__).with_name("stiffness_calibration.json")
-"""The PyBullet table of :mod:`tactile_core.calibration` (shipped with the backend)."""
+"""The PyBullet table of :mod:`tactile_core.physics.calibration` (shipped with the backend)."""
 MAX_INTERNAL_DT_S = 0.001
 """Longest engine step (s) at which the FEM soft bodies stay stable under a squeeze."""
 FLOOR_HALF_THICKNESS_M = 0.05
@@ -64,14 +64,15 @@ class PyBulletBackend:
 
     name: ClassVar[str] = "pybullet"
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
-    """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
+    """What this engine runs (see :data:`tactile_core.physics.backend.CAPABILITIES`)."""
     max_object_mesh_parts: ClassVar[int] = 1  # loadSoftBody spins for minutes on more parts
     default_physics_dt_s: ClassVar[float] = dict(PHYSICS_DT_S)["pybullet"]
     """Physics step (s) where the spec gives none for :attr:`name` (a subclass registered
     under another name steps like PyBullet)."""
     stiffness_calibration_path: ClassVar[Path | None] = STIFFNESS_CALIBRATION_PATH
     """This engine's table of modulus factors fitted against the FEM reference
-    (:mod:`tactile_core.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes it),
+    (:mod:`tactile_core.physics.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes
+    it),
     applied with ``SimulationSpec.stiffness="reference"``. ``None``: the spec's modulus."""
 
     def __init__(self) -> None:

@@ -27,8 +27,8 @@ import sapien.physx as physx
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from tactile_core.scene.urdf import urdf_joint_limits
 from tactile_core.specs import RobotSpec
-from tactile_core.urdf import urdf_joint_limits
 
 from .gripper import DriveGains, GripperArticulation, finger_drive_gains, load_urdf_builder
 

@@ -19,17 +19,17 @@ import sapien
 import sapien.physx as physx
 from numpy.typing import NDArray
 
-from tactile_core.backend import (
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.meshing import TetMesh, object_mesh
+from tactile_core.physics.backend import (
     BackendState,
     GripperCommand,
     pad_gap,
     register_backend,
     require_command,
 )
-from tactile_core.calibration import scene_modulus_factor
-from tactile_core.catalogue import resolve_robot_file
-from tactile_core.geometry import pose_from_rpy
-from tactile_core.meshing import TetMesh, object_mesh
+from tactile_core.physics.calibration import scene_modulus_factor
+from tactile_core.scene.catalogue import resolve_robot_file
 from tactile_core.specs import PHYSICS_DT_S, ObjectSpec, SceneSpec
 
 from .arm import ArmGripper
@@ -50,7 +50,7 @@ _BLOW_UP_DISTANCE_M = 100.0
 
 _ModelKey = tuple[ObjectSpec, tuple[float, float], float, float]
 STIFFNESS_CALIBRATION_PATH = Path(__file__).with_name("stiffness_calibration.json")
-"""The SAPIEN table of :mod:`tactile_core.calibration` (shipped with the backend)."""
+"""The SAPIEN table of :mod:`tactile_core.physics.calibration` (shipped with the backend)."""
 _MODEL_CACHE: dict[_ModelKey, tuple[TetMesh, ParticleModel]] = {}
 _NODE_TOLERANCE_M = 1e-6
 """Largest distance (m) of a spawned particle from its mesh node (PhysX poses are float32)."""
@@ -88,7 +88,7 @@ class SapienBackend:
 
     name: ClassVar[str] = "sapien"
     capabilities: ClassVar[frozenset[str]] = frozenset({"floating_base", "arm", "mesh_objects"})
-    """What this engine runs (see :data:`tactile_core.backend.CAPABILITIES`)."""
+    """What this engine runs (see :data:`tactile_core.physics.backend.CAPABILITIES`)."""
 
     default_physics_dt_s: ClassVar[float] = dict(PHYSICS_DT_S)["sapien"]
     """PhysX substep (s) where the spec gives none for :attr:`name` (a subclass registered
@@ -108,7 +108,8 @@ class SapienBackend:
     when changing either."""
     stiffness_calibration_path: ClassVar[Path | None] = STIFFNESS_CALIBRATION_PATH
     """This engine's table of modulus factors fitted against the FEM reference
-    (:mod:`tactile_core.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes it),
+    (:mod:`tactile_core.physics.calibration`; ``python -m benchmarks.fidelity.calibrate`` writes
+    it),
     applied on top of :attr:`solver_stiffness_gain` with ``SimulationSpec.stiffness=
     "reference"``. ``None``: the springs as mapped."""
     mesh_solver_iterations: ClassVar[tuple[int, int]] = (60, 1)

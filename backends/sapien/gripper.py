@@ -15,7 +15,8 @@ opening (and so the squeeze) where the hold began. The jaws and the link poses l
 
 SAPIEN's URDF loader builds render materials for ``<visual>`` elements, which needs a
 rendering device; physics must not, so the loader is given a copy of the URDF without visuals
-(the core reads the visuals itself, :func:`tactile_core.urdf.robot_visuals`, for every engine).
+(the core reads the visuals itself, :func:`tactile_core.scene.urdf.robot_visuals`, for every
+engine).
 """
 
 from __future__ import annotations
@@ -29,9 +30,9 @@ import sapien
 import sapien.physx as physx
 from numpy.typing import NDArray
 
-from tactile_core.geometry import pose_to_xyz_ypr
+from tactile_core.base.geometry import pose_to_xyz_ypr
+from tactile_core.scene.urdf import write_urdf_without_visuals
 from tactile_core.specs import GripperSpec
-from tactile_core.urdf import write_urdf_without_visuals
 
 # Virtual base joints: (name, type, unit axis in the world frame).
 _BASE_JOINTS = (
@@ -276,7 +277,7 @@ class FloatingGripper(GripperArticulation):
         self, pose: NDArray[np.float64], near: NDArray[np.float64] | None = None
     ) -> NDArray[np.float64]:
         """Virtual joint values (x, y, z, yaw, pitch, roll) of a palm pose, angles nearest
-        ``near`` (:func:`tactile_core.geometry.pose_to_xyz_ypr`)."""
+        ``near`` (:func:`tactile_core.base.geometry.pose_to_xyz_ypr`)."""
         return pose_to_xyz_ypr(pose, near)
 
     def _set_base_targets(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> None:

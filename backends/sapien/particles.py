@@ -55,7 +55,7 @@ on the training objects. Other meshes need more iterations rather than another g
 Both factors make the springs follow linear FEM *of the same coarse mesh* (and PyBullet),
 which is itself too stiff: a 3 x 3 cross-section squeezes about 0.65x as far as the
 mesh-converged reference. A third factor, the backend's modulus factor m fitted against that
-reference on the engine's own squeeze (:mod:`tactile_core.calibration`, ``python -m
+reference on the engine's own squeeze (:mod:`tactile_core.physics.calibration`, ``python -m
 benchmarks.fidelity.calibrate``), scales every spring last: ``k_e = m * g * c * E * sum V_t
 / l_e**2``. m is not 1 / (the stiffness error): softer springs also converge better in
 PhysX, so the network softens less than they do, and the fit measures it.
@@ -108,7 +108,7 @@ class ParticleModel:
     """The solver factor g of the stiffness mapping (dimensionless)."""
     modulus_factor: float
     """The engine's modulus factor m fitted against the FEM reference (1.0: uncalibrated;
-    :mod:`tactile_core.calibration`)."""
+    :mod:`tactile_core.physics.calibration`)."""
     sphere_radius: float
     """Collision sphere radius (m): large enough that a pad edge cannot slip between spheres."""
     contact_radius: float
@@ -350,7 +350,7 @@ def build_particle_model(
     the PhysX solver not converging a stiff network fully (see the module doc).
     ``calibration_force_n`` is the squeeze force whose plate contact calibrates the mesh.
     ``modulus_factor`` scales every spring (and its damping) last: the engine's factor fitted
-    against the FEM reference (:mod:`tactile_core.calibration`).
+    against the FEM reference (:mod:`tactile_core.physics.calibration`).
     """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     edges = mesh.edges()

@@ -9,7 +9,7 @@ forces log-spaced over 1 N .. the reference's 5 % strain force, the range where 
 small-strain reference holds. The next factor comes from the last run by the scaling law of
 a linear body (E x r squeezes under F as E did under F / r), choosing r to minimise the worst
 |log(engine / reference)|; the best measured factor wins. ``--write`` stores the factors in
-each backend's table (:mod:`tactile_core.calibration`), which the backend then applies to
+each backend's table (:mod:`tactile_core.physics.calibration`), which the backend then applies to
 every object meshed like the fitted one.
 
 Usage (from the repository root)::
@@ -34,8 +34,10 @@ from numpy.typing import ArrayLike, NDArray
 from benchmarks.common import markdown_table, write_outputs
 from benchmarks.compliance import available_backends, gap_at_force, squeeze_curve
 from tactile_core import get_object, get_robot
-from tactile_core.backend import BackendState, PhysicsBackend, backend_class
-from tactile_core.calibration import (
+from tactile_core.envs.observation import scene_geometry
+from tactile_core.meshing import object_mesh
+from tactile_core.physics.backend import BackendState, PhysicsBackend, backend_class
+from tactile_core.physics.calibration import (
     MODULUS_FACTOR_RANGE,
     StiffnessEntry,
     entry_for,
@@ -43,10 +45,8 @@ from tactile_core.calibration import (
     modulus_factor,
     write_table,
 )
-from tactile_core.meshing import object_mesh
-from tactile_core.observation import scene_geometry
+from tactile_core.scene.urdf import robot_visuals
 from tactile_core.specs import ObjectSpec
-from tactile_core.urdf import robot_visuals
 
 from .engine_curves import CONTACT_FORCE_N, object_width_m
 from .reference import ROBOT, interpolate_curve

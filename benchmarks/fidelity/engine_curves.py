@@ -21,13 +21,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from benchmarks.compliance import contact_gap, gap_at_force, squeeze_curve
 from tactile_core import get_object, get_robot
-from tactile_core.backend import BackendState, PhysicsBackend
+from tactile_core.envs.observation import scene_geometry
 from tactile_core.meshing import object_mesh
-from tactile_core.observation import scene_geometry
+from tactile_core.physics.backend import BackendState, PhysicsBackend
+from tactile_core.scene.urdf import robot_link_names, robot_visuals
 from tactile_core.sensors.base import SceneGeometry, SensorContext, build_sensors
 from tactile_core.sensors.gel_depth import GelDepthSensor, GelDepthSpec
 from tactile_core.specs import ObjectSpec, ObjectStiffness, TactileSensorSpec
-from tactile_core.urdf import robot_link_names, robot_visuals
 
 from .reference import ROBOT, contact_width_m, default_touch_tolerance_m, interpolate_curve
 from .reference import tactile_profile as centre_line

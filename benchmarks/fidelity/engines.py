@@ -169,7 +169,7 @@ def report(data: dict[str, Any]) -> str:
         "ratio furthest from 1 over the listed forces in that range, for the object's own "
         "compression (what the reference's is: its pads are stuck to the surface) and for the "
         "pad gap (which adds any change of the engine's contact standoff). Modulus factor: "
-        "the engine's fitted E_engine / E (tactile_core.calibration). ms / step: "
+        "the engine's fitted E_engine / E (tactile_core.physics.calibration). ms / step: "
         "one control step of the backend (step + state), without the tactile rendering. "
         f"Run time {data['wall_s']:.0f} s wall."
     )

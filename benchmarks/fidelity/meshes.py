@@ -9,7 +9,7 @@ Each mesh is a union of structured hexahedral blocks, each hexahedron cut into s
 tetrahedra along its main diagonal (Kuhn): every quadrilateral face then gets the diagonal
 from its lowest to its highest local corner, so neighbouring hexahedra, and blocks whose
 shared faces run the same way, match. Spacing along each axis is graded
-(:func:`tactile_core.grading.graded_axis`, which the simulation's graded meshes use too):
+(:func:`tactile_core.physics.grading.graded_axis`, which the simulation's graded meshes use too):
 about ``h_min`` at the focus lines (the pad's edges, the contacting face), growing by
 :data:`GROWTH` per unit distance up to ``h_max``; each ``level`` halves ``h_min``. The cylinder's
 quarter cross-section is a square core with two curved blocks around it (no degenerate
@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from tactile_core.grading import GROWTH, graded_axis
+from tactile_core.physics.grading import GROWTH, graded_axis
 
 from .fem import EDGES, Mesh
 

@@ -30,9 +30,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import PchipInterpolator
 
 from tactile_core import get_object, get_robot
-from tactile_core.placement import GraspLimits
+from tactile_core.scene.placement import GraspLimits
+from tactile_core.scene.urdf import pad_geometry
 from tactile_core.specs import ObjectSpec, RobotSpec, TactileSensorSpec
-from tactile_core.urdf import pad_geometry
 
 from .contact import (
     SLIDING,

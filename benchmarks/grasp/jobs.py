@@ -148,8 +148,8 @@ def _policy(spec: dict[str, Any], env: Any) -> Any:
 def eval_job(spec: dict[str, Any], progress: Progress | None = None) -> dict[str, Any]:
     """Evaluate one policy on one backend and scenario for ``episodes`` seeded trials;
     ``progress(episodes_done, episodes)`` after each."""
-    from tactile_core.env import TactileGraspEnv
-    from tactile_core.evaluation import evaluate, summarise
+    from tactile_core.envs.evaluation import evaluate, summarise
+    from tactile_core.envs.grasp_env import TactileGraspEnv
 
     start = time.perf_counter()
     video = spec.get("video_path")
@@ -263,7 +263,7 @@ def retime_gif(path: Path, dt_s: float, title: str = "") -> Path:
 def record_gif(env: Any, policy: Any, seed: int, path: Path, title: str = "") -> Path:
     """Play one episode and save it as an animated GIF at the env's control rate (one frame
     per step), each panel titled, with the step and, on the last frames, the outcome."""
-    from tactile_core.evaluation import OUTCOMES
+    from tactile_core.envs.evaluation import OUTCOMES
 
     dt_s = float(getattr(getattr(env.unwrapped, "simulation", None), "control_dt_s", 0.05))
     obs, info = env.reset(seed=seed)

@@ -37,9 +37,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from tactile_core.base.validation import require_choice, require_int_range, require_positive
+from tactile_core.scene.variation import VARIATIONS
 from tactile_core.sensors.gel_depth import GEL_MODELS
-from tactile_core.validation import require_choice, require_int_range, require_positive
-from tactile_core.variation import VARIATIONS
 
 METHODS: dict[str, str] = {"DRQ-CMA": "csca", "DRQ-EF": "ef", "DRQ-LF": "lf", "DRQ-SO": "so"}
 """Paper name -> encoder registry name."""
@@ -75,7 +75,8 @@ class SweepPreset:
     """Record one evaluation episode per method as a GIF."""
     eval_variation: str | None = None
     """Per-trial variation of every evaluation episode: a level of
-    :data:`tactile_core.variation.VARIATIONS` (``"trial"``), or None (the paper's episodes)."""
+    :data:`tactile_core.scene.variation.VARIATIONS` (``"trial"``), or None (the paper's
+    episodes)."""
     train_sets: tuple[str, ...] = ()
     """More training sets beside the training backend, for the transfer table (trained on X,
     evaluated on Y): each a backend name or a comma-separated mix (``"sapien,pybullet"``:

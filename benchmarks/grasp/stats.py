@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from tactile_core.validation import require_int_range, require_range
+from tactile_core.base.validation import require_int_range, require_range
 
 BOOTSTRAP_REPLICATES = 10_000
 CONFIDENCE = 0.95

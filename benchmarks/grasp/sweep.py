@@ -39,7 +39,7 @@ from typing import Any
 from filelock import FileLock, Timeout
 from tqdm import tqdm
 
-from tactile_core.atomic import atomic_write
+from tactile_core.base.atomic import atomic_write
 
 from .jobs import eval_job, train_job
 from .presets import BASELINES, METHODS, SweepPreset

@@ -37,7 +37,7 @@ reports the deformed positions of its ``vertices`` in this order, and the core r
 
 from __future__ import annotations
 
-from .cache import (
+from tactile_core.meshing.cache import (
     CACHE_ENV,
     OBJECT_MESH_CACHE_SIZE,
     PINNED_MESH_DIR,
@@ -51,9 +51,11 @@ from .cache import (
     pinned_mesh_path,
     tetrahedralize,
 )
-from .extrusion import _disk_points as _disk_points  # the sensing surface's disks
-from .extrusion import extruded_mesh
-from .ftetwild import (
+from tactile_core.meshing.extrusion import (
+    _disk_points as _disk_points,  # the sensing surface's disks
+)
+from tactile_core.meshing.extrusion import extruded_mesh
+from tactile_core.meshing.ftetwild import (
     DECIMATE_ABOVE_FACES,
     ENVELOPE_MIN_PER_EDGE,
     ENVELOPE_PER_EDGE,
@@ -70,8 +72,14 @@ from .ftetwild import (
     tetrahedralize_within_budgets,
     timed_tetrahedralize_surface,
 )
-from .quality import QUALITY_LIMITS, MeshQuality, QualityLimits, dihedral_angles_deg, mesh_quality
-from .surface import (
+from tactile_core.meshing.quality import (
+    QUALITY_LIMITS,
+    MeshQuality,
+    QualityLimits,
+    dihedral_angles_deg,
+    mesh_quality,
+)
+from tactile_core.meshing.surface import (
     SURFACES,
     SurfaceGenerator,
     check_mesh_source,
@@ -84,7 +92,7 @@ from .surface import (
     resolve_object,
     surface_parts,
 )
-from .tetmesh import TetMesh, save_tet_mesh, write_vtk
+from tactile_core.meshing.tetmesh import TetMesh, save_tet_mesh, write_vtk
 
 __all__ = [
     "CACHE_ENV",

@@ -17,10 +17,9 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from ..atomic import atomic_path
-from ..specs import NODE_BUDGET_RANGE, ObjectSpec
-from .extrusion import extruded_mesh
-from .ftetwild import (
+from tactile_core.base.atomic import atomic_path
+from tactile_core.meshing.extrusion import extruded_mesh
+from tactile_core.meshing.ftetwild import (
     DECIMATE_ABOVE_FACES,
     ENVELOPE_MIN_PER_EDGE,
     ENVELOPE_PER_EDGE,
@@ -31,14 +30,21 @@ from .ftetwild import (
     mesher_is_seeded,
     tetrahedralize_within_budgets,
 )
-from .quality import QUALITY_LIMITS
-from .surface import _SNAP_M, _file_stamp, mesh_source, object_surface, resolve_object
-from .tetmesh import TetMesh, _boundary_faces, save_tet_mesh
+from tactile_core.meshing.quality import QUALITY_LIMITS
+from tactile_core.meshing.surface import (
+    _SNAP_M,
+    _file_stamp,
+    mesh_source,
+    object_surface,
+    resolve_object,
+)
+from tactile_core.meshing.tetmesh import TetMesh, _boundary_faces, save_tet_mesh
+from tactile_core.specs import NODE_BUDGET_RANGE, ObjectSpec
 
 
 def tetrahedralize(spec: ObjectSpec) -> TetMesh:
     """The object's tetrahedral mesh. Boxes and cylinders: extruded at
-    ``spec.mesh_resolution_m``, or graded under the pads (:mod:`tactile_core.grading`) when
+    ``spec.mesh_resolution_m``, or graded under the pads (:mod:`tactile_core.physics.grading`) when
     ``spec.contact_resolution_m`` is set. ``shape="mesh"``: :func:`tetrahedralize_surface` at
     ``spec.node_budget``, cached by the hash of its input, so the same spec gives the same
     nodes in the same order in every call and every process (see the module docstring);
@@ -62,7 +68,7 @@ def object_mesh(spec: ObjectSpec) -> TetMesh:
     and every backend: equal specs (and specs that differ only in fields the geometry does
     not depend on, such as mass or material) give the same object (``is``), with read-only
     arrays. Its node order is the contract: backends report
-    :attr:`tactile_core.backend.BackendState.object_vertices` row i as node i of its
+    :attr:`tactile_core.physics.backend.BackendState.object_vertices` row i as node i of its
     ``vertices``. Use :func:`tetrahedralize` for a private, writable copy."""
     spec = resolve_object(spec)
     key = geometry_key(spec)

@@ -10,9 +10,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay
 
-from .. import grading
-from ..specs import ObjectSpec
-from .tetmesh import TetMesh, _finish
+from tactile_core.meshing.tetmesh import TetMesh, _finish
+from tactile_core.physics import grading
+from tactile_core.specs import ObjectSpec
 
 
 def _grid_triangles(nx: int, ny: int) -> NDArray[np.int64]:
@@ -63,7 +63,7 @@ def _extrude(
 
 def extruded_mesh(spec: ObjectSpec) -> TetMesh:
     """A box's or cylinder's tetrahedral mesh: extruded at ``spec.mesh_resolution_m``, or
-    graded under the pads (:mod:`tactile_core.grading`) when ``spec.contact_resolution_m``
+    graded under the pads (:mod:`tactile_core.physics.grading`) when ``spec.contact_resolution_m``
     is set."""
     sx, sy, sz = spec.resolved_size_m
     h, fine, patch = spec.mesh_resolution_m, spec.contact_resolution_m, spec.contact_patch_m

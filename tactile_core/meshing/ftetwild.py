@@ -20,9 +20,14 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from ._ftetwild_worker import GETVAL_SYMBOL, jump_slot_offset
-from .quality import QUALITY_LIMITS, QualityLimits, _problems, dihedral_angles_deg
-from .tetmesh import TetMesh, _boundary_faces, _signed_volumes
+from tactile_core.meshing._ftetwild_worker import GETVAL_SYMBOL, jump_slot_offset
+from tactile_core.meshing.quality import (
+    QUALITY_LIMITS,
+    QualityLimits,
+    _problems,
+    dihedral_angles_deg,
+)
+from tactile_core.meshing.tetmesh import TetMesh, _boundary_faces, _signed_volumes
 
 DECIMATE_ABOVE_FACES = 2000
 """Denser input surfaces are first decimated to this many triangles (quadric error): the

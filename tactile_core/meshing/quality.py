@@ -11,7 +11,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from .tetmesh import TetMesh
+from tactile_core.meshing.tetmesh import TetMesh
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from ..registry import Registry
-from ..specs import MESH_EXTENT_RANGE_M, ObjectSpec
+from tactile_core.base.registry import Registry
+from tactile_core.specs import MESH_EXTENT_RANGE_M, ObjectSpec
 
 SurfaceGenerator = Callable[[], trimesh.Trimesh]
 """``() -> trimesh.Trimesh``: a closed surface in metres, the same every call."""
@@ -23,7 +23,7 @@ SurfaceGenerator = Callable[[], trimesh.Trimesh]
 
 SURFACES: Registry[SurfaceGenerator] = Registry("mesh_generator", group="tactile_grasp.surfaces")
 """Closed surfaces built by code, by name: ``ObjectSpec.mesh_generator`` names one
-(:mod:`tactile_core.shapes` registers the shipped ones)."""
+(:mod:`tactile_core.scene.shapes` registers the shipped ones)."""
 
 
 def register_surface(
@@ -51,7 +51,8 @@ _SNAP_M = 1e-9  # input vertices are rounded to this grid (m): hashes agree acro
 
 
 #: Surface files the library writes for a turned copy of an object (its rest pose, see
-#: :func:`tactile_core.rest_pose.rest_object`), by path: how messages name the user's original.
+#: :func:`tactile_core.scene.rest_pose.rest_object`), by path: how messages name the user's
+#: original.
 _DERIVED_SOURCES: dict[str, str] = {}
 
 
@@ -135,7 +136,7 @@ def _check_source_exists(spec: ObjectSpec) -> None:
     if has_file == has_generator:
         raise ValueError(
             'shape="mesh" needs exactly one of mesh_file (a closed triangle mesh file) and '
-            "mesh_generator (a surface registered in tactile_core.shapes.SURFACES), got "
+            "mesh_generator (a surface registered in tactile_core.scene.shapes.SURFACES), got "
             f"mesh_file={spec.mesh_file!r}, mesh_generator={spec.mesh_generator!r}"
         )
     if has_file:

@@ -22,14 +22,15 @@ tracking helpers (:class:`TaxelGridSensor`, :class:`TrackedPadSpec`, :class:`Cel
 :func:`require_grid`) and the ``gel_rgb`` calibration (:class:`GelCalibration`,
 :func:`fit_calibration`, :func:`load_calibration`, :data:`EXAMPLE_CALIBRATION_FILE`, the
 :func:`digit_like` and :func:`gelsight_mini_like` presets). Field validation helpers are in
-:mod:`tactile_core.validation`.
+:mod:`tactile_core.base.validation`.
 
 Lower-level renderers: :class:`TactileSensor` (one pad's depth image from surfaces in the pad
 frame) and :class:`SegmentationCamera` (a label image of world-frame layers). Both take
-``renderer="auto" | "numpy" | "pyrender" | <registered name>``; see :mod:`tactile_core.render`.
+``renderer="auto" | "numpy" | "pyrender" | <registered name>``; see
+:mod:`tactile_core.sensing.render`.
 """
 
-from .base import (
+from tactile_core.sensors.base import (
     LINK_PREFIX,
     PAD_ATTACHMENTS,
     SENSORS,
@@ -46,11 +47,17 @@ from .base import (
     sensor_class_for,
     sensor_names,
 )
-from .camera import BACKGROUND_LABEL, OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera, look_at
-from .tactile import TactileSensor
+from tactile_core.sensors.camera import (
+    BACKGROUND_LABEL,
+    OBJECT_LABEL,
+    ROBOT_LABEL,
+    SegmentationCamera,
+    look_at,
+)
+from tactile_core.sensors.tactile import TactileSensor
 
 # Built-in sensors register themselves on import (after the names above exist).
-from .gel_depth import (  # isort: skip
+from tactile_core.sensors.gel_depth import (  # isort: skip
     PAD_SIZE_M,
     GelDepthSensor,
     GelDepthSpec,
@@ -59,7 +66,7 @@ from .gel_depth import (  # isort: skip
     pad_depths_m,
     pad_penetration,
 )
-from .tracking import (  # isort: skip
+from tactile_core.sensors.tracking import (  # isort: skip
     CellPenetration,
     ContactFrame,
     ContactTracker,
@@ -71,14 +78,26 @@ from .tracking import (  # isort: skip
     require_grid,
     shared_tracker,
 )
-from .taxel_grid import TaxelGridSensor  # isort: skip
-from .cameras import CameraSensorBase, CameraSensorSpec, SegmentationSensor, SegmentationSpec  # isort: skip
-from .proprio import PROPRIO_FIELDS, ProprioSensor, ProprioSpec  # isort: skip
-from .camera_rgbd import DepthCameraSensor, DepthCameraSpec, RGBCameraSensor, RGBCameraSpec  # isort: skip
-from .template import PadForceSensor, PadForceSpec  # isort: skip
-from .gel_markers import GelMarkersSensor, GelMarkersSpec  # isort: skip
-from .pad_pressure import PadPressureSensor, PadPressureSpec  # isort: skip
-from .gel_rgb import (  # isort: skip
+from tactile_core.sensors.taxel_grid import TaxelGridSensor  # isort: skip
+from tactile_core.sensors.cameras import (
+    CameraSensorBase,
+    CameraSensorSpec,
+    SegmentationSensor,
+    SegmentationSpec,
+)  # isort: skip
+
+from tactile_core.sensors.proprio import PROPRIO_FIELDS, ProprioSensor, ProprioSpec  # isort: skip
+from tactile_core.sensors.camera_rgbd import (
+    DepthCameraSensor,
+    DepthCameraSpec,
+    RGBCameraSensor,
+    RGBCameraSpec,
+)  # isort: skip
+
+from tactile_core.sensors.template import PadForceSensor, PadForceSpec  # isort: skip
+from tactile_core.sensors.gel_markers import GelMarkersSensor, GelMarkersSpec  # isort: skip
+from tactile_core.sensors.pad_pressure import PadPressureSensor, PadPressureSpec  # isort: skip
+from tactile_core.sensors.gel_rgb import (  # isort: skip
     DEFAULT_LIGHTS,
     DIGIT_PAD_SIZE_M,
     EXAMPLE_CALIBRATION_FILE,

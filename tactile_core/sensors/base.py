@@ -1,6 +1,7 @@
 """The sensor interface: specs, the ``Sensor`` protocol, the registry and how a set is built.
 
-A sensor turns what every backend reports (:class:`tactile_core.backend.BackendState` plus the
+A sensor turns what every backend reports (:class:`tactile_core.physics.backend.BackendState` plus
+the
 scene geometry bound at reset) into one observation array. It never calls a physics engine, so
 one sensor model runs on every backend.
 
@@ -40,12 +41,12 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..meshing import TetMesh
-from ..registry import ENTRY_POINT_PREFIX, Registry
-from ..sensing_surface import SensingSurface, sensing_surface
-from ..specs import ObjectSpec, RobotSpec
-from ..validation import require_int_range
+from tactile_core.base.registry import ENTRY_POINT_PREFIX, Registry
+from tactile_core.base.validation import require_int_range
+from tactile_core.meshing import TetMesh
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensing.surface import SensingSurface, sensing_surface
+from tactile_core.specs import ObjectSpec, RobotSpec
 
 PAD_ATTACHMENTS: tuple[str, ...] = ("pads", "left_pad", "right_pad")
 """Attachments of gel-pad sensors: both pads side by side (left half = left pad), or one."""
@@ -105,7 +106,7 @@ class SensorContext:
     image_size_px: int = 128
     """The env's image size: image sensors whose spec leaves their size unset use it."""
     renderer: str = "numpy"
-    """Renderer name for geometry rasterisation (see :mod:`tactile_core.render`)."""
+    """Renderer name for geometry rasterisation (see :mod:`tactile_core.sensing.render`)."""
     robot: RobotSpec | None = None
     """The robot the env drives (pad geometry, stroke, link names)."""
     link_names: tuple[str, ...] = ()
@@ -156,7 +157,7 @@ class SceneGeometry:
     """Name of every row of ``BackendState.link_poses``."""
     robot: RobotSpec | None = None
     sensing_surface: SensingSurface | None = None
-    """The object's sensing surface (:mod:`tactile_core.sensing_surface`), whose ``faces``
+    """The object's sensing surface (:mod:`tactile_core.sensing.surface`), whose ``faces``
     are ``object_faces``: how its vertices follow the reported nodes. None (hand-made scenes):
     ``object_faces`` index the nodes themselves."""
     object_mesh: TetMesh | None = None

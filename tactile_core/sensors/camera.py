@@ -9,9 +9,9 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..render import AUTO, Layer, PinholeView, make_camera_renderer
-from ..specs import CameraSpec
-from .tactile import check_faces, check_vertices
+from tactile_core.sensing.render import AUTO, Layer, PinholeView, make_camera_renderer
+from tactile_core.sensors.tactile import check_faces, check_vertices
+from tactile_core.specs import CameraSpec
 
 BACKGROUND_LABEL = 0
 ROBOT_LABEL = 1

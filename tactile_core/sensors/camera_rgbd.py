@@ -27,7 +27,8 @@ Observations, for an image side S:
   plane: the pixel then shows what lies behind them.
 
 Every image is sampled at pixel centres with the nearest surface winning, by the same code as
-the segmentation camera (:func:`tactile_core.render.raster.perspective_surface`), so the object
+the segmentation camera (:func:`tactile_core.sensing.render.raster.perspective_surface`), so the
+object
 and robot pixels of an RGB or depth camera are those that a segmentation camera with the same
 pose labels (the floor aside, which may hide what lies below z = 0).
 
@@ -51,15 +52,20 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..geometry import invert
-from ..render import renderer_names
-from ..render.raster import perspective_surface
-from ..specs import CameraSpec
-from ..validation import require_range, require_vector
-from .base import SensorContext, SensorSpec, register_sensor
-from .camera import BACKGROUND_LABEL, OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera
-from .cameras import CameraSensorBase, CameraSensorSpec
+from tactile_core.base.geometry import invert
+from tactile_core.base.validation import require_range, require_vector
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensing.render import renderer_names
+from tactile_core.sensing.render.raster import perspective_surface
+from tactile_core.sensors.base import SensorContext, SensorSpec, register_sensor
+from tactile_core.sensors.camera import (
+    BACKGROUND_LABEL,
+    OBJECT_LABEL,
+    ROBOT_LABEL,
+    SegmentationCamera,
+)
+from tactile_core.sensors.cameras import CameraSensorBase, CameraSensorSpec
+from tactile_core.specs import CameraSpec
 
 FLOOR_LABEL = 3
 """Label of the floor in :attr:`CameraSurface.labels` (after robot 1 and object 2)."""

@@ -16,12 +16,11 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..geometry import invert
-from ..render import Layer
-from ..specs import SENSING_RESOLUTION_RANGE_M, CameraSpec
-from ..validation import require_int_range, require_range
-from .base import (
+from tactile_core.base.geometry import invert
+from tactile_core.base.validation import require_int_range, require_range
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensing.render import Layer
+from tactile_core.sensors.base import (
     LINK_PREFIX,
     WORLD,
     SceneGeometry,
@@ -30,7 +29,8 @@ from .base import (
     SensorSpec,
     register_sensor,
 )
-from .camera import OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera
+from tactile_core.sensors.camera import OBJECT_LABEL, ROBOT_LABEL, SegmentationCamera
+from tactile_core.specs import SENSING_RESOLUTION_RANGE_M, CameraSpec
 
 CAMERA_ATTACHMENTS: tuple[str, ...] = (WORLD, LINK_PREFIX)
 CAMERA_OBJECT_RESOLUTION_M = 0.005

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
-from ..validation import (
+from tactile_core.base.validation import (
     require_int_range,
     require_non_negative,
     require_positive,

@@ -19,12 +19,11 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..geometry import invert
-from ..specs import TactileSensorSpec
-from ..urdf import check_pad_spec
-from ..validation import require_choice, require_int_range, require_positive
-from .base import (
+from tactile_core.base.geometry import invert
+from tactile_core.base.validation import require_choice, require_int_range, require_positive
+from tactile_core.physics.backend import BackendState
+from tactile_core.scene.urdf import check_pad_spec
+from tactile_core.sensors.base import (
     PAD_ATTACHMENTS,
     SceneGeometry,
     SensorBase,
@@ -32,8 +31,9 @@ from .base import (
     SensorSpec,
     register_sensor,
 )
-from .indentation import indentation_m
-from .tactile import TactileSensor
+from tactile_core.sensors.indentation import indentation_m
+from tactile_core.sensors.tactile import TactileSensor
+from tactile_core.specs import TactileSensorSpec
 
 PAD_SIZE_M: tuple[float, float] = (0.02, 0.04)
 """Pad size used where no robot is given (the shipped 2F-85's pad boxes)."""

@@ -44,12 +44,12 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..validation import require_choice, require_range
-from .base import SensorContext, SensorSpec, register_sensor
-from .gel_depth import image_side_px
-from .taxel_grid import TaxelGridSensor
-from .tracking import TrackedPadSpec, require_grid
+from tactile_core.base.validation import require_choice, require_range
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensors.base import SensorContext, SensorSpec, register_sensor
+from tactile_core.sensors.gel_depth import image_side_px
+from tactile_core.sensors.taxel_grid import TaxelGridSensor
+from tactile_core.sensors.tracking import TrackedPadSpec, require_grid
 
 MAX_MARKERS_PER_AXIS = 128
 

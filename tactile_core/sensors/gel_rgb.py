@@ -62,15 +62,21 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..backend import BackendState
-from ..validation import (
+from tactile_core.base.validation import (
     require_non_negative,
     require_positive,
     require_range,
     require_vector,
 )
-from .base import PAD_ATTACHMENTS, SensorBase, SensorContext, SensorSpec, register_sensor
-from .gel_calibration import (
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensors.base import (
+    PAD_ATTACHMENTS,
+    SensorBase,
+    SensorContext,
+    SensorSpec,
+    register_sensor,
+)
+from tactile_core.sensors.gel_calibration import (
     CALIBRATION_ARRAYS,
     GelCalibration,
     fit_calibration,
@@ -80,8 +86,8 @@ from .gel_calibration import (
     resample_image,
     smooth_heightmap,
 )
-from .gel_depth import GelPadSpec, image_side_px, pad_depths_m, pad_penetration
-from .tactile import TactileSensor
+from tactile_core.sensors.gel_depth import GelPadSpec, image_side_px, pad_depths_m, pad_penetration
+from tactile_core.sensors.tactile import TactileSensor
 
 __all__ = [
     "CALIBRATION_ARRAYS",

@@ -46,11 +46,11 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..validation import require_positive
-from .base import SensorContext, SensorSpec, register_sensor
-from .taxel_grid import TaxelGridSensor
-from .tracking import TrackedPadSpec, require_grid
+from tactile_core.base.validation import require_positive
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensors.base import SensorContext, SensorSpec, register_sensor
+from tactile_core.sensors.taxel_grid import TaxelGridSensor
+from tactile_core.sensors.tracking import TrackedPadSpec, require_grid
 
 MAX_TAXELS_PER_AXIS = 128
 

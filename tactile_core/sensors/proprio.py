@@ -14,9 +14,9 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..geometry import matrix_to_rpy
-from .base import WORLD, SensorBase, SensorContext, SensorSpec, register_sensor
+from tactile_core.base.geometry import matrix_to_rpy
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensors.base import WORLD, SensorBase, SensorContext, SensorSpec, register_sensor
 
 PROPRIO_FIELDS: tuple[str, ...] = (
     "x_m",

@@ -8,9 +8,9 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
-from ..render import AUTO, OrthoView, make_tactile_renderer
-from ..specs import TactileSensorSpec
-from ..validation import require_positive
+from tactile_core.base.validation import require_positive
+from tactile_core.sensing.render import AUTO, OrthoView, make_tactile_renderer
+from tactile_core.specs import TactileSensorSpec
 
 
 def check_vertices(name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -75,7 +75,8 @@ class TactileSensor:
         spec: pad size, resolution, gel depth and noise.
         renderer: ``"auto"`` (pyrender/EGL if a GL context can be made, else numpy with one
             warning per process), ``"numpy"``, ``"pyrender"`` or any name registered in
-            :data:`tactile_core.render.RENDERERS`. See :mod:`tactile_core.render.gl` for how
+            :data:`tactile_core.sensing.render.RENDERERS`. See
+            :mod:`tactile_core.sensing.render.gl` for how
             the GL platform is chosen (``PYOPENGL_PLATFORM`` defaults to ``egl`` when no
             ``DISPLAY`` is set; the variable is only touched when a GL renderer is created).
         seed: seed of the sensor's own noise generator, used when ``render`` gets no ``rng``.

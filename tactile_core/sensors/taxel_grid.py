@@ -26,9 +26,15 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from .base import PAD_ATTACHMENTS, SceneGeometry, SensorBase, SensorContext, SensorSpec
-from .tracking import (
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensors.base import (
+    PAD_ATTACHMENTS,
+    SceneGeometry,
+    SensorBase,
+    SensorContext,
+    SensorSpec,
+)
+from tactile_core.sensors.tracking import (
     CellPenetration,
     ContactFrame,
     ContactTracker,

@@ -2,7 +2,7 @@
 copy when writing a sensor of your own.
 
 A sensor is three things: a frozen spec (its parameters, validated, units in the names), a
-class that turns a :class:`~tactile_core.backend.BackendState` into one array inside its
+class that turns a :class:`~tactile_core.physics.backend.BackendState` into one array inside its
 ``observation_space``, and a registration. It reads only what every backend reports, so it runs
 on every engine unchanged. To write yours: copy this file anywhere (it need not live in this
 package: it imports only public names), set ``SENSOR_NAME`` to your sensor's name, then change
@@ -20,9 +20,9 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from tactile_core.backend import BackendState
+from tactile_core.base.validation import require_positive
+from tactile_core.physics.backend import BackendState
 from tactile_core.sensors import WORLD, SensorBase, SensorSpec, register_sensor
-from tactile_core.validation import require_positive
 
 SENSOR_NAME = "pad_force"
 """The registered name and the observation key: the one line a copy must change."""

@@ -44,13 +44,13 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState
-from ..geometry import invert
-from ..specs import TactileSensorSpec
-from ..validation import require_int_range, require_range
-from .base import SceneGeometry
-from .gel_depth import GelPadSpec, pad_depths_m, pad_penetration
-from .tactile import TactileSensor
+from tactile_core.base.geometry import invert
+from tactile_core.base.validation import require_int_range, require_range
+from tactile_core.physics.backend import BackendState
+from tactile_core.sensors.base import SceneGeometry
+from tactile_core.sensors.gel_depth import GelPadSpec, pad_depths_m, pad_penetration
+from tactile_core.sensors.tactile import TactileSensor
+from tactile_core.specs import TactileSensorSpec
 
 MAX_LATTICE_STEPS = 64
 """Upper limit of ``n`` (lattice steps per triangle edge), whatever the spacing asks."""

@@ -1,9 +1,9 @@
 """The grasp task: phases, reward, outcomes and scenarios."""
 
-from .grasp import EpisodeMonitor, GraspTaskConfig, Outcome
-from .paths import polyline_path, straight_lift, zigzag_lift
-from .reward import RewardSpec, contact_fraction, step_reward
-from .scenarios import (
+from tactile_core.task.grasp import EpisodeMonitor, GraspTaskConfig, Outcome
+from tactile_core.task.paths import polyline_path, straight_lift, zigzag_lift
+from tactile_core.task.reward import RewardSpec, contact_fraction, step_reward
+from tactile_core.task.scenarios import (
     LIFT_PATHS,
     SCENARIOS,
     Scenario,

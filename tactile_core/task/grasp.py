@@ -25,12 +25,17 @@ from typing import Any
 
 import numpy as np
 
-from ..backend import BackendState
-from ..meshing import TetMesh
-from ..specs import GripperSpec, ObjectSpec
-from ..validation import require_instance, require_int_range, require_positive, require_range
-from .reward import RewardSpec
-from .state_check import state_fault
+from tactile_core.base.validation import (
+    require_instance,
+    require_int_range,
+    require_positive,
+    require_range,
+)
+from tactile_core.meshing import TetMesh
+from tactile_core.physics.backend import BackendState
+from tactile_core.specs import GripperSpec, ObjectSpec
+from tactile_core.task.reward import RewardSpec
+from tactile_core.task.state_check import state_fault
 
 GRASP_MARGIN_S = 0.15
 """Time (s) the grasp phase lasts beyond closing the whole stroke at full speed."""

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..validation import require_finite, require_range
+from tactile_core.base.validation import require_finite, require_range
 
 
 @dataclass(frozen=True)

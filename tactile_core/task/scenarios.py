@@ -6,9 +6,9 @@ an env is built (so objects registered before ``gym.make`` join it). Built in:
 
 - ``basic``, ``random_move``: the two training objects, lifted straight / along a zig-zag;
 - ``more_objects``: every registered object that the robot can grasp
-  (:class:`~tactile_core.placement.GraspLimits`) and that belongs to no group;
+  (:class:`~tactile_core.scene.placement.GraspLimits`) and that belongs to no group;
 - ``novel_shapes``: the ``"everyday"`` group: objects registered with
-  ``ObjectSpec(group="everyday")``, and the names in ``tactile_core.shapes.NOVEL_SHAPES``
+  ``ObjectSpec(group="everyday")``, and the names in ``tactile_core.scene.shapes.NOVEL_SHAPES``
   where that module defines it.
 
 Register a new scenario with :func:`register_scenario`::
@@ -33,12 +33,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..catalogue import OBJECTS, TRAIN_OBJECTS
-from ..placement import grasp_limits
-from ..registry import ENTRY_POINT_PREFIX, Registry, require_named
-from ..specs import ObjectSpec, RobotSpec
-from ..validation import require_name, require_names
-from .paths import straight_lift, zigzag_lift
+from tactile_core.base.registry import ENTRY_POINT_PREFIX, Registry, require_named
+from tactile_core.base.validation import require_name, require_names
+from tactile_core.scene.catalogue import OBJECTS, TRAIN_OBJECTS
+from tactile_core.scene.placement import grasp_limits
+from tactile_core.specs import ObjectSpec, RobotSpec
+from tactile_core.task.paths import straight_lift, zigzag_lift
 
 LiftPath = Callable[[NDArray[np.float64], float, int, np.random.Generator], NDArray[np.float64]]
 """``(start, height_m, steps, rng) -> (steps, 3)``: the TCP position of every lift step."""
@@ -77,7 +77,9 @@ def _straight(
 
 LIFT_PATHS.add("zigzag", zigzag_lift)
 
-GROUP_SOURCES: dict[str, tuple[str, str]] = {"everyday": ("tactile_core.shapes", "NOVEL_SHAPES")}
+GROUP_SOURCES: dict[str, tuple[str, str]] = {
+    "everyday": ("tactile_core.scene.shapes", "NOVEL_SHAPES")
+}
 """Groups that a module may also list by name: group -> (module, tuple attribute). Read
 lazily, so a module that does not exist (yet) lists nothing."""
 
@@ -148,13 +150,13 @@ class Scenario:
     """A registered lift path (:data:`LIFT_PATHS`): ``"straight"`` (vertical lift),
     ``"zigzag"`` (three random way points, random goal), or one of your own."""
     variation: str | None = None
-    """A level of :data:`tactile_core.variation.VARIATIONS` every episode of the scenario
+    """A level of :data:`tactile_core.scene.variation.VARIATIONS` every episode of the scenario
     varies by at least (its ranges joined with the env's ``variation``), or None."""
 
     def __post_init__(self) -> None:
         require_name("name", self.name)
         if self.variation is not None:
-            from ..variation import VARIATIONS
+            from tactile_core.scene.variation import VARIATIONS
 
             VARIATIONS.get(self.variation)  # raises ValueError listing the valid names
         if not callable(self.objects):
@@ -179,7 +181,7 @@ class Scenario:
             names = self.objects
         else:
             if robot is None:
-                from ..catalogue import ROBOTS
+                from tactile_core.scene.catalogue import ROBOTS
 
                 robot = ROBOTS.get("floating_2f85")
             names = require_names(f"objects of scenario {self.name!r}", self.objects(robot))

@@ -3,14 +3,14 @@
 A state is *valid* when every field has its documented shape and is finite, pad forces and
 the pad gap are non-negative, and no object node lies further than ``blowup_distance_m`` from
 the TCP. Anything else is a simulation fault: the env ends the episode with ``sim_error=True``
-(see :class:`tactile_core.env.TactileGraspEnv`).
+(see :class:`tactile_core.envs.grasp_env.TactileGraspEnv`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..backend import BackendState
+from tactile_core.physics.backend import BackendState
 
 
 def state_fault(state: object, n_nodes: int, n_links: int, blowup_distance_m: float) -> str | None:

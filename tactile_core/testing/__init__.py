@@ -8,7 +8,7 @@ parametrising, and ``backend_conformance_test`` / ``sensor_conformance_test`` bu
 test in one line. Importing this package imports no engine and no pytest.
 """
 
-from .backends import (
+from tactile_core.testing.backends import (
     BACKEND_CHECKS,
     BackendCheck,
     backend_checks,
@@ -16,8 +16,8 @@ from .backends import (
     check_backend,
     run_backend_check,
 )
-from .common import CheckSetup, ConformanceError
-from .sensors import (
+from tactile_core.testing.common import CheckSetup, ConformanceError
+from tactile_core.testing.sensors import (
     SensorEpisodes,
     check_sensor,
     record_sensor_episodes,

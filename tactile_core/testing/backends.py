@@ -8,10 +8,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..backend import PhysicsBackend, backend_class
-from ..specs import ObjectSpec, RobotSpec
-from . import interface, physics
-from .common import CheckSetup, ConformanceError
+from tactile_core.physics.backend import PhysicsBackend, backend_class
+from tactile_core.specs import ObjectSpec, RobotSpec
+from tactile_core.testing import interface, physics
+from tactile_core.testing.common import CheckSetup, ConformanceError
 
 BackendCheckFn = Callable[[PhysicsBackend, CheckSetup], None]
 CHECK_KINDS: tuple[str, ...] = ("interface", "physics")

@@ -11,10 +11,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ..backend import BackendState, GripperCommand, PhysicsBackend
-from ..catalogue import get_object, get_robot
-from ..geometry import pose_from_rpy
-from ..specs import ObjectSpec, RobotSpec, SceneSpec, SimulationSpec
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.physics.backend import BackendState, GripperCommand, PhysicsBackend
+from tactile_core.scene.catalogue import get_object, get_robot
+from tactile_core.specs import ObjectSpec, RobotSpec, SceneSpec, SimulationSpec
 
 
 class ConformanceError(AssertionError):

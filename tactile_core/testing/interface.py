@@ -7,10 +7,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..backend import PROTOCOL_METHODS, PhysicsBackend
-from ..meshing import tetrahedralize
-from ..task.state_check import state_fault
-from .common import CheckSetup, drive, expect, grasp_scene, object_height_m, squeeze, tcp_of
+from tactile_core.meshing import tetrahedralize
+from tactile_core.physics.backend import PROTOCOL_METHODS, PhysicsBackend
+from tactile_core.task.state_check import state_fault
+from tactile_core.testing.common import (
+    CheckSetup,
+    drive,
+    expect,
+    grasp_scene,
+    object_height_m,
+    squeeze,
+    tcp_of,
+)
 
 POSE_TOL_M = 2e-3
 """Start pose, jaw travel and pad frame positions: 2 mm, a tenth of the 2F-85's pad width and

@@ -11,13 +11,18 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..backend import BackendState, GripperCommand, PhysicsBackend, SimulationError
-from ..geometry import pose_from_rpy
-from ..meshing import tetrahedralize
-from ..resolve import resolve_robot
-from ..specs import SceneSpec, SimulationSpec
-from ..task.state_check import state_fault
-from .common import (
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.meshing import tetrahedralize
+from tactile_core.physics.backend import (
+    BackendState,
+    GripperCommand,
+    PhysicsBackend,
+    SimulationError,
+)
+from tactile_core.scene.resolve import resolve_robot
+from tactile_core.specs import SceneSpec, SimulationSpec
+from tactile_core.task.state_check import state_fault
+from tactile_core.testing.common import (
     CheckSetup,
     ConformanceError,
     drive,
@@ -29,7 +34,7 @@ from .common import (
     states_equal,
     tcp_of,
 )
-from .interface import BLOWUP_DISTANCE_M, FREE_FORCE_N
+from tactile_core.testing.interface import BLOWUP_DISTANCE_M, FREE_FORCE_N
 
 # -- free fall ----------------------------------------------------------------------------------
 

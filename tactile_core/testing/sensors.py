@@ -15,9 +15,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ..policies import ConstantPolicy, ScriptedGraspPolicy
-from ..sensors import SensorSpec, resolve_spec
-from .common import ConformanceError, expect
+from tactile_core.envs.policies import ConstantPolicy, ScriptedGraspPolicy
+from tactile_core.sensors import SensorSpec, resolve_spec
+from tactile_core.testing.common import ConformanceError, expect
 
 ENV_ID = "TactileGrasp-v0"  # registered by importing tactile_core, which imports this package
 POLICIES: tuple[str, ...] = ("scripted", "always_close", "always_open")

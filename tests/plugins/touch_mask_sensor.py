@@ -5,8 +5,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from tactile_core.base.validation import require_range
 from tactile_core.sensors import GelDepthSensor, GelDepthSpec, register_sensor
-from tactile_core.validation import require_range
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
 """Env step CPU time with the pads' depth rendered with and without the outcode cull of
-``tactile_core.render.raster.ortho_depth``, alternating episode by episode on the same seeds in
+``tactile_core.sensing.render.raster.ortho_depth``, alternating episode by episode on the same
+seeds in
 one process (SAPIEN, default sensors, 64 px, numpy renderer, bench_env's timers).
 
     .venv/bin/python benchmarks/results/bench_env/culling_ab.py 4
@@ -9,9 +10,9 @@ import sys
 
 import numpy as np
 
-import tactile_core.render.raster as R
+import tactile_core.sensing.render.raster as R
 from benchmarks.bench_env import Run
-from tactile_core.observation import DEFAULT_SENSORS
+from tactile_core.envs.observation import DEFAULT_SENSORS
 
 
 def unculled(view, vertices, faces):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from tactile_core.catalogue import SOFT_SHELL, register_object
+from tactile_core.scene.catalogue import SOFT_SHELL, register_object
 from tactile_core.specs import ObjectSpec
 
 

@@ -14,9 +14,9 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from tactile_core.backend import BackendState
+from tactile_core.base.validation import require_range
+from tactile_core.physics.backend import BackendState
 from tactile_core.sensors import GelDepthSensor, GelDepthSpec, SensorSpec
-from tactile_core.validation import require_range
 
 
 @dataclass(frozen=True)

@@ -22,15 +22,21 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from .backend import BackendState, VisualMesh
-from .meshing import TetMesh
-from .render import Layer
-from .sensing_surface import sensing_surface
-from .sensors.base import SceneGeometry, Sensor, SensorContext, SensorSpec, build_sensors
-from .sensors.camera import BACKGROUND_LABEL, OBJECT_LABEL, ROBOT_LABEL
-from .sensors.gel_depth import GelDepthSensor, GelDepthSpec, image_side_px
-from .sensors.proprio import PROPRIO_FIELDS, proprio_space
-from .specs import ObjectSpec, RobotSpec
+from tactile_core.meshing import TetMesh
+from tactile_core.physics.backend import BackendState, VisualMesh
+from tactile_core.sensing.render import Layer
+from tactile_core.sensing.surface import sensing_surface
+from tactile_core.sensors.base import (
+    SceneGeometry,
+    Sensor,
+    SensorContext,
+    SensorSpec,
+    build_sensors,
+)
+from tactile_core.sensors.camera import BACKGROUND_LABEL, OBJECT_LABEL, ROBOT_LABEL
+from tactile_core.sensors.gel_depth import GelDepthSensor, GelDepthSpec, image_side_px
+from tactile_core.sensors.proprio import PROPRIO_FIELDS, proprio_space
+from tactile_core.specs import ObjectSpec, RobotSpec
 
 LABEL_BACKGROUND = BACKGROUND_LABEL
 LABEL_ROBOT = ROBOT_LABEL
@@ -61,7 +67,7 @@ def scene_geometry(
     ``BackendState.link_poses`` that ``link_names`` (the backend's) gives it, so posing them
     each frame is one batched transform. ``ValueError`` naming the link and the backend's
     links when a visual's link is not among them. The object is rendered as its sensing
-    surface (:func:`tactile_core.sensing_surface.sensing_surface` of ``obj``, embedded in
+    surface (:func:`tactile_core.sensing.surface.sensing_surface` of ``obj``, embedded in
     ``mesh``, the tetrahedral mesh whose nodes the backend reports)."""
     if not visuals:
         raise ValueError("the robot must have at least one visual mesh")

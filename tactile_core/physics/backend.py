@@ -22,9 +22,9 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from .registry import ENTRY_POINT_PREFIX, Registry
-from .specs import ObjectSpec, RobotSpec, SceneSpec
-from .validation import require_finite
+from tactile_core.base.registry import ENTRY_POINT_PREFIX, Registry
+from tactile_core.base.validation import require_finite
+from tactile_core.specs import ObjectSpec, RobotSpec, SceneSpec
 
 
 class SimulationError(RuntimeError):
@@ -85,7 +85,7 @@ def require_command(command: object) -> GripperCommand:
 class VisualMesh:
     """A piece of robot geometry for rendering: a mesh fixed in one link's frame.
 
-    The core reads these from the robot's URDF (:func:`tactile_core.urdf.robot_visuals`), the
+    The core reads these from the robot's URDF (:func:`tactile_core.scene.urdf.robot_visuals`), the
     same for every engine; a backend only reports where each link is
     (:attr:`BackendState.link_poses`, rows named by :meth:`PhysicsBackend.link_names`)."""
 
@@ -228,7 +228,7 @@ BACKENDS: Registry[type[PhysicsBackend]] = Registry(
 )
 """Registered backends by name: the shipped engines (lazy), ``@register_backend`` classes and
 the ``tactile_grasp.backends`` entry points of installed distributions (see
-:mod:`tactile_core.registry`)."""
+:mod:`tactile_core.base.registry`)."""
 
 
 CAPABILITIES: dict[str, str] = {

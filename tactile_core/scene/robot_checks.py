@@ -1,7 +1,7 @@
 """The checks a robot spec must pass to be registered: what ``gym.make`` would refuse.
 
 ``register_robot`` (and ``ROBOTS.add``, and robots from the ``tactile_grasp.robots`` entry
-points) run every function of :data:`tactile_core.catalogue.ROBOT_CHECKS` on the spec. The
+points) run every function of :data:`tactile_core.scene.catalogue.ROBOT_CHECKS` on the spec. The
 catalogue cannot read robot files itself (the URDF reader sits above it), so this module, which
 ``import tactile_core`` loads, adds the file checks there: a robot whose file the env would
 refuse is refused when it is registered, with the env's message, instead of at ``gym.make``.
@@ -9,11 +9,11 @@ refuse is refused when it is registered, with the env's message, instead of at `
 
 from __future__ import annotations
 
-from .catalogue import ROBOT_CHECKS
-from .placement import GraspLimits
-from .resolve import resolve_robot
-from .specs import RobotSpec
-from .urdf import pad_geometry, robot_link_names
+from tactile_core.scene.catalogue import ROBOT_CHECKS
+from tactile_core.scene.placement import GraspLimits
+from tactile_core.scene.resolve import resolve_robot
+from tactile_core.scene.urdf import pad_geometry, robot_link_names
+from tactile_core.specs import RobotSpec
 
 __all__ = ["check_robot_files"]
 

@@ -5,8 +5,9 @@
 
 Everything a user of the env needs (action and observation spaces with bounds, rewards,
 starting state, episode end, arguments, ``reset`` options, ``info`` keys) is documented once, in
-the :class:`TactileGraspEnv` docstring (``help(tactile_core.env.TactileGraspEnv)``). This module
-also holds the helpers the env composes: the sensor suite (:mod:`tactile_core.observation`),
+the :class:`TactileGraspEnv` docstring (``help(tactile_core.envs.grasp_env.TactileGraspEnv)``).
+This module
+also holds the helpers the env composes: the sensor suite (:mod:`tactile_core.envs.observation`),
 the task phases and reward (:mod:`tactile_core.task`) and the backend (by name).
 """
 
@@ -20,7 +21,16 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from .backend import (
+from tactile_core.base.geometry import pose_from_rpy
+from tactile_core.base.validation import (
+    require_choice,
+    require_instance,
+    require_int_range,
+    spec_from_mapping,
+)
+from tactile_core.envs.observation import SensorSuite, scene_geometry
+from tactile_core.meshing import TetMesh, object_mesh
+from tactile_core.physics.backend import (
     BackendState,
     GripperCommand,
     PhysicsBackend,
@@ -29,24 +39,39 @@ from .backend import (
     check_capabilities,
     make_backend,
 )
-from .catalogue import OBJECTS, ROBOTS
-from .geometry import pose_from_rpy
-from .grading import graded_object
-from .meshing import TetMesh, object_mesh
-from .observation import SensorSuite, scene_geometry
-from .placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
-from .placement import GraspLimits, rest_object
-from .resolve import check_object_for_backend, resolve_object, resolve_robot
-from .sensors import GelDepthSpec, ProprioSpec, SegmentationCamera, SegmentationSpec, SensorSpec
-from .sensors.base import SensorContext, resolve_spec
-from .sensors.gel_depth import GEL_MODELS
-from .specs import CameraSpec, ObjectSpec, RobotSpec, SceneSpec, SimulationSpec, TactileSensorSpec
-from .task import SCENARIOS, EpisodeMonitor, GraspTaskConfig, contact_fraction, step_reward
-from .task.grasp import Outcome
-from .task.state_check import state_fault
-from .urdf import robot_link_names, robot_visuals
-from .validation import require_choice, require_instance, require_int_range, spec_from_mapping
-from .variation import VARIATIONS, Variation, VariationSpec, resolve_variation
+from tactile_core.physics.grading import graded_object
+from tactile_core.scene.catalogue import OBJECTS, ROBOTS
+from tactile_core.scene.placement import FLOOR_CLEARANCE_M as FLOOR_CLEARANCE_M
+from tactile_core.scene.placement import GraspLimits, rest_object
+from tactile_core.scene.resolve import check_object_for_backend, resolve_object, resolve_robot
+from tactile_core.scene.urdf import robot_link_names, robot_visuals
+from tactile_core.scene.variation import VARIATIONS, Variation, VariationSpec, resolve_variation
+from tactile_core.sensors import (
+    GelDepthSpec,
+    ProprioSpec,
+    SegmentationCamera,
+    SegmentationSpec,
+    SensorSpec,
+)
+from tactile_core.sensors.base import SensorContext, resolve_spec
+from tactile_core.sensors.gel_depth import GEL_MODELS
+from tactile_core.specs import (
+    CameraSpec,
+    ObjectSpec,
+    RobotSpec,
+    SceneSpec,
+    SimulationSpec,
+    TactileSensorSpec,
+)
+from tactile_core.task import (
+    SCENARIOS,
+    EpisodeMonitor,
+    GraspTaskConfig,
+    contact_fraction,
+    step_reward,
+)
+from tactile_core.task.grasp import Outcome
+from tactile_core.task.state_check import state_fault
 
 SIM_ERROR_REWARD = 0.0
 """Reward of the step on which a simulation fault ends the episode."""
@@ -162,7 +187,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     ``scene_depth`` (1, S, S) float32 metres in [near_m, far_m], ``gel_markers`` and
     ``pad_pressure`` (2, 16, 8, 3) float32, ``pad_force`` (2,) float32 N. Two sensors with one
     key are refused. For Stable-Baselines3, wrap the env in
-    :class:`tactile_core.wrappers.SB3ImageObservation` (every image as uint8 in [0, 255], so
+    :class:`tactile_core.envs.wrappers.SB3ImageObservation` (every image as uint8 in [0, 255], so
     ``MultiInputPolicy`` gives each one a NatureCNN).
 
     ## Rewards
@@ -188,9 +213,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     with ``variation``, the object's offset, turn, stiffness, friction and mass) comes from the
     env's ``np_random``. An object that collapsed under its own weight while
     settling is refused (``ValueError``); a fault while settling (any exception from the
-    backend included) raises :class:`~tactile_core.backend.SimulationError`, and the env stays
+    backend included) raises :class:`~tactile_core.physics.backend.SimulationError`, and the env
+    stays
     usable: a later ``reset()`` starts afresh. At construction, an object the gripper cannot
-    grasp (:class:`tactile_core.placement.GraspLimits`) or the backend cannot run is refused.
+    grasp (:class:`tactile_core.scene.placement.GraspLimits`) or the backend cannot run is refused.
 
     ## Episode End
 
@@ -202,7 +228,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
       below ``task.collapse_volume_fraction``, 0.5, of rest); or a simulation fault.
     - Simulation fault: a backend report with a non-finite or malformed field, a negative force,
       an object node more than ``task.blowup_distance_m`` (1 m) from the TCP, or a
-      :class:`~tactile_core.backend.SimulationError` or any other exception out of the
+      :class:`~tactile_core.physics.backend.SimulationError` or any other exception out of the
       backend's ``step()`` or ``state()`` ends the episode: ``terminated=True``,
       ``info["sim_error"]`` and ``info["sim_error_reason"]`` (for an exception, ``"engine
       error: <type>: <message>"``), reward 0 and
@@ -250,7 +276,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
       the paper's image and the reward of every result made before #15 (with ``sensors=...``
       it still sets the reward's pads).
     - ``variation=None``: per-episode variation of the object's start pose and material
-      (:mod:`tactile_core.variation`): a :class:`~tactile_core.variation.VariationSpec`, a level
+      (:mod:`tactile_core.scene.variation`): a
+      :class:`~tactile_core.scene.variation.VariationSpec`, a level
       name (``"trial"``: +-0.5 / +-3 mm across / along the pads, +-3 deg, +-5% stiffness,
       friction and mass, for evaluation;
       ``"domain_randomization"``: +-20%, for training) or a dict of the spec's fields (JSON
@@ -423,7 +450,7 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         """TCP height of the aligned pose over ``obj`` in its rest pose: the object's
         mid-height, raised where needed so that the open fingertips (their reach below the
         TCP read from the URDF) clear the floor and the palm's underside clears the object's
-        top (:meth:`tactile_core.placement.GraspLimits.grasp_height_m`)."""
+        top (:meth:`tactile_core.scene.placement.GraspLimits.grasp_height_m`)."""
         return self.grasp_limits.grasp_height_m(obj)
 
     def _checked_object(self, name: str) -> ObjectSpec:

@@ -32,9 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from .registry import Registry, require_named
-from .specs import ObjectSpec
-from .validation import require_vector, spec_from_mapping
+from tactile_core.base.registry import Registry, require_named
+from tactile_core.base.validation import require_vector, spec_from_mapping
+from tactile_core.specs import ObjectSpec
 
 Range = tuple[float, float]
 
@@ -178,7 +178,7 @@ class Variation:
         if obj.size_m is None:
             raise ValueError(
                 f"size_rel={self.size_rel:g} needs the object's size_m; object {obj.name!r} has "
-                "none (resolve it first: tactile_core.resolve.resolve_object)"
+                "none (resolve it first: tactile_core.scene.resolve.resolve_object)"
             )
         scale = 1.0 + self.size_rel
         size = tuple(round(extent * scale, 6) for extent in obj.size_m)

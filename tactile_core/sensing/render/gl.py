@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import RendererUnavailableError
-from .raster import OrthoView, PinholeView, cull_depth_range
+from tactile_core.sensing.render import RendererUnavailableError
+from tactile_core.sensing.render.raster import OrthoView, PinholeView, cull_depth_range
 
 # Distance (m) from the orthographic camera to the near plane. Any positive value works for an
 # orthographic projection; a few millimetres keeps pyrender's perspective depth formula (which

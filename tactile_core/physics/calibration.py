@@ -28,8 +28,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .specs import ObjectSpec, SceneSpec
-from .validation import require_positive, require_range
+from tactile_core.base.validation import require_positive, require_range
+from tactile_core.specs import ObjectSpec, SceneSpec
 
 MODULUS_FACTOR_RANGE: tuple[float, float] = (0.2, 5.0)
 """Allowed fitted factors: outside it the fit has gone wrong (a blown-up or unmeasured run)."""

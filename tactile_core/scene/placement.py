@@ -1,6 +1,6 @@
 """Where the gripper can take an object, decided before any engine runs.
 
-:class:`GraspLimits` reads from the robot's URDF (through :mod:`tactile_core.urdf`, the
+:class:`GraspLimits` reads from the robot's URDF (through :mod:`tactile_core.scene.urdf`, the
 one reader) how far the finger and pad geometry reaches below the TCP (engine-free, fingers
 open) and decides the grasp height and whether an object can be grasped at all
 (:meth:`GraspLimits.refusal`): at the grasp height the pads must press deep enough on its side,
@@ -8,7 +8,7 @@ with the fingertips clear of the floor (an object can be too low for that) and t
 of its top (too tall, for a palm close to the TCP), and it must be narrower than the open
 stroke.
 
-The rest pose itself is :mod:`tactile_core.rest_pose`; its functions are importable from here
+The rest pose itself is :mod:`tactile_core.scene.rest_pose`; its functions are importable from here
 too.
 """
 
@@ -20,16 +20,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import transform_points
-from .rest_pose import (  # re-exported: placement was their home, and callers import them here
+from tactile_core.base.geometry import transform_points
+
+# re-exported: placement was their home, and callers import them here
+from tactile_core.scene.rest_pose import (
     STABLE_TIE_TOLERANCE as STABLE_TIE_TOLERANCE,
 )
-from .rest_pose import rest_object as rest_object
-from .rest_pose import rest_size_m
-from .rest_pose import rest_transform as rest_transform
-from .rest_pose import stable_rest_transform as stable_rest_transform
-from .specs import ObjectSpec, RobotSpec
-from .urdf import (
+from tactile_core.scene.rest_pose import rest_object as rest_object
+from tactile_core.scene.rest_pose import rest_size_m
+from tactile_core.scene.rest_pose import rest_transform as rest_transform
+from tactile_core.scene.rest_pose import stable_rest_transform as stable_rest_transform
+from tactile_core.scene.urdf import (
     finger_link_names,
     link_geometry_points,
     robot_file,
@@ -37,6 +38,7 @@ from .urdf import (
     urdf_link_names,
     urdf_link_poses,
 )
+from tactile_core.specs import ObjectSpec, RobotSpec
 
 FLOOR_CLEARANCE_M = 0.003
 """Least height of the open fingertips above the floor at the grasp pose (m)."""

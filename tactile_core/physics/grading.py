@@ -20,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from .specs import ObjectSpec
+from tactile_core.specs import ObjectSpec
 
 GROWTH = 0.35
 """Element-size growth per unit distance from a focus (dimensionless): an element next to

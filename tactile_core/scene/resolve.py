@@ -17,11 +17,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .backend import backend_class
-from .catalogue import resolve_robot_file
-from .meshing import mesh_source, resolve_object, surface_parts
-from .specs import ObjectSpec, RobotSpec
-from .urdf import PAD_SIZE_TOLERANCE_M, urdf_pad_size
+from tactile_core.meshing import mesh_source, resolve_object, surface_parts
+from tactile_core.physics.backend import backend_class
+from tactile_core.scene.catalogue import resolve_robot_file
+from tactile_core.scene.urdf import PAD_SIZE_TOLERANCE_M, urdf_pad_size
+from tactile_core.specs import ObjectSpec, RobotSpec
 
 __all__ = ["check_object_for_backend", "resolve_object", "resolve_robot"]
 

@@ -30,13 +30,18 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
-from .atomic import atomic_write
-from .geometry import transform_points
-from .meshing.surface import note_derived_surface, object_surface
-from .specs import ObjectSpec
+from tactile_core.base.atomic import atomic_write
+from tactile_core.base.geometry import transform_points
+from tactile_core.meshing.surface import note_derived_surface, object_surface
+from tactile_core.specs import ObjectSpec
 
-__all__ = ["STABLE_TIE_TOLERANCE", "rest_object", "rest_size_m", "rest_transform",
-           "stable_rest_transform"]
+__all__ = [
+    "STABLE_TIE_TOLERANCE",
+    "rest_object",
+    "rest_size_m",
+    "rest_transform",
+    "stable_rest_transform",
+]
 
 STABLE_TIE_TOLERANCE = 1e-3
 """Hull faces whose distance to the centre of mass is within this fraction of the least one

@@ -2,9 +2,9 @@
 
 Two renderers give the same images (up to triangle edges):
 
-- ``"numpy"`` (:mod:`tactile_core.render.raster`): a vectorised z-buffer rasteriser; always
+- ``"numpy"`` (:mod:`tactile_core.sensing.render.raster`): a vectorised z-buffer rasteriser; always
   available.
-- ``"pyrender"`` (:mod:`tactile_core.render.gl`): OpenGL through pyrender, headless via EGL.
+- ``"pyrender"`` (:mod:`tactile_core.sensing.render.gl`): OpenGL through pyrender, headless via EGL.
   Imported lazily: ``import tactile_core`` never imports pyrender or PyOpenGL.
 
 ``"auto"`` tries pyrender and, when no GL context can be made, uses numpy and emits one
@@ -29,8 +29,13 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ..registry import Registry
-from .raster import NumpyCameraRenderer, NumpyTactileRenderer, OrthoView, PinholeView
+from tactile_core.base.registry import Registry
+from tactile_core.sensing.render.raster import (
+    NumpyCameraRenderer,
+    NumpyTactileRenderer,
+    OrthoView,
+    PinholeView,
+)
 
 Layer = tuple[int, NDArray[np.float64], NDArray[np.int64]]
 """(label, vertices (N, 3), faces (F, 3)): one labelled mesh of a segmentation scene."""
@@ -76,13 +81,15 @@ class RendererBackend:
 
 
 def _gl_tactile(view: OrthoView) -> TactileRenderer:
-    from .gl import PyrenderTactileRenderer  # lazy: keeps pyrender/OpenGL out of import time
+    from tactile_core.sensing.render.gl import (
+        PyrenderTactileRenderer,  # lazy: keeps pyrender/OpenGL out of import time
+    )
 
     return PyrenderTactileRenderer(view)
 
 
 def _gl_camera(view: PinholeView) -> CameraRenderer:
-    from .gl import PyrenderCameraRenderer
+    from tactile_core.sensing.render.gl import PyrenderCameraRenderer
 
     return PyrenderCameraRenderer(view)
 

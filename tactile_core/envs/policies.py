@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .sensors.gel_depth import GelDepthSpec
-from .specs import RobotSpec
-from .task.reward import contact_fraction
-from .validation import require_choice, require_range
+from tactile_core.base.validation import require_choice, require_range
+from tactile_core.sensors.gel_depth import GelDepthSpec
+from tactile_core.specs import RobotSpec
+from tactile_core.task.reward import contact_fraction
 
 
 @dataclass(frozen=True)
@@ -219,7 +219,8 @@ class ScriptedGraspPolicy:
 
     @classmethod
     def for_env(cls, env: Any, **overrides: float | bool | None) -> ScriptedGraspPolicy:
-        """:meth:`for_robot` for a :class:`~tactile_core.env.TactileGraspEnv` (or a wrapper of
+        """:meth:`for_robot` for a :class:`~tactile_core.envs.grasp_env.TactileGraspEnv` (or a
+        wrapper of
         one): its robot, and the gel model (and, for the indentation image, the full-scale
         force) of its ``tactile`` observation (the default indentation if that key is not a
         gel-depth image)."""

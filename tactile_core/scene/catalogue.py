@@ -21,11 +21,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from .meshing import resolve_object
-from .registry import ENTRY_POINT_PREFIX, Registry, require_named
-from .specs import ArmSpec, GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
+from tactile_core.base.registry import ENTRY_POINT_PREFIX, Registry, require_named
+from tactile_core.meshing import resolve_object
+from tactile_core.specs import ArmSpec, GripperSpec, MaterialSpec, ObjectSpec, RobotSpec
 
-ASSETS_DIR = Path(__file__).resolve().parent / "assets"
+ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets"
 ROBOTS_DIR = ASSETS_DIR / "robots"
 
 
@@ -47,7 +47,7 @@ OBJECTS: Registry[ObjectSpec] = Registry(
 ROBOT_CHECKS: list[Callable[[RobotSpec], object]] = []
 """Run on every robot registered from now on (``register_robot``, ``ROBOTS.add``, entry
 points), each raising ``ValueError``: what ``gym.make`` would refuse. The robot-file checks are
-added by :mod:`tactile_core.robot_checks` (the URDF reader sits above this module)."""
+added by :mod:`tactile_core.scene.robot_checks` (the URDF reader sits above this module)."""
 _require_robot_name = require_named("robot")
 
 
@@ -84,7 +84,7 @@ def register_object(spec: Any = None, *, overwrite: bool = False) -> Any:
     ``@register_object(overwrite=True)``) on a zero-argument function returning an
     :class:`ObjectSpec` registers what the function returns, and returns the function
     unchanged. A taken name is refused unless ``overwrite``; anything but a spec is refused.
-    The spec is resolved first (:func:`tactile_core.resolve.resolve_object`): a mesh file
+    The spec is resolved first (:func:`tactile_core.scene.resolve.resolve_object`): a mesh file
     that is missing or unreadable is refused here, and ``size_m=None`` is registered as the
     surface's own size (the returned spec is the registered one).
     """
@@ -149,7 +149,7 @@ UNSEEN_OBJECTS: tuple[str, ...] = ("cylinder_small", "box_small", "cylinder_larg
 """The four objects seen only in the ``more_objects`` test scenario."""
 
 # pad_size_m is the pad box of each file, given so that the registered specs hold it without
-# reading the file; tactile_core.resolve.resolve_robot checks it against the file.
+# reading the file; tactile_core.scene.resolve.resolve_robot checks it against the file.
 GRIPPER_2F85 = GripperSpec(
     urdf="gripper_2f85/gripper_2f85.urdf",
     finger_joints=("left_finger_joint", "right_finger_joint"),

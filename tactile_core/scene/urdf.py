@@ -31,9 +31,9 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from .backend import VisualMesh
-from .catalogue import resolve_robot_file
-from .specs import RobotSpec
+from tactile_core.physics.backend import VisualMesh
+from tactile_core.scene.catalogue import resolve_robot_file
+from tactile_core.specs import RobotSpec
 
 
 def urdf_link_names(path: str | Path) -> tuple[str, ...]:
@@ -103,9 +103,7 @@ def _origin(element: ET.Element | None) -> NDArray[np.float64]:
     m = np.eye(4)
     if element is None:
         return m
-    m[:3, :3] = Rotation.from_euler(
-        "xyz", _floats(element.get("rpy"), (0.0, 0.0, 0.0))
-    ).as_matrix()
+    m[:3, :3] = Rotation.from_euler("xyz", _floats(element.get("rpy"), (0.0, 0.0, 0.0))).as_matrix()
     m[:3, 3] = _floats(element.get("xyz"), (0.0, 0.0, 0.0))
     return m
 

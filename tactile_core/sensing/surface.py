@@ -43,8 +43,8 @@ import scipy.sparse
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, cKDTree
 
-from .meshing import TetMesh, _disk_points, geometry_key, object_mesh, object_surface
-from .specs import ObjectSpec
+from tactile_core.meshing import TetMesh, _disk_points, geometry_key, object_mesh, object_surface
+from tactile_core.specs import ObjectSpec
 
 REST_TOLERANCE_M = 1e-9
 """Largest allowed distance (m) between a fine vertex and its embedding at rest."""

@@ -35,11 +35,11 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from .catalogue import OBJECTS, SOFT_SHELL
-from .meshing import SURFACES as SURFACES
-from .meshing import SurfaceGenerator as SurfaceGenerator
-from .meshing import register_surface as register_surface
-from .specs import ObjectSpec
+from tactile_core.meshing import SURFACES as SURFACES
+from tactile_core.meshing import SurfaceGenerator as SurfaceGenerator
+from tactile_core.meshing import register_surface as register_surface
+from tactile_core.scene.catalogue import OBJECTS, SOFT_SHELL
+from tactile_core.specs import ObjectSpec
 
 
 def prism(

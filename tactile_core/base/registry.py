@@ -4,7 +4,7 @@
 layer), so that :mod:`encoders` can use the same type without importing :mod:`tactile_core`.
 Importing it from here or from ``tactile_core`` is the same class.
 
->>> from tactile_core.registry import Registry
+>>> from tactile_core.base.registry import Registry
 >>> import tactile_registry
 >>> Registry is tactile_registry.Registry
 True

@@ -8,7 +8,7 @@ not, so without this wrapper SB3 flattens both into one MLP input: at 64 px an 8
 and a 10.8 M-parameter SAC. With it every image key gets a NatureCNN (3.0 M parameters).
 
 >>> import gymnasium as gym, tactile_core  # doctest: +SKIP
->>> from tactile_core.wrappers import SB3ImageObservation  # doctest: +SKIP
+>>> from tactile_core.envs.wrappers import SB3ImageObservation  # doctest: +SKIP
 >>> env = SB3ImageObservation(gym.make("TactileGrasp-v0", image_size=64))  # doctest: +SKIP
 >>> SAC("MultiInputPolicy", env, buffer_size=10_000)  # doctest: +SKIP
 

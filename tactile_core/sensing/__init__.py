@@ -1,0 +1,1 @@
+"""What sensors read from: the renderers and each object's sensing surface."""
