@@ -3,7 +3,7 @@ registration, never an edit of the core.
 
 This package is the bottom layer of the library: it imports the standard library only, so that
 both :mod:`tactile_core` and the simulator-free :mod:`encoders` use the one :class:`Registry`
-without ``import encoders`` loading the core. :mod:`tactile_core.registry` re-exports it.
+without ``import encoders`` loading the core. :mod:`tactile_core.base.registry` re-exports it.
 
 Every registry in the library is a :class:`Registry` and has three sources, the same for every
 kind:
