@@ -1,8 +1,7 @@
 """The sensor interface: specs, the ``Sensor`` protocol, the registry and how a set is built.
 
 A sensor turns what every backend reports (:class:`tactile_core.physics.backend.BackendState` plus
-the
-scene geometry bound at reset) into one observation array. It never calls a physics engine, so
+the scene geometry bound at reset) into one observation array. It never calls a physics engine, so
 one sensor model runs on every backend.
 
 Life cycle, driven by the env:
