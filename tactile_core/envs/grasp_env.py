@@ -7,7 +7,8 @@ Everything a user of the env needs (action and observation spaces with bounds, r
 starting state, episode end, arguments, ``reset`` options, ``info`` keys) is documented once, in
 the :class:`TactileGraspEnv` docstring (``help(tactile_core.envs.grasp_env.TactileGraspEnv)``).
 This module also holds the helpers the env composes: the sensor suite
-(:mod:`tactile_core.envs.observation`), the task phases and reward (:mod:`tactile_core.task`) and the backend (by name).
+(:mod:`tactile_core.envs.observation`), the task phases and reward (:mod:`tactile_core.task`)
+and the backend (by name).
 """
 
 from __future__ import annotations

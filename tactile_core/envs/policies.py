@@ -220,9 +220,9 @@ class ScriptedGraspPolicy:
     @classmethod
     def for_env(cls, env: Any, **overrides: float | bool | None) -> ScriptedGraspPolicy:
         """:meth:`for_robot` for a :class:`~tactile_core.envs.grasp_env.TactileGraspEnv` (or a
-        wrapper of one): its robot, and the gel model (and, for the indentation image, the full-scale
-        force) of its ``tactile`` observation (the default indentation if that key is not a
-        gel-depth image)."""
+        wrapper of one): its robot, and the gel model (and, for the indentation image, the
+        full-scale force) of its ``tactile`` observation (the default indentation if that key is
+        not a gel-depth image)."""
         unwrapped = getattr(env, "unwrapped", env)
         robot = getattr(unwrapped, "robot", None)
         if not isinstance(robot, RobotSpec):
