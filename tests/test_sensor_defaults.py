@@ -1,6 +1,6 @@
 """Golden observations, bit for bit, on both engines (hashes from
 ``tests/golden/make_default_obs.py``): the default sensor tuple reproduces its recorded episode,
-and ``gel_model="proximity"`` (the paper's image, the default before #15) still reproduces the
+and ``default_sensors(gel_model="proximity")`` (the paper's image) still reproduces the
 observations recorded before sensors became plug-ins.
 """
 

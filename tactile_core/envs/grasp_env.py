@@ -13,9 +13,10 @@ and the backend (by name).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import functools
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
-from typing import Any, Literal, cast
+from typing import Any, ParamSpec, cast
 
 import gymnasium as gym
 import numpy as np
@@ -47,14 +48,18 @@ from tactile_core.scene.resolve import check_object_for_backend, resolve_object,
 from tactile_core.scene.urdf import robot_link_names, robot_visuals
 from tactile_core.scene.variation import VARIATIONS, Variation, VariationSpec, resolve_variation
 from tactile_core.sensors import (
+    WORLD,
     GelDepthSpec,
-    ProprioSpec,
+    GelPadSpec,
     SegmentationCamera,
     SegmentationSpec,
+    SensorContext,
+    SensorItem,
     SensorSpec,
+    default_sensors,
+    gel_model_entries,
+    sensor_specs,
 )
-from tactile_core.sensors.base import SensorContext, resolve_spec
-from tactile_core.sensors.gel_depth import GEL_MODELS
 from tactile_core.specs import (
     CameraSpec,
     ObjectSpec,
@@ -112,6 +117,104 @@ def check_reset_options(options: object) -> dict[str, Any]:
     return dict(options)
 
 
+REPLACED_KEYWORDS: tuple[str, ...] = ("sensor", "camera", "gel_model", "tactile_dtype")
+"""Env keywords that ``sensors=`` replaced; each is refused with the ``sensors=`` that says it."""
+_PAD_FIELDS = ("pad_size_m", "gel_depth_m", "max_penetration_m", "gel_model", "gel_modulus_pa")
+
+_P = ParamSpec("_P")
+
+
+def replaced_keywords_message(replaced: Mapping[str, Any], sensors: object = None) -> str:
+    """The refusal of the replaced keywords in ``replaced`` (name -> value given), spelling
+    out the ``sensors=`` that sets the same observation."""
+    names = ", ".join(f"{k}=" for k in replaced)
+    verb = "was" if len(replaced) == 1 else "were"
+    if sensors is not None:
+        return (
+            f"{names} {verb} replaced by sensors= alone, which is given here: set them on "
+            "the specs in sensors= (GelDepthSpec(gel_model=..., dtype=...) for the tactile "
+            "image, SegmentationSpec(camera=...) for the scene camera)"
+        )
+    if "sensor" not in replaced:
+        args = ", ".join(f"{k}={v!r}" for k, v in replaced.items())
+        new = f"sensors=default_sensors({args})"
+    else:
+        pads = replaced["sensor"]
+        gel = (
+            {f: getattr(pads, f) for f in ("pad_size_m", "gel_depth_m", "noise_std")}
+            if isinstance(pads, TactileSensorSpec)
+            else {"pad_size_m": pads}
+        )
+        if "gel_model" in replaced:
+            gel["gel_model"] = replaced["gel_model"]
+        if "tactile_dtype" in replaced:
+            gel["dtype"] = replaced["tactile_dtype"]
+        camera = f"camera={replaced['camera']!r}" if "camera" in replaced else ""
+        fields = ", ".join(f"{k}={v!r}" for k, v in gel.items())
+        new = f"sensors=(SegmentationSpec({camera}), GelDepthSpec({fields}), ProprioSpec())"
+    return f"{names} {verb} replaced: pass {new} (from tactile_core.sensors)"
+
+
+def _refuse_replaced_keywords(init: Callable[_P, None]) -> Callable[_P, None]:
+    """``init`` refusing :data:`REPLACED_KEYWORDS` with the new form; its signature (what
+    ``inspect.signature`` and the command lines' keyword checks read) stays ``init``'s."""
+
+    @functools.wraps(init)
+    def checked(*args: _P.args, **kwargs: _P.kwargs) -> None:
+        replaced = {k: kwargs[k] for k in REPLACED_KEYWORDS if k in kwargs}
+        if replaced:
+            raise TypeError(replaced_keywords_message(replaced, kwargs.get("sensors")))
+        init(*args, **kwargs)
+
+    return checked
+
+
+def upgrade_env_kwargs(kwargs: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """Env kwargs saved in a replaced form (``gel_model``, ``tactile_dtype``: what JSON
+    configs held) mapped onto ``sensors=``, and a note per change; others are returned as
+    they are (the env refuses ``sensor`` and ``camera``, which JSON could not hold)."""
+    out = dict(kwargs)
+    old = {k: out.pop(k) for k in ("gel_model", "tactile_dtype") if k in out}
+    if not old:
+        return out, []
+    sensors = out.get("sensors")
+    if sensors is None:
+        entries: list[SensorItem] = ["segmentation", "gel_depth", "proprio"]
+    elif isinstance(sensors, str | Mapping):
+        entries = [sensors]
+    else:
+        entries = list(sensors)
+    out["sensors"] = gel_model_entries(
+        entries, old.get("gel_model", "indentation"), old.get("tactile_dtype")
+    )
+    given = ", ".join(f"{k}={v!r}" for k, v in old.items())
+    return out, [f"env kwargs {given} mapped onto sensors={out['sensors']!r}"]
+
+
+def reward_pads(specs: Sequence[SensorSpec]) -> GelDepthSpec:
+    """The gel-depth pads that the reward's contact term reads: both pads, float32,
+    noise-free, with the pad geometry and gel model of the observed ``tactile`` gel-depth
+    image (its image size too), else of the first observed gel-pad sensor, else the
+    robot's pads with the default gel (indentation)."""
+    tactile = [s for s in specs if isinstance(s, GelDepthSpec) and s.key == "tactile"]
+    if tactile:
+        fields = (*_PAD_FIELDS, "image_size_px", "full_scale_force_n")
+        return replace(GelDepthSpec(), **{f: getattr(tactile[0], f) for f in fields})
+    pads = [s for s in specs if isinstance(s, GelPadSpec)]
+    if pads:
+        return replace(GelDepthSpec(), **{f: getattr(pads[0], f) for f in _PAD_FIELDS})
+    return GelDepthSpec()
+
+
+def view_camera(specs: Sequence[SensorSpec]) -> CameraSpec:
+    """The ``render()`` view's camera: that of the first world-fixed segmentation sensor,
+    else the default scene camera."""
+    for spec in specs:
+        if isinstance(spec, SegmentationSpec) and spec.attach_to == WORLD:
+            return spec.camera
+    return CameraSpec()
+
+
 def _robot_spec(robot: object) -> RobotSpec:
     """The env's ``robot`` argument as a spec: a registered name, or a spec used as given."""
     if isinstance(robot, RobotSpec):
@@ -158,8 +261,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
 
     ## Observation Space
 
-    A ``Dict`` with one key per sensor. The default sensors (the paper's three), with S the
-    ``image_size``:
+    A ``Dict`` with one key per sensor of ``sensors``. The default sensors (the paper's three,
+    :func:`tactile_core.sensors.default_sensors`), with S the ``image_size``:
 
     | key | shape | dtype | bounds | meaning |
     |---|---|---|---|---|
@@ -167,22 +270,22 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     | ``tactile`` | (1, S, S) | float32 | [0, 1] | gel indentation, left and right pad |
     | ``proprio`` | (7,) | float32 | per index, below | TCP pose (world) and jaw travel |
 
-    - ``segmentation``: from the fixed scene camera (``camera``), framed to hold the object on the
-      floor and the gripper at the goal.
+    - ``segmentation``: from the fixed scene camera (``SegmentationSpec.camera``), framed to
+      hold the object on the floor and the gripper at the goal.
     - ``tactile``: the two pads side by side, each S x S/2; a pixel is the indentation of a
       3 mm elastic gel that carries the pad's force, over that of a flat 10 N press on the
       whole pad, clipped to [0, 1] (0 no force; a flat face reads F / 10 N everywhere, a round
       one a patch growing with force; :mod:`tactile_core.sensors.indentation`); row 0 is the
       palm edge, column 0 the pad's -x edge (:class:`~tactile_core.specs.TactileSensorSpec`).
-      ``tactile_dtype="uint8"``: uint8 in [0, 255] (x 255, rounded). The paper's proximity
-      image, (gel_depth_m - d) / gel_depth_m with d the distance from the pad to the object,
-      is ``gel_model="proximity"``.
+      ``sensors=default_sensors(tactile_dtype="uint8")``: uint8 in [0, 255] (x 255,
+      rounded). The paper's proximity image, (gel_depth_m - d) / gel_depth_m with d the
+      distance from the pad to the object, is ``sensors=default_sensors(gel_model="proximity")``.
     - ``proprio``: 0-2 TCP position x, y, z in [-10, 10] m; 3-5 TCP roll, pitch, yaw in
       [-pi, pi] rad (extrinsic xyz); 6 the mean jaw travel from fully open in [0, stroke / 2] m
       (0.0425 m for the 2F-85, 0.04 m for the Panda hand). Values are clipped into the bounds.
 
-    ``sensors=`` replaces the default set with registered sensors (names or specs; see
-    :mod:`tactile_core.sensors`): one key per sensor (its spec's ``key``) with that sensor's
+    Any other ``sensors=`` (registered names or specs; see :mod:`tactile_core.sensors`) gives
+    one key per sensor (its spec's ``key``) with that sensor's
     shape, dtype and bounds, e.g. ``gel_rgb`` and ``wrist_rgb`` (3, S, S) uint8 in [0, 255],
     ``scene_depth`` (1, S, S) float32 metres in [near_m, far_m], ``gel_markers`` and
     ``pad_pressure`` (2, 16, 8, 3) float32, ``pad_force`` (2,) float32 N. Two sensors with one
@@ -194,8 +297,11 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
 
     r = r_s + r_f + r_c (:mod:`tactile_core.task.reward`, configured by ``task.reward``):
     r_s = 1 on success; r_f = -0.3 when broken, -0.7 when dropped; r_c = P / T on every
-    non-terminal step, with P the fraction of gel-depth pixels >= 0.3 (read from the gel-depth
-    pads whatever sensors are observed) and T = ``task.max_steps``. The best return is just
+    non-terminal step, with P the fraction of gel-depth pixels >= 0.3 and T =
+    ``task.max_steps``. P is read from noise-free float gel-depth pads whatever sensors are
+    observed, with the pad geometry and ``gel_model`` of the observed ``tactile`` gel-depth
+    image, else of the first observed gel-pad sensor, else the robot's pads with the default
+    gel (:func:`reward_pads`). The best return is just
     under 2. The step on which a simulation fault ends the episode pays
     :data:`SIM_ERROR_REWARD` (0).
 
@@ -242,39 +348,34 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     ## Arguments
 
     ``gym.make("TactileGrasp-v0", backend="pybullet", scenario="basic", image_size=128, seed=0)``
-    (every argument is a keyword; a bad one raises ``ValueError`` naming it):
+    (every argument is a keyword; a bad one raises ``ValueError`` naming it). Each thing has
+    one argument: the observation is ``sensors`` alone.
 
     - ``backend="pybullet"``: a registered backend (:func:`tactile_core.backend_names`:
       ``pybullet``, ``sapien`` and plug-ins).
     - ``scenario="basic"``: a registered scenario, its objects and lift path (``basic``,
       ``random_move``, ``more_objects``, ``novel_shapes`` and plug-ins).
-    - ``object=None``: a registered object name to use in every episode instead of the draw.
+    - ``object=None``: the object of every episode instead of the draw: a registered name or
+      a :class:`~tactile_core.ObjectSpec`, resolved and checked as a registered one is.
     - ``robot="floating_2f85"``: a registered robot (``floating_2f85``, ``arm6_2f85``, ``panda``)
       or a :class:`~tactile_core.RobotSpec`, checked as a registered one is.
-    - ``image_size=128``: S, the side of every image in pixels, even, in [16, 512].
-    - ``seed=None``: None or an int >= 0; seeds the first ``reset()`` that gives no seed, and
-      the sensors' noise.
-    - ``renderer="numpy"``: ``"numpy"``, ``"pyrender"`` or ``"auto"`` (pyrender, else numpy with
-      a one-line warning); numpy is measured 3-4x faster on a CPU and gives the same images.
-    - ``tactile_dtype="float32"``: ``"float32"`` or ``"uint8"``, the default ``tactile`` dtype.
+    - ``sensors=None``: the observation, a tuple of sensor specs (registered names stand for
+      their default spec; JSON env kwargs may give ``{"name": "gel_depth", "gel_model":
+      "proximity"}``, :func:`tactile_core.sensors.sensor_specs`); None: the paper's three,
+      ``default_sensors()``. ``default_sensors(gel_model=..., tactile_dtype=..., camera=...)``
+      builds the default set with those changes. Two sensors with one key are refused.
+    - ``image_size=128``: S, the side of every image whose spec leaves its size unset (all of
+      the default set's), in pixels, even, in [16, 512]; a spec's ``image_size_px`` sets that
+      one sensor's.
+    - ``renderer="numpy"``: the rasteriser every sensor uses: ``"numpy"``, ``"pyrender"`` or
+      ``"auto"`` (pyrender, else numpy with a one-line warning); numpy is measured 3-4x
+      faster on a CPU and gives the same images.
     - ``task=None``: a :class:`~tactile_core.task.GraspTaskConfig` (phases, thresholds, reward);
       None: the default, its grasp phase sized for the gripper
       (:meth:`~tactile_core.task.GraspTaskConfig.for_gripper`).
     - ``simulation=None``: a :class:`~tactile_core.specs.SimulationSpec` (control period,
       physics steps per backend, gravity, object stiffness) or a mapping of its fields (e.g.
       ``{"stiffness": "engine"}`` in JSON env kwargs); None: the default.
-    - ``sensor=None``: a :class:`~tactile_core.specs.TactileSensorSpec` for the reward's pads
-      and the default ``tactile`` sensor; None: the robot's pads with a 3 mm gel.
-    - ``camera=None``: a :class:`~tactile_core.specs.CameraSpec` for the default
-      ``segmentation`` camera and the render view; None: the default pose.
-    - ``render_mode=None``: None or ``"rgb_array"``.
-    - ``sensors=None``: registered sensor names or specs that compose the observation; None:
-      the default three. ``camera`` and ``tactile_dtype`` configure the default sensors only and
-      are refused with ``sensors=...`` (put them in the specs).
-    - ``gel_model="indentation"``: the gel model of the reward's pads and of the default
-      ``tactile`` sensor (``GelDepthSpec.gel_model``): ``"indentation"``, or ``"proximity"``,
-      the paper's image and the reward of every result made before #15 (with ``sensors=...``
-      it still sets the reward's pads).
     - ``variation=None``: per-episode variation of the object's start pose and material
       (:mod:`tactile_core.scene.variation`): a
       :class:`~tactile_core.scene.variation.VariationSpec`, a level
@@ -284,13 +385,25 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
       env kwargs). Drawn at ``reset`` from ``np_random``; None or all-zero ranges draw nothing
       and give the episodes of an env without it. A scenario with a variation of its own
       (``varied``) joins its ranges with these (each range spans both).
+    - ``seed=None``: None or an int >= 0; seeds the first ``reset()`` that gives no seed, and
+      the sensors' noise.
+    - ``render_mode=None``: None or ``"rgb_array"``.
+
+    Replaced keywords (:data:`REPLACED_KEYWORDS`) are refused with a ``TypeError`` that spells
+    out the ``sensors=`` to pass instead: ``gel_model="proximity"`` ->
+    ``sensors=default_sensors(gel_model="proximity")``, ``tactile_dtype="uint8"`` ->
+    ``default_sensors(tactile_dtype="uint8")``, ``camera=c`` -> ``default_sensors(camera=c)``,
+    ``sensor=TactileSensorSpec(...)`` -> ``sensors=(SegmentationSpec(), GelDepthSpec(pad_size_m=
+    ..., gel_depth_m=..., noise_std=...), ProprioSpec())``. Env kwargs saved in JSON with
+    ``gel_model`` or ``tactile_dtype`` are mapped by :func:`upgrade_env_kwargs`.
 
     ## Reset options
 
     ``reset(seed=None, options=None)``: ``seed`` is None or an int >= 0; ``options`` is None or
     a dict of these keys (:data:`RESET_OPTIONS`; any other key is refused, naming the valid ones):
 
-    - ``"object"``: a registered object name for this episode, checked as ``object`` is.
+    - ``"object"``: this episode's object, a registered name or an ``ObjectSpec``, checked as
+      ``object`` is.
     - ``"variation"``: this episode's variation, in place of the constructor's, given as
       ``variation`` is (None: none this episode).
 
@@ -315,7 +428,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     ## Rendering
 
     ``render_mode="rgb_array"``: ``render()`` returns a 256 x 256 x 3 uint8 colour view from the
-    segmentation camera (``metadata["render_fps"]`` 20). ``gymnasium.wrappers.RecordVideo``
+    camera of the first world-fixed segmentation sensor, else the default scene camera
+    (``metadata["render_fps"]`` 20). ``gymnasium.wrappers.RecordVideo``
     writes it through moviepy: ``pip install 'tactile-grasp[video]'``.
 
     ## Version History
@@ -328,27 +442,24 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
     # the override), though every env sets it on the class.
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012
 
+    @_refuse_replaced_keywords
     def __init__(
         self,
+        *,
         backend: str = "pybullet",
         scenario: str = "basic",
-        object: str | None = None,
+        object: str | ObjectSpec | None = None,
         robot: str | RobotSpec = "floating_2f85",
+        sensors: SensorItem | Sequence[SensorItem] | None = None,
         image_size: int = 128,
-        seed: int | None = None,
         renderer: str = "numpy",
-        tactile_dtype: Literal["float32", "uint8"] = "float32",
         task: GraspTaskConfig | None = None,
         simulation: SimulationSpec | Mapping[str, Any] | None = None,
-        sensor: TactileSensorSpec | None = None,
-        camera: CameraSpec | None = None,
-        render_mode: str | None = None,
-        sensors: Sequence[str | SensorSpec] | None = None,
         variation: VariationSpec | str | Mapping[str, Any] | None = None,
-        gel_model: Literal["indentation", "proximity"] = "indentation",
+        seed: int | None = None,
+        render_mode: str | None = None,
     ) -> None:
         require_choice("backend", backend, backend_names())
-        require_choice("gel_model", gel_model, GEL_MODELS)
         self.variation = resolve_variation("variation", variation)
         check_seed("seed", seed)
         self.scenario = SCENARIOS.get(scenario)
@@ -360,8 +471,6 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         for field_name, value, expected in (
             ("task", task, GraspTaskConfig),
             ("simulation", simulation, SimulationSpec),
-            ("sensor", sensor, TactileSensorSpec),
-            ("camera", camera, CameraSpec),
         ):
             if value is not None:
                 require_instance(field_name, value, expected)
@@ -384,32 +493,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             self.robot.gripper, self.simulation.control_dt_s
         )
         self.image_size = image_size
-        # The reward's pads: the pad geometry of the observed ``tactile`` gel image if one is
-        # given, else the robot's pads unless a TactileSensorSpec says otherwise; both pads,
-        # noise-free, with the env's gel model.
-        contact = GelDepthSpec() if sensor is None else GelDepthSpec.from_tactile_spec(sensor)
-        given = (sensors,) if isinstance(sensors, str | SensorSpec) else tuple(sensors or ())
-        seen = [s for s in given if isinstance(s, GelDepthSpec) and s.key == "tactile"]
-        if sensor is None and seen:
-            pads = ("pad_size_m", "gel_depth_m", "max_penetration_m", "image_size_px")
-            contact = replace(contact, **{f: getattr(seen[0], f) for f in pads})
-        contact = replace(contact, gel_model=gel_model)
-        if sensors is None:
-            sensors = (
-                SegmentationSpec(camera=camera or CameraSpec()),
-                replace(contact, dtype=tactile_dtype),
-                ProprioSpec(),
-            )
-        else:
-            if camera is not None or tactile_dtype != "float32":
-                raise ValueError(
-                    "camera and tactile_dtype configure the default sensors only; with "
-                    "sensors=... put them in the specs (SegmentationSpec(camera=...), "
-                    "GelDepthSpec(dtype=...))"
-                )
-            if isinstance(sensors, str | SensorSpec):
-                sensors = (sensors,)
-            sensors = tuple(sensors)
+        specs = default_sensors() if sensors is None else sensor_specs(sensors)
+        contact = reward_pads(specs)
         context = SensorContext(
             image_size_px=image_size,
             renderer=renderer,
@@ -418,12 +503,10 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
             seed=seed,
         )
         # The specs as the sensors use them: names made specs, pad sizes read from the robot.
-        self.sensor_specs = tuple(resolve_spec(s).resolved(context) for s in sensors)
-        self.sensors = SensorSuite(sensors, context, contact=contact)
+        self.sensor_specs = tuple(s.resolved(context) for s in specs)
+        self.sensors = SensorSuite(specs, context, contact=contact)
         self._scene_camera = (
-            SegmentationCamera(
-                replace(camera or CameraSpec(), image_size_px=256), renderer=renderer
-            )
+            SegmentationCamera(replace(view_camera(specs), image_size_px=256), renderer=renderer)
             if render_mode == "rgb_array"
             else None
         )
@@ -453,11 +536,16 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         top (:meth:`tactile_core.scene.placement.GraspLimits.grasp_height_m`)."""
         return self.grasp_limits.grasp_height_m(obj)
 
-    def _checked_object(self, name: str) -> ObjectSpec:
-        """Registered object ``name`` in its rest pose (meshed graded under the pads when
-        ``simulation.object_contact_resolution_m`` is set), refused (ValueError with the
-        numbers) if the backend cannot run it or the gripper cannot grasp it."""
-        spec = resolve_object(OBJECTS.get(name))
+    def _checked_object(self, obj: str | ObjectSpec) -> ObjectSpec:
+        """Object ``obj`` (a registered name or a spec, resolved alike) in its rest pose
+        (meshed graded under the pads when ``simulation.object_contact_resolution_m`` is
+        set), refused (ValueError with the numbers) if the backend cannot run it or the
+        gripper cannot grasp it."""
+        if not isinstance(obj, str | ObjectSpec):
+            raise ValueError(
+                f"object must be a registered object name or a tactile_core.ObjectSpec, got {obj!r}"
+            )
+        spec = resolve_object(obj if isinstance(obj, ObjectSpec) else OBJECTS.get(obj))
         check_capabilities(self.backend_name, self.robot, (spec,))
         check_object_for_backend(self.backend_name, spec)
         spec = graded_object(

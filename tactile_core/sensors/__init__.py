@@ -3,7 +3,9 @@
 The interface (:mod:`tactile_core.sensors.base`): a frozen :class:`SensorSpec` per sensor, the
 :class:`Sensor` protocol (``key``, ``observation_space``, ``bind``, ``reset``, ``observe``,
 ``close``), and the :data:`SENSORS` registry filled by ``@register_sensor``. The env is built
-from a tuple of specs or registered names.
+from a tuple of specs or registered names: :func:`default_sensors` gives the paper's three
+with the usual changes (the gel model, the tactile dtype, the camera), :func:`sensor_specs`
+turns names and JSON mappings into specs.
 
 Built in, each in its own module:
 
@@ -112,6 +114,13 @@ from tactile_core.sensors.gel_rgb import (  # isort: skip
     gelsight_mini_like,
     load_calibration,
 )
+from tactile_core.sensors.defaults import (  # isort: skip
+    SensorItem,
+    default_sensors,
+    gel_model_entries,
+    sensor_spec,
+    sensor_specs,
+)
 
 __all__ = [
     "BACKGROUND_LABEL",
@@ -160,15 +169,18 @@ __all__ = [
     "SensorBase",
     "SensorContext",
     "SensorEntry",
+    "SensorItem",
     "SensorSpec",
     "TactileSensor",
     "TaxelGridSensor",
     "TrackedPadSpec",
     "build_sensors",
     "cell_centres_m",
+    "default_sensors",
     "digit_like",
     "example_calibration",
     "fit_calibration",
+    "gel_model_entries",
     "gelsight_mini_like",
     "grid_axes_m",
     "image_side_px",
@@ -182,5 +194,7 @@ __all__ = [
     "resolve_spec",
     "sensor_class_for",
     "sensor_names",
+    "sensor_spec",
+    "sensor_specs",
     "shared_tracker",
 ]

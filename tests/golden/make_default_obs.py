@@ -6,9 +6,9 @@ array at every step; ``tests/test_sensor_defaults.py`` replays them and compares
 - ``default_obs.json``: the default sensor tuple (its ``tactile`` the indentation gel since #15).
   Regenerate only when a change of the default observations is intended:
   ``python tests/golden/make_default_obs.py``.
-- ``paper_obs.json``: the paper's observations (``gel_model="proximity"``), recorded before
-  sensors became plug-ins and never regenerated: they must keep being reproduced bit for bit
-  (``python tests/golden/make_default_obs.py --check-paper`` compares).
+- ``paper_obs.json``: the paper's observations (``default_sensors(gel_model="proximity")``),
+  recorded before sensors became plug-ins and never regenerated: they must keep being
+  reproduced bit for bit (``python tests/golden/make_default_obs.py --check-paper`` compares).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import tactile_core as tc
 GOLDEN = Path(__file__).with_name("default_obs.json")
 PAPER_GOLDEN = Path(__file__).with_name("paper_obs.json")
 EPISODE = {"image_size": 128, "seed": 7, "scenario": "basic"}
-PAPER = {"gel_model": "proximity"}
+PAPER = {"sensors": tc.sensors.default_sensors(gel_model="proximity")}
 """Env kwargs of the paper's observations and reward, the library's defaults before #15."""
 
 
