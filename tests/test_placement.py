@@ -18,6 +18,7 @@ from tactile_core.base.geometry import pose_from_rpy
 from tactile_core.envs.grasp_env import TactileGraspEnv
 from tactile_core.scene.placement import (
     FLOOR_CLEARANCE_M,
+    MIN_CONTACT_HEIGHT_M,
     GraspLimits,
     gripper_reach,
     rest_object,
@@ -110,11 +111,31 @@ def test_a_low_object_is_raised_so_the_fingertips_clear_the_floor(registered) ->
 # -- refusals at construction ------------------------------------------------------------------
 
 
-def test_a_3cm_object_is_refused_at_construction_with_the_numbers(registered) -> None:
-    name = registered(box_like("low_box", (0.05, 0.05, 0.03)))
+def test_a_low_object_is_taken_with_the_lower_part_of_the_pads(registered) -> None:
+    """A 25 mm object is gripped at the floor bound, above its top: the pads overlap it from
+    their lower edge (8 mm above the floor) up, by more than the least contact height."""
+    obj = tc.get_object(registered(box_like("stone_box", (0.05, 0.05, 0.025))))
+    assert LIMITS.refusal(obj) is None
+    z = LIMITS.grasp_height_m(obj)
+    assert z - LIMITS.finger_reach_m == pytest.approx(FLOOR_CLEARANCE_M)
+    pad_bottom = z - LIMITS.pad_reach_m
+    assert pad_bottom == pytest.approx(LIMITS.pad_floor_height_m) and pad_bottom > 0.0
+    assert obj.size_m[2] - pad_bottom >= MIN_CONTACT_HEIGHT_M
+    assert LIMITS.min_height_m == pytest.approx(0.018)  # 25 + 3 - 20 + 10 mm
+    env = gym.make(tc.ENV_ID, backend=KINEMATIC, object="stone_box", image_size=32)
+    obs, _ = env.reset(seed=0)
+    assert obs["proprio"][2] == pytest.approx(z, abs=1e-6)
+    env.close()
+
+
+def test_a_15mm_object_is_refused_at_construction_with_the_numbers(registered) -> None:
+    name = registered(box_like("low_box", (0.05, 0.05, 0.015)))
     pattern = (
         r"object 'low_box' is too low for robot 'floating_2f85': its height size_m.z is "
-        r"0.03 m, below the minimum 0.033 m: the fingertips reach 0.025 m below the TCP"
+        r"0.015 m, below the least 0.018 m: the fingertips reach 0.025 m below the TCP and "
+        r"must stay 0.003 m above the floor, so the pads' lower edge \(0.02 m below the TCP\) "
+        r"is 0.008 m above it, and the pads must overlap the object by at least 0.01 m; "
+        r"registered robots that can take it: 'panda'$"
     )
     with pytest.raises(ValueError, match=pattern):
         gym.make(tc.ENV_ID, backend=KINEMATIC, object=name, image_size=32)

@@ -3,10 +3,10 @@
 :class:`GraspLimits` reads from the robot's URDF (through :mod:`tactile_core.scene.urdf`, the
 one reader) how far the finger and pad geometry reaches below the TCP (engine-free, fingers
 open) and decides the grasp height and whether an object can be grasped at all
-(:meth:`GraspLimits.refusal`): at the grasp height the pads must press deep enough on its side,
-with the fingertips clear of the floor (an object can be too low for that) and the palm clear
-of its top (too tall, for a palm close to the TCP), and it must be narrower than the open
-stroke.
+(:meth:`GraspLimits.refusal`): at the grasp height the pads must overlap its side over a least
+contact height, with the fingertips clear of the floor (an object can be too low for that) and
+the palm clear of its top (too tall, for a palm close to the TCP), and it must be narrower than
+the open stroke.
 
 The rest pose itself is :mod:`tactile_core.scene.rest_pose`; its functions are importable from here
 too.
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tactile_core.base.geometry import transform_points
+from tactile_core.scene.catalogue import ROBOTS
 
 # re-exported: placement was their home, and callers import them here
 from tactile_core.scene.rest_pose import (
@@ -45,8 +46,13 @@ FLOOR_CLEARANCE_M = 0.003
 PALM_CLEARANCE_M = 0.005
 """Least gap between the palm's underside and the object's top at the grasp pose (m)."""
 MIN_GRIP_DEPTH_M = 0.005
-"""The TCP (the pads' centre) must be at least this far below the object's top (m), so that
-more than half of each pad's length presses on the object."""
+"""Where the palm bounds the grasp height (a tall object), the TCP (the pads' centre) must be
+at least this far below the object's top (m), so that more than half of each pad's length
+presses on the object."""
+MIN_CONTACT_HEIGHT_M = 0.01
+"""Least height over which the pads overlap the object at the grasp pose (m): a low object is
+taken with the lower part of the pads (as a real parallel gripper takes a flat stone with its
+fingertips), and is refused only when less than this of the pads' length reaches it."""
 WIDTH_MARGIN_M = 0.005
 """The object's width along the closing axis must be at most the stroke minus this (m), so
 that the open pads pass its sides on the way down."""
@@ -103,19 +109,24 @@ class GraspLimits:
 
     The grasp height (TCP z of the aligned pose) is the object's mid-height, raised where
     needed so that the fingertips clear the floor by ``floor_clearance_m`` and so that the
-    palm's underside clears the object's top by ``palm_clearance_m``. At that height the TCP
+    palm's underside clears the object's top by ``palm_clearance_m``. At that height the pads
+    must overlap the object by ``min_contact_height_m`` or more (a low object raised to the
+    floor bound is taken with the pads' lower part), and where the palm bounds it the TCP
     (the pads' centre) must lie ``min_grip_depth_m`` or more below the object's top. An object
-    is refused when the floor bound breaks that (too low: below :attr:`min_height_m`), when
-    the palm bound does (too tall: above :attr:`max_height_m`, which only a palm closer than
-    ``palm_clearance_m + min_grip_depth_m`` above the TCP makes finite), or when its width
-    along the closing axis exceeds ``stroke_m - width_margin_m`` (too wide). Objects are taken
-    in their rest pose (:func:`rest_object`).
+    is refused when the floor bound breaks the first (too low: below :attr:`min_height_m`),
+    when the palm bound breaks the second (too tall: above :attr:`max_height_m`, which only a
+    palm closer than ``palm_clearance_m + min_grip_depth_m`` above the TCP makes finite), or
+    when its width along the closing axis exceeds ``stroke_m - width_margin_m`` (too wide).
+    Objects are taken in their rest pose (:func:`rest_object`).
     """
 
     robot: str
     finger_reach_m: float
     palm_height_m: float
     stroke_m: float
+    pad_reach_m: float = 0.0
+    """Depth of the pads' lower edge below the TCP (m); 0: the pads end at the TCP."""
+    min_contact_height_m: float = MIN_CONTACT_HEIGHT_M
     floor_clearance_m: float = FLOOR_CLEARANCE_M
     palm_clearance_m: float = PALM_CLEARANCE_M
     min_grip_depth_m: float = MIN_GRIP_DEPTH_M
@@ -129,12 +140,22 @@ class GraspLimits:
             finger_reach_m=reach.finger_reach_m,
             palm_height_m=robot.gripper.palm_height_m,
             stroke_m=robot.gripper.stroke_m,
+            pad_reach_m=reach.pad_reach_m,
         )
 
     @property
+    def pad_floor_height_m(self) -> float:
+        """Height of the pads' lower edge above the floor at the lowest grasp height, the one
+        that keeps the fingertips ``floor_clearance_m`` above the floor (m)."""
+        return self.finger_reach_m + self.floor_clearance_m - self.pad_reach_m
+
+    @property
     def min_height_m(self) -> float:
-        """Lowest object the pads hold with the fingertips clear of the floor (m)."""
-        return self.finger_reach_m + self.floor_clearance_m + self.min_grip_depth_m
+        """Lowest object the pads overlap by ``min_contact_height_m`` with the fingertips clear
+        of the floor (m). An object lower than twice the lowest grasp height is taken at that
+        height, with the pads' lower part: they overlap it from :attr:`pad_floor_height_m` up
+        to its top."""
+        return self.pad_floor_height_m + self.min_contact_height_m
 
     @property
     def max_height_m(self) -> float:
@@ -157,18 +178,23 @@ class GraspLimits:
         palm_bound = h + self.palm_clearance_m - self.palm_height_m
         return max(h / 2.0, floor_bound, palm_bound)
 
-    def refusal(self, obj: ObjectSpec) -> str | None:
-        """Why the robot cannot grasp ``obj`` (with the numbers), or None if it can."""
+    def refusal(self, obj: ObjectSpec, *, alternatives: bool = True) -> str | None:
+        """Why the robot cannot grasp ``obj`` (with the numbers), or None if it can; for an
+        object too low, with ``alternatives``, the message names the registered robots that
+        can take it."""
         width, _, height = rest_size_m(obj)
         pose = "" if obj.shape != "mesh" else f" in its rest pose ({obj.rest_pose})"
         who = f"object {obj.name!r} is too {{}} for robot {self.robot!r}: "
         if height < self.min_height_m:
+            others = robots_that_can_grasp(obj, exclude=self.robot) if alternatives else ()
             return who.format("low") + (
-                f"its height size_m.z{pose} is {height:.4g} m, below the minimum "
+                f"its height size_m.z{pose} is {height:.4g} m, below the least "
                 f"{self.min_height_m:.4g} m: the fingertips reach {self.finger_reach_m:.4g} m "
                 f"below the TCP and must stay {self.floor_clearance_m:.4g} m above the floor, "
-                f"and the TCP (the pads' centre) must be {self.min_grip_depth_m:.4g} m or more "
-                "below the object's top"
+                f"so the pads' lower edge ({self.pad_reach_m:.4g} m below the TCP) is "
+                f"{self.pad_floor_height_m:.4g} m above it, and the pads must overlap the object "
+                f"by at least {self.min_contact_height_m:.4g} m; registered robots that can "
+                f"take it: {', '.join(repr(n) for n in others) if others else 'none'}"
             )
         if height > self.max_height_m:
             return who.format("tall") + (
@@ -200,3 +226,19 @@ class GraspLimits:
 def grasp_limits(robot: RobotSpec) -> GraspLimits:
     """:meth:`GraspLimits.for_robot` (the URDF is read once per robot spec)."""
     return GraspLimits.for_robot(robot)
+
+
+def robots_that_can_grasp(obj: ObjectSpec, exclude: str | None = None) -> tuple[str, ...]:
+    """The registered robots (other than ``exclude``) whose grasp limits accept ``obj``, in
+    name order; a robot whose URDF cannot be read is left out (it can take nothing)."""
+    names = []
+    for name in ROBOTS.names():
+        if name == exclude:
+            continue
+        try:
+            limits = grasp_limits(ROBOTS.get(name))
+        except (ValueError, OSError):  # an unreadable or broken robot file: not a candidate
+            continue
+        if limits.refusal(obj, alternatives=False) is None:
+            names.append(name)
+    return tuple(names)
