@@ -220,7 +220,7 @@ def _check_env_keywords(spec: Any, make_kwargs: Mapping[str, Any]) -> None:
 def _check_tactile_names(kwargs: Mapping[str, Any]) -> None:
     import tactile_core as tc
     from tactile_core.base.validation import require_choice
-    from tactile_core.sensors import resolve_spec
+    from tactile_core.sensors import sensor_spec
 
     if "backend" in kwargs:
         require_choice("backend", kwargs["backend"], tc.backend_names())
@@ -233,7 +233,7 @@ def _check_tactile_names(kwargs: Mapping[str, Any]) -> None:
     sensors = kwargs.get("sensors")
     if isinstance(sensors, list | tuple):
         for item in sensors:
-            resolve_spec(item)
+            sensor_spec(item)
 
 
 def check_encoder_kwargs(encoder: str, kwargs: Mapping[str, Any]) -> None:

@@ -407,11 +407,23 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
+        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``. A config saved with
+        env kwargs the env no longer takes (``gel_model``, ``tactile_dtype``) has them mapped
+        onto ``env_kwargs["sensors"]``, with a warning that shows the new form."""
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
             raise ValueError(f"unknown TrainConfig fields: {unknown}")
+        env_kwargs = data.get("env_kwargs") or {}
+        if "gel_model" in env_kwargs or "tactile_dtype" in env_kwargs:
+            import warnings
+
+            from tactile_core.envs.grasp_env import upgrade_env_kwargs
+
+            sensors = list(data.get("sensors", DEFAULT_SENSORS))
+            upgraded, notes = upgrade_env_kwargs({"sensors": sensors, **env_kwargs})
+            warnings.warn(f"TrainConfig: {'; '.join(notes)}", UserWarning, stacklevel=2)
+            data = {**data, "env_kwargs": upgraded}
         return cls(**data)  # a JSON list of sensors becomes a tuple in __post_init__
 
     def env_make_kwargs(self) -> dict[str, Any]:

@@ -11,7 +11,7 @@ cost ratio is measured under the same machine load.
 rendering the objects' sensing surfaces (``ObjectSpec.sensing_resolution_m`` as registered)
 and once rendering the tetrahedral meshes' own boundaries (``sensing_resolution_m=None``), and
 reports the fine / coarse ratio of the env step and of the observation (all sensors).
-``--compare gel-models`` does the same with the env's ``gel_model`` (the default indentation
+``--compare gel-models`` does the same with the sensors' ``gel_model`` (the default indentation
 against the paper's proximity image).
 
     python -m benchmarks.bench_env --backends sapien --episodes 2 --image-size 128
@@ -31,6 +31,7 @@ from typing import Any
 import tactile_core as tc
 from tactile_core.envs.grasp_env import TactileGraspEnv
 from tactile_core.envs.observation import DEFAULT_SENSORS
+from tactile_core.sensors import gel_model_entries
 from tactile_core.sensors.base import sensor_names_with_distinct_keys
 
 from .common import markdown_table, write_outputs
@@ -93,9 +94,8 @@ class Run:
             image_size=image_size,
             renderer=renderer,
             seed=0,
-            # The default set as the env's own, so that gel_model reaches its tactile image.
-            sensors=None if list(sensors) == list(DEFAULT_SENSORS) else sensors,
-            gel_model=gel_model,  # type: ignore[arg-type]
+            # gel_model set on every gel-pad sensor of the set (and so on the reward's pads).
+            sensors=gel_model_entries(list(sensors), gel_model),
         )
         if tet_surface:
             # The scenario's objects, drawn as before, rendered from their tetrahedral meshes

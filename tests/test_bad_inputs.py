@@ -136,7 +136,7 @@ BAD_INPUTS = [
     api("object-name-int", lambda c: dataclasses.replace(OBJECT, name=123), "name must be a non"),
     api("env-task-type", lambda c: gym.make("TactileGrasp-v0", task="x"), "task must be a Gr"),
     api("env-simulation-type", lambda c: gym.make("TactileGrasp-v0", simulation=3), "simulation"),
-    api("env-sensor-type", lambda c: gym.make("TactileGrasp-v0", sensor="x"), "sensor must be a"),
+    api("env-sensor-type", lambda c: gym.make("TactileGrasp-v0", sensor="x"), "sensor= was repl"),
     api("config-device-typo", lambda c: TrainConfig(device="cudax"), "TrainConfig.device='cudax'"),
     api("backend-name-unhashable", lambda c: tc.make_backend(["a"]), "unknown backend"),
     api(

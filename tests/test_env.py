@@ -16,6 +16,7 @@ from tactile_core.envs.grasp_env import TactileGraspEnv
 from tactile_core.meshing import object_mesh
 from tactile_core.physics.backend import pad_gap
 from tactile_core.sensing.surface import sensing_surface
+from tactile_core.sensors import default_sensors
 
 BACKENDS = ["pybullet", "sapien"]  # shipped engines; plugins: tests/test_backend_conformance.py
 
@@ -100,7 +101,7 @@ def test_scripted_episode_reward_and_outcome_bookkeeping(backend: str, obj: str)
 
 
 def test_observation_layout() -> None:
-    env = make("pybullet", seed=0, tactile_dtype="uint8")
+    env = make("pybullet", seed=0, sensors=default_sensors(tactile_dtype="uint8"))
     obs, _ = env.reset(seed=0)
     for _ in range(15):
         obs, _, terminated, truncated, _ = env.step(np.array([0.6], np.float32))

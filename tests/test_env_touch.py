@@ -10,6 +10,7 @@ import pytest
 
 import tactile_core as tc
 from tactile_core.envs.grasp_env import TactileGraspEnv
+from tactile_core.sensors import GelRGBSpec, default_sensors
 from tactile_core.task import contact_fraction
 
 FULL_SCALE_N = 10.0  # GelDepthSpec.full_scale_force_n
@@ -63,15 +64,14 @@ def test_a_firm_press_reaches_the_top_of_the_range(backend: str) -> None:
 
 
 def test_gel_model_proximity_gives_the_papers_image_and_reward() -> None:
-    env = TactileGraspEnv(backend="sapien", gel_model="proximity")
+    env = TactileGraspEnv(backend="sapien", sensors=default_sensors(gel_model="proximity"))
     assert env.sensors.contact_sensor.spec.gel_model == "proximity"
     assert env.sensors.contact_sensor is env.sensors.sensors[1]  # observed and rewarded alike
     assert tc.ScriptedGraspPolicy.for_env(env).threshold == 0.3
     env.close()
-    # With sensors=..., it still sets the reward's pads, not the observed ones.
-    env = TactileGraspEnv(backend="sapien", gel_model="proximity", sensors=("gel_depth",))
+    # The reward reads the gel model of the observed gel-pad sensor, here not a gel_depth one.
+    env = TactileGraspEnv(backend="sapien", sensors=(GelRGBSpec(gel_model="proximity"),))
     assert env.sensors.contact_sensor.spec.gel_model == "proximity"
-    assert env.sensors.sensors[0].spec.gel_model == "indentation"
     env.close()
     with pytest.raises(ValueError, match="gel_model"):
-        TactileGraspEnv(backend="sapien", gel_model="gelsight")  # type: ignore[arg-type]
+        default_sensors(gel_model="gelsight")  # type: ignore[arg-type]

@@ -55,12 +55,16 @@ def test_every_preset_builds_valid_training_configs(name: str, tmp_path) -> None
 
 def test_a_proximity_sweep_trains_and_evaluates_on_the_papers_image(tmp_path, monkeypatch) -> None:
     import tactile_core.envs.grasp_env
+    from tactile_core.sensors import GelDepthSpec, sensor_specs
+
+    def tactile_model(sensors) -> str:  # type: ignore[no-untyped-def]
+        return next(s.gel_model for s in sensor_specs(sensors) if isinstance(s, GelDepthSpec))
 
     seen: list[str] = []
     original = tactile_core.envs.grasp_env.TactileGraspEnv.__init__
 
     def spy(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
-        seen.append(kwargs.get("gel_model", "indentation"))
+        seen.append(tactile_model(kwargs.get("sensors", ("gel_depth",))))
         original(self, *args, **kwargs)
 
     monkeypatch.setattr(tactile_core.envs.grasp_env.TactileGraspEnv, "__init__", spy)
@@ -68,7 +72,7 @@ def test_a_proximity_sweep_trains_and_evaluates_on_the_papers_image(tmp_path, mo
     plan = Sweep(preset, tmp_path, "sapien", ["sapien"])
     for job in plan.train_jobs():
         config = get_preset(job["train_preset"], **job["train_overrides"], encoder=job["encoder"])
-        assert config.env_make_kwargs()["gel_model"] == "proximity"
+        assert tactile_model(config.env_make_kwargs()["sensors"]) == "proximity"
     evals = plan.eval_jobs({})
     assert {e["gel_model"] for e in evals} == {"proximity"}
     scripted = next(e for e in evals if e["policy"] == BASELINE)
@@ -77,7 +81,7 @@ def test_a_proximity_sweep_trains_and_evaluates_on_the_papers_image(tmp_path, mo
     assert seen == ["proximity"]
     # The default keeps the job specs of before (no env kwargs added).
     default = Sweep(get_sweep_preset("smoke"), tmp_path, "sapien", ["sapien"]).train_jobs()[0]
-    assert "gel_model" not in default["train_overrides"].get("env_kwargs", {})
+    assert "sensors" not in default["train_overrides"].get("env_kwargs", {})
     # One model for training and evaluation: the preset's field, not an env kwarg of training.
     overrides = {"env_kwargs": {"gel_model": "proximity"}}
     with pytest.raises(ValueError, match=r"env_kwargs'\]\['gel_model'\]: set SweepPreset"):

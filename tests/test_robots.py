@@ -33,6 +33,7 @@ from tactile_core.scene.urdf import (
     urdf_pad_size,
     urdf_visuals,
 )
+from tactile_core.sensors import GelDepthSpec, ProprioSpec, SegmentationSpec
 from tactile_core.sensors.base import SensorContext
 from tactile_core.task.grasp import grasp_steps_for
 
@@ -225,7 +226,11 @@ def test_arm_robots_run_on_sapien(robot: str) -> None:
         object="cylinder",
         image_size=32,
         task=tc.GraspTaskConfig.for_gripper(spec.gripper),
-        sensor=tc.TactileSensorSpec(pad_size_m=sensor_pad_size(spec, None)),
+        sensors=(
+            SegmentationSpec(),
+            GelDepthSpec(pad_size_m=sensor_pad_size(spec, None)),
+            ProprioSpec(),
+        ),
     )
     policy = tc.ScriptedGraspPolicy.for_robot(spec)
     try:
@@ -250,7 +255,11 @@ def test_panda_scripted_grasp_on_pybullet() -> None:
         object="box",
         image_size=32,
         task=tc.GraspTaskConfig.for_gripper(PANDA.gripper),
-        sensor=tc.TactileSensorSpec(pad_size_m=sensor_pad_size(PANDA, None)),
+        sensors=(
+            SegmentationSpec(),
+            GelDepthSpec(pad_size_m=sensor_pad_size(PANDA, None)),
+            ProprioSpec(),
+        ),
     )
     policy = tc.ScriptedGraspPolicy.for_robot(PANDA)
     try:

@@ -74,7 +74,7 @@ def test_sensors_entries_of_the_wrong_type_are_refused() -> None:
 
 
 def test_default_only_arguments_conflict_with_an_explicit_sensor_tuple() -> None:
-    with pytest.raises(ValueError, match="camera and tactile_dtype configure the default"):
+    with pytest.raises(ValueError, match="tactile_dtype= was replaced by sensors= alone"):
         make(sensors=("gel_depth",), tactile_dtype="uint8")
 
 

@@ -150,6 +150,7 @@ def eval_job(spec: dict[str, Any], progress: Progress | None = None) -> dict[str
     ``progress(episodes_done, episodes)`` after each."""
     from tactile_core.envs.evaluation import evaluate, summarise
     from tactile_core.envs.grasp_env import TactileGraspEnv
+    from tactile_core.sensors import default_sensors
 
     start = time.perf_counter()
     video = spec.get("video_path")
@@ -160,7 +161,8 @@ def eval_job(spec: dict[str, Any], progress: Progress | None = None) -> dict[str
         render_mode="rgb_array" if video else None,
         # Per-trial variation: with it, the seeded trials are different episodes.
         variation=spec.get("variation"),
-        gel_model=spec.get("gel_model", "indentation"),  # jobs written before #15 lack it
+        # Jobs written before #15 lack gel_model.
+        sensors=default_sensors(gel_model=spec.get("gel_model", "indentation")),
     )
     try:
         policy = _policy(spec, env)

@@ -40,6 +40,8 @@ from filelock import FileLock, Timeout
 from tqdm import tqdm
 
 from tactile_core.base.atomic import atomic_write
+from tactile_core.envs.observation import DEFAULT_SENSORS
+from tactile_core.sensors import gel_model_entries
 
 from .jobs import eval_job, train_job
 from .presets import BASELINES, METHODS, SweepPreset
@@ -311,11 +313,13 @@ class Sweep:
         return jobs
 
     def _train_overrides(self) -> dict[str, Any]:
-        """The preset's TrainConfig overrides, with its gel model in the env kwargs."""
+        """The preset's TrainConfig overrides, with its gel model set on the gel-pad sensors
+        of the env kwargs' ``sensors``."""
         overrides = dict(self.preset.train_overrides)
         if self.preset.gel_model != "indentation":  # default runs keep their job specs
-            env_kwargs = {**overrides.get("env_kwargs", {}), "gel_model": self.preset.gel_model}
-            overrides["env_kwargs"] = env_kwargs
+            names = list(overrides.get("sensors", DEFAULT_SENSORS))
+            sensors = gel_model_entries(names, self.preset.gel_model)
+            overrides["env_kwargs"] = {**overrides.get("env_kwargs", {}), "sensors": sensors}
         return overrides
 
     def eval_jobs(self, trained: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:

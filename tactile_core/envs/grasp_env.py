@@ -140,17 +140,16 @@ def replaced_keywords_message(replaced: Mapping[str, Any], sensors: object = Non
         new = f"sensors=default_sensors({args})"
     else:
         pads = replaced["sensor"]
-        gel = (
-            {f: getattr(pads, f) for f in ("pad_size_m", "gel_depth_m", "noise_std")}
-            if isinstance(pads, TactileSensorSpec)
-            else {"pad_size_m": pads}
-        )
+        gel = {
+            f: getattr(pads, f) if isinstance(pads, TactileSensorSpec) else "..."
+            for f in ("pad_size_m", "gel_depth_m", "noise_std")
+        }
         if "gel_model" in replaced:
             gel["gel_model"] = replaced["gel_model"]
         if "tactile_dtype" in replaced:
             gel["dtype"] = replaced["tactile_dtype"]
         camera = f"camera={replaced['camera']!r}" if "camera" in replaced else ""
-        fields = ", ".join(f"{k}={v!r}" for k, v in gel.items())
+        fields = ", ".join(f"{k}={v}" if v == "..." else f"{k}={v!r}" for k, v in gel.items())
         new = f"sensors=(SegmentationSpec({camera}), GelDepthSpec({fields}), ProprioSpec())"
     return f"{names} {verb} replaced: pass {new} (from tactile_core.sensors)"
 
@@ -163,7 +162,7 @@ def _refuse_replaced_keywords(init: Callable[_P, None]) -> Callable[_P, None]:
     def checked(*args: _P.args, **kwargs: _P.kwargs) -> None:
         replaced = {k: kwargs[k] for k in REPLACED_KEYWORDS if k in kwargs}
         if replaced:
-            raise TypeError(replaced_keywords_message(replaced, kwargs.get("sensors")))
+            raise ValueError(replaced_keywords_message(replaced, kwargs.get("sensors")))
         init(*args, **kwargs)
 
     return checked
@@ -389,8 +388,8 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
       the sensors' noise.
     - ``render_mode=None``: None or ``"rgb_array"``.
 
-    Replaced keywords (:data:`REPLACED_KEYWORDS`) are refused with a ``TypeError`` that spells
-    out the ``sensors=`` to pass instead: ``gel_model="proximity"`` ->
+    Replaced keywords (:data:`REPLACED_KEYWORDS`) are refused with a ``ValueError`` (as any
+    bad argument is) that spells out the ``sensors=`` to pass instead: ``gel_model="proximity"`` ->
     ``sensors=default_sensors(gel_model="proximity")``, ``tactile_dtype="uint8"`` ->
     ``default_sensors(tactile_dtype="uint8")``, ``camera=c`` -> ``default_sensors(camera=c)``,
     ``sensor=TactileSensorSpec(...)`` -> ``sensors=(SegmentationSpec(), GelDepthSpec(pad_size_m=

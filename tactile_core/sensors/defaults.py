@@ -70,8 +70,8 @@ def sensor_spec(entry: SensorItem, field: str = "sensors") -> SensorSpec:
         return resolve_spec(entry)
     if not isinstance(entry, Mapping):
         raise ValueError(
-            f"{field} entries must be registered sensor names, SensorSpec instances or "
-            f"{{'name': <sensor name>, <field>: <value>}} mappings, got {entry!r}"
+            f"{field}: entries are {{'name': <sensor name>, <field>: <value>}} mappings, "
+            f"registered names or SensorSpec instances, got {entry!r}"
         )
     name = entry.get("name")
     if not isinstance(name, str):
