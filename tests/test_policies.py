@@ -123,6 +123,28 @@ def test_the_baseline_closes_until_the_force_holds_then_holds(depth: str) -> Non
     assert policy.hold_force_for(0.066) > 5.0 > policy.hold_force_for(0.044)
 
 
+def test_a_wide_object_is_squeezed_on_only_when_the_image_saturates() -> None:
+    """A 75 mm object asks for about 12 N, past the image's 10 N full scale. Seen as a round
+    face the image still resolves the force: the baseline stops on it, squeezing no further.
+    Seen as a flat face the image saturates (it reads ``inf``): the baseline then squeezes on
+    by ``squeeze_gain * (w - reference_width_m)`` of jaw travel."""
+    width, stiffness = 0.075, 2000.0
+    policy = tc.ScriptedGraspPolicy()
+    _, _, force = run_closing(policy, cap_depth(0.035), width, stiffness)
+    target = policy.hold_force_for(0.074)  # touch read at 74 mm
+    assert target > policy.full_scale_force_n
+    assert target - 1e-3 <= force <= target + 0.3
+    assert not policy.is_saturated(np.hstack([pad_image(cap_depth(0.035), force)] * 2), force)
+    policy = tc.ScriptedGraspPolicy()
+    _, travel, force = run_closing(policy, FLAT, width, stiffness)
+    squeeze = policy.squeeze_gain * (0.074 - policy.reference_width_m)
+    touch = (policy.stroke_m - width) / 2
+    # Saturated on the first 1 mm step past 10 N (5.5 mm past touch), then squeezed on.
+    assert travel == pytest.approx(touch + 0.0055 + squeeze, abs=2e-4)
+    assert force > target + 3.0
+    assert policy.is_saturated(np.ones((ROWS, 2 * COLS)), float("inf"))
+
+
 def test_a_soft_object_is_held_by_squeeze_not_crushed() -> None:
     """So soft that the hold force would need 40% squeeze: the baseline stops at
     ``max_squeeze`` (20%) of the width at which it touched."""

@@ -94,16 +94,28 @@ def pad_force_from_image(pad: NDArray, full_scale_force_n: float = 10.0) -> floa
     return total / max(1, image.size) * full_scale_force_n
 
 
-def pad_forces_from_image(tactile: NDArray, full_scale_force_n: float = 10.0) -> NDArray:
-    """Each pad's force (N, :func:`pad_force_from_image`) from a ``tactile`` image of pads
-    side by side, each S x S/2 (shape (1, S, S x pads) or (S, S x pads)); uint8 images are
-    read as value / 255."""
+def pad_images(tactile: NDArray) -> list[NDArray[np.float64]]:
+    """The pads of a ``tactile`` image of pads side by side, each S x S/2 (shape (1, S, S x
+    pads) or (S, S x pads)), as float images in [0, 1]; uint8 images are read as value / 255."""
     image = np.asarray(tactile)
     values = image.astype(np.float64) / 255.0 if image.dtype == np.uint8 else image
-    rows = values.reshape(-1, values.shape[-1])
+    rows = np.asarray(values, dtype=np.float64).reshape(-1, values.shape[-1])
     pads = max(1, rows.shape[1] // max(1, rows.shape[0] // 2))
+    return list(np.array_split(rows, pads, axis=1))
+
+
+def pad_forces_from_image(tactile: NDArray, full_scale_force_n: float = 10.0) -> NDArray:
+    """Each pad's force (N, :func:`pad_force_from_image`) from a ``tactile`` image of pads
+    side by side (:func:`pad_images`)."""
+    return np.array([pad_force_from_image(p, full_scale_force_n) for p in pad_images(tactile)])
+
+
+def pad_clipped_fractions(tactile: NDArray) -> NDArray:
+    """Each pad's share of pixels clipped at 1 (the image's full scale) in a ``tactile``
+    image of pads side by side (:func:`pad_images`): how much of the pad the image no longer
+    resolves."""
     return np.array(
-        [pad_force_from_image(p, full_scale_force_n) for p in np.array_split(rows, pads, axis=1)]
+        [np.count_nonzero(p >= 1.0 - 1e-6) / max(1, p.size) for p in pad_images(tactile)]
     )
 
 
@@ -118,9 +130,12 @@ class ScriptedGraspPolicy:
     ``[min_hold_force_n, max_hold_force_n]``: a wider object is taken to be a heavier one
     (the observation carries no mass). It keeps closing, each step slowed in proportion to
     the force still missing (from the force gained per travel on the step before), until the
-    weaker pad reads the hold force; an object wider than ``reference_width_m`` is then
-    squeezed on by ``squeeze_gain * (w - reference_width_m)`` of travel per jaw (the force a
-    heavy one needs is past what a flat face shows on the image). It never squeezes the
+    weaker pad reads the hold force. If the image is saturated then (the reading is ``inf``,
+    or on both pads at least ``saturation_fraction`` of the pixels clip at full scale, where
+    the reading extrapolates more than it measures), an object wider than
+    ``reference_width_m`` is squeezed on by ``squeeze_gain * (w - reference_width_m)`` of
+    travel per jaw: the force a heavy one needs is past what the image shows. Where the image
+    still resolves the force it is trusted, and nothing more is squeezed. It never squeezes the
     object by more than ``max_squeeze`` of w (a soft object is held by squeezing, not by
     force), and then holds (action 0). When the
     force sags below ``regrip_fraction`` of the hold force later (the lift) it closes again,
@@ -153,6 +168,7 @@ class ScriptedGraspPolicy:
         max_squeeze: float = 0.2,
         regrip_fraction: float = 0.7,
         full_scale_force_n: float = 10.0,
+        saturation_fraction: float = 0.4,
     ) -> None:
         self.target_contact_fraction = require_range(
             "target_contact_fraction", target_contact_fraction, 0.0, 1.0, low_inclusive=False
@@ -189,6 +205,9 @@ class ScriptedGraspPolicy:
         self.regrip_fraction = require_range("regrip_fraction", regrip_fraction, 0.0, 1.0)
         self.full_scale_force_n = require_range(
             "full_scale_force_n", full_scale_force_n, 0.0, 1e4, low_inclusive=False
+        )
+        self.saturation_fraction = require_range(
+            "saturation_fraction", saturation_fraction, 0.0, 1.0, low_inclusive=False
         )
         self.reset()
 
@@ -295,9 +314,12 @@ class ScriptedGraspPolicy:
         limit_m = self._touch_travel_m + self.max_squeeze * self._width_m / 2.0
         target = self._hold_target_n
         if self._target_travel_m is None and force >= target:
-            # Held by force; a heavier (wider) object gets the force beyond the image's
-            # range by squeezing on along the jaw travel.
-            squeeze = self.squeeze_gain * max(0.0, self._width_m - self.reference_width_m)
+            # Held by force. Where the image is saturated its reading is a lower bound, so a
+            # heavier (wider) object gets the force beyond the image's range by squeezing on
+            # along the jaw travel; where it still resolves the force, the reading holds.
+            squeeze = 0.0
+            if self.is_saturated(obs["tactile"], force):
+                squeeze = self.squeeze_gain * max(0.0, self._width_m - self.reference_width_m)
             self._target_travel_m = min(travel + squeeze, limit_m)
         action = 0.0
         if self._target_travel_m is None:
@@ -308,6 +330,13 @@ class ScriptedGraspPolicy:
             action = self._eased(travel, limit_m, target - force)  # sagged: close again
         self._last = (travel, force, action)
         return action
+
+    def is_saturated(self, tactile: NDArray, force_n: float) -> bool:
+        """Whether the image no longer resolves the weaker pad's force ``force_n``: it reads
+        ``inf``, or on every pad at least ``saturation_fraction`` of the pixels clip."""
+        if not math.isfinite(force_n):
+            return True
+        return bool(pad_clipped_fractions(tactile).min() >= self.saturation_fraction)
 
     def _eased(self, travel: float, stop_m: float, missing_n: float | None) -> float:
         """A closing action that ends on ``stop_m`` of travel and, with ``missing_n``, on the
