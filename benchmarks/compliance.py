@@ -19,7 +19,7 @@ budget). ``--shapes`` adds all of those.
 
 Usage (from the repository root)::
 
-    python benchmarks/compliance.py --backends sapien pybullet --objects cylinder box \
+    python benchmarks/compliance.py --backends sapien pybullet mujoco --objects cylinder box \
         --forces 5 10 --out benchmarks/out
     python benchmarks/compliance.py --backends pybullet sapien --objects cylinder box \
         --shapes --forces 2 5 10 --out benchmarks/results/compliance_mesh

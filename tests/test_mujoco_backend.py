@@ -16,6 +16,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import tactile_core as tc  # noqa: E402
 from tactile_core.base.geometry import pose_from_rpy  # noqa: E402
+from tactile_core.envs.policies import ScriptedGraspPolicy  # noqa: E402
 from tactile_core.meshing import object_mesh  # noqa: E402
 from tactile_core.physics.backend import GripperCommand, make_backend  # noqa: E402
 from tactile_core.task.state_check import state_fault  # noqa: E402
@@ -128,3 +129,26 @@ def test_inverted_elements_past_the_compression_limit_leave_the_state_to_be_judg
     assert compression > obj.material.compression_limit
     n_links = len(backend.link_names())
     assert state_fault(state, len(object_mesh(obj).vertices), n_links, 1.0) is None
+
+
+def test_panda_pad_forces_follow_the_jaw_drives_through_a_held_lift() -> None:
+    # The Panda's 20 N clamp is the box's burst force: a pad force read above the drive's own
+    # (friction of slanted finger contacts counted as grip) judged held boxes broken.
+    env = gym.make(tc.ENV_ID, backend="mujoco", robot="panda", object="box", image_size=64)
+    policy = ScriptedGraspPolicy.for_env(env)
+    obs, info = env.reset(seed=0)
+    backend = env.unwrapped._backend
+    built, data = backend._built, backend.mj_data
+    limit = env.unwrapped.robot.gripper.force_limit_n
+    misses = []
+    for _ in range(40):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        pads = backend.state().pad_forces_n
+        drives = np.abs(data.actuator_force[list(built.finger_actuators)])
+        if info["phase"] != "grasp":
+            misses.append(np.abs(pads - drives).max())
+        if terminated or truncated:
+            break
+    env.close()
+    assert not info["broken"] and info["peak_pad_force_n"] <= limit
+    assert len(misses) > 20 and max(misses) < 2.0, max(misses)

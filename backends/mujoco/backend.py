@@ -359,8 +359,11 @@ class MujocoBackend:
         self._set_fingers(rate)
 
     def _contact_forces(self) -> NDArray[np.float64]:
-        """Normal force (N) of the object on each jaw's pad and finger during the last physics
-        step, projected on the pad normal."""
+        """Force (N) with which the object pushes each jaw's pad and finger along the pad
+        normal during the last physics step: the contact forces (normal and friction) summed
+        with their signs, then floored at 0, as on SAPIEN. A contact's force is signed by
+        which of its two sides the jaw is; taking each contact's magnitude instead counted
+        the friction of the finger's slanted contacts as grip (up to +5 N on a Panda jaw)."""
         built, d = self._built, self._data
         assert built is not None and d is not None
         out = np.zeros(2)
@@ -373,15 +376,19 @@ class MujocoBackend:
         for i in range(d.ncon):
             if built.flex_id not in flexes[i]:
                 continue
-            other = int(geoms[i][0] if geoms[i][0] >= 0 else geoms[i][1])
+            # The contact normal points from the first side to the second, and
+            # mj_contactForce gives the force on the second side in the contact frame.
+            first = int(geoms[i][0]) >= 0
+            jaw_geom = int(geoms[i][0] if first else geoms[i][1])
             for side in (0, 1):
-                if other in built.jaw_geoms[side]:
+                if jaw_geom in built.jaw_geoms[side]:
                     mujoco.mj_contactForce(built.model, d, i, wrench)
                     frame = np.asarray(contacts.frame[i]).reshape(3, 3)
-                    force = frame.T @ wrench[:3]
+                    on_object = frame.T @ wrench[:3] if first else -(frame.T @ wrench[:3])
+                    # The pad's +z points out of its face, into the object.
                     normal = d.xmat[built.pad_bodies[side]].reshape(3, 3)[:, 2]
-                    out[side] += abs(float(force @ normal))
-        return out
+                    out[side] += float(on_object @ normal)
+        return np.maximum(out, 0.0)
 
     def _engine_reset(self, d: mujoco.MjData) -> bool:
         """True (and the backend marked blown) when MuJoCo has counted a bad position,

@@ -17,8 +17,8 @@ paper's gel-depth sensor renders both pads after every control step. Per request
 
 Usage (from the repository root; the reference comes from ``python -m benchmarks.fidelity``)::
 
-    python -m benchmarks.fidelity.engines --backends pybullet sapien --objects box cylinder \
-        --forces 0.5 1 2 3 5 8 10 --out benchmarks/results/fidelity
+    python -m benchmarks.fidelity.engines --backends pybullet sapien mujoco \
+        --objects box cylinder --forces 0.5 1 2 3 5 8 10 --out benchmarks/results/fidelity
 """
 
 from __future__ import annotations
