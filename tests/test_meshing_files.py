@@ -279,12 +279,63 @@ def test_objects_too_small_for_the_gripper_are_refused(tmp_path) -> None:
         file_object(path, size_m=(0.05, 0.05, 0.003))
 
 
-def test_a_self_intersecting_mesh_is_refused(fresh_cache, tmp_path) -> None:
+def overlapping_spheres(path: Path) -> Path:
+    """Two 60 mm spheres, 20 mm apart, in one file: closed and manifold, but they overlap."""
     a = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
     b = a.copy()
     b.apply_translation((0.02, 0.0, 0.0))
-    path = tmp_path / "overlap.ply"
-    trimesh.util.concatenate([a, b]).export(path)  # closed, but the two halves overlap
+    trimesh.util.concatenate([a, b]).export(path)
+    return path
+
+
+@pytest.fixture
+def without_union(monkeypatch):
+    """As where the optional manifold3d is not installed: overlapping parts stay as given."""
+    monkeypatch.setattr(tc.meshing.surface, "union_available", lambda: False)
+
+
+def test_overlapping_parts_are_united_into_one_closed_surface(fresh_cache, tmp_path) -> None:
+    """The union is the solid the parts describe: one part, the overlap counted once, and
+    meshed like any surface, into the same arrays in two fresh processes."""
+    path = overlapping_spheres(tmp_path / "overlap.ply")
+    spec = resolve_object(file_object(path))
+    assert tc.meshing.surface.union_available()
+    assert tc.meshing.surface_parts(spec) == 1
+    parts = trimesh.load(str(path), force="mesh").split(only_watertight=False)
+    united = tc.meshing.object_surface(spec)
+    assert united.is_volume and united.volume < 0.9 * sum(p.volume for p in parts)
+    check_mesh(tetrahedralize(spec), united, 100)
+    hashes = [
+        subprocess.run(
+            [sys.executable, "-c", MESH_HASH_CODE, str(path), "fresh"],
+            check=True,
+            capture_output=True,
+            text=True,
+            env={**os.environ, CACHE_ENV: str(tmp_path / f"cache_{run}")},
+        ).stdout.split()[-2:]
+        for run in range(2)
+    ]
+    assert hashes[0] == hashes[1], hashes
+
+
+def test_parts_side_by_side_are_kept_as_given(tmp_path) -> None:
+    a = trimesh.creation.box(extents=(0.03, 0.03, 0.06))
+    b = a.copy()
+    b.apply_translation((0.0, 0.05, 0.0))
+    path = tmp_path / "two_boxes.obj"
+    trimesh.util.concatenate([a, b]).export(path)
+    spec = resolve_object(file_object(path))
+    assert tc.meshing.surface_parts(spec) == 2
+    assert tc.meshing.object_surface(spec).volume == pytest.approx(2 * 0.03 * 0.03 * 0.06)
+    read = trimesh.load(str(path), force="mesh", process=False)
+    as_given = trimesh.Trimesh(read.vertices, read.faces, process=True)  # duplicates merged
+    vertices, faces = tc.meshing.surface._native_surface(spec)
+    np.testing.assert_array_equal(vertices, as_given.vertices)  # bit for bit, not re-made
+    np.testing.assert_array_equal(faces, as_given.faces)
+
+
+def test_a_self_intersecting_mesh_is_refused(fresh_cache, tmp_path, without_union) -> None:
+    path = overlapping_spheres(tmp_path / "overlap.ply")
     with pytest.raises(ValueError, match="intersects itself") as err:
         tetrahedralize(file_object(path))
     assert str(path) in str(err.value)
@@ -430,14 +481,12 @@ def _register(spec: tc.ObjectSpec):
     return spec.name
 
 
-def test_a_surface_that_cannot_be_meshed_is_refused_at_gym_make(fresh_cache, tmp_path) -> None:
+def test_a_surface_that_cannot_be_meshed_is_refused_at_gym_make(
+    fresh_cache, tmp_path, without_union
+) -> None:
     import gymnasium as gym
 
-    a = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
-    b = a.copy()
-    b.apply_translation((0.02, 0.0, 0.0))
-    path = tmp_path / "overlap.ply"
-    trimesh.util.concatenate([a, b]).export(path)
+    path = overlapping_spheres(tmp_path / "overlap.ply")
     name = _register(resolve_object(file_object(path, size_m=(0.06, 0.05, 0.05))))
     try:
         with pytest.raises(ValueError, match="intersects itself") as err:

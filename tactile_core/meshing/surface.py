@@ -1,10 +1,12 @@
 """Closed input surfaces of ``shape="mesh"`` objects: files and registered generators, read,
-checked (closed, manifold, finite, one volume) and scaled to ``size_m``; and the resolution of
+checked (closed, manifold, finite, one volume), overlapping parts united into one closed
+surface (with the optional manifold3d library) and scaled to ``size_m``; and the resolution of
 a mesh spec against its file (:func:`resolve_object`)."""
 
 from __future__ import annotations
 
 import functools
+import importlib.util
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -240,11 +242,47 @@ def _closed_surface(mesh: Any, where: str) -> tuple[NDArray[np.float64], NDArray
         mesh.invert()
     if not mesh.volume > 0:
         raise ValueError(f"{where} encloses no volume (flat or degenerate)")
+    mesh = _united_parts(mesh)
     vertices = np.array(mesh.vertices, dtype=np.float64)
     faces = np.array(mesh.faces, dtype=np.int64)
     vertices.setflags(write=False)
     faces.setflags(write=False)
     return vertices, faces
+
+
+UNION_VOLUME_TOLERANCE = 1e-6
+"""Relative volume by which the union of a surface's parts must fall short of their sum (or
+the parts' count must drop) for the union to replace the surface: parts that only lie side
+by side are kept as they are, bit for bit."""
+
+
+def union_available() -> bool:
+    """Whether overlapping parts can be united (the optional ``manifold3d`` package, the
+    ``mesh`` extra, is installed)."""
+    return importlib.util.find_spec("manifold3d") is not None
+
+
+def _united_parts(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """``mesh`` with its overlapping closed parts united into one closed surface (manifold3d's
+    exact boolean union, through trimesh), or ``mesh`` itself where it has one part, where its
+    parts do not overlap, or where manifold3d is not installed (fTetWild then refuses a
+    surface that intersects itself, naming it). Overlapping parts, such as the convex pieces
+    of a decomposition, count their shared volume twice and cannot be filled with tetrahedra
+    as they are; their union is the solid they describe."""
+    parts = mesh.split(only_watertight=False)
+    if len(parts) < 2 or not union_available():
+        return mesh
+    for part in parts:
+        if part.volume < 0:
+            part.invert()
+    union = trimesh.boolean.union(parts, engine="manifold")
+    if not isinstance(union, trimesh.Trimesh) or not union.is_volume:
+        return mesh  # the union failed: the checks downstream name the surface's fault
+    total = float(sum(p.volume for p in parts))
+    fewer = len(union.split(only_watertight=False)) < len(parts)
+    if not fewer and union.volume >= total * (1.0 - UNION_VOLUME_TOLERANCE):
+        return mesh
+    return union
 
 
 def _scaled(
