@@ -2,9 +2,9 @@
 changed, imports, registers and goes through the conformance kit.
 
 Each copy runs in a fresh Python process whose working directory and import path hold only the
-copy (plus this folder's kinematic test backend, for speed), so a relative import or a name
-that only exists inside the repository fails the test, and the registration does not leak
-into this test session.
+copies (plus this folder's kinematic test backend, which the sensor copy is checked on), so a
+relative import or a name that only exists inside the repository fails the test, and the
+registration does not leak into this test session.
 """
 
 from __future__ import annotations
@@ -62,89 +62,106 @@ def test_sensor_template_copy_passes_the_sensor_kit(tmp_path: Path) -> None:
         import my_force  # registers "my_force" on import, from outside the repository
         from kinematic_backend import register
         from tactile_core.sensors import sensor_names
-        from tactile_core.testing import check_sensor
+        from tactile_core.testing import check_sensor, sensor_checks
 
         backend = register()
         checks = check_sensor("my_force", backend=backend)
-        print(json.dumps({"checks": checks, "file": my_force.__file__,
-                          "registered": "my_force" in sensor_names()}))
+        print(json.dumps({"checks": checks, "all": [n for n, _ in sensor_checks()],
+                          "file": my_force.__file__, "registered": "my_force" in sensor_names()}))
         """,
     )
     assert out["registered"]
     assert Path(out["file"]).parent == tmp_path
-    assert out["checks"] == [
-        "observations_in_space",
-        "deterministic_under_seed",
-        "reads_something_in_a_grasp",
-    ]
+    assert out["checks"] == out["all"] and len(out["all"]) == 3  # the whole sensor kit
 
 
-def test_backend_template_copy_registers_and_runs_the_kit_up_to_its_engine_calls(
-    tmp_path: Path,
-) -> None:
-    """The backend template is a skeleton: every engine call raises until it is written. A
-    renamed copy imports and registers from outside the repository, passes the kit's interface
-    check of the class itself, and the first check that needs a world fails on the template's
-    own "fill in the engine" error (not on an import, a name or a registration)."""
+BACKEND_KIT = """
+    import json
+    import my_engine
+    import tactile_core as tc
+    from tactile_core.testing import backend_checks, check_backend
+
+    assert "my_engine" not in tc.backend_names()  # importing registers nothing
+    tc.register_backend(my_engine.BACKEND_NAME)(my_engine.TemplateBackend)
+"""
+
+
+def test_backend_template_copy_passes_the_whole_kit_and_runs_an_episode(tmp_path: Path) -> None:
+    """A renamed copy of the reference engine, registered from outside the repository, passes
+    every check of the backend kit, and the scripted baseline lifts an object on it in the
+    env."""
     renamed_copy(
         BACKEND_TEMPLATE, "BACKEND_NAME", "template", "my_engine", tmp_path / "my_engine.py"
     )
     out = run_outside(
         tmp_path,
-        """
-        import json
-        import my_engine
-        import tactile_core as tc
-        from tactile_core.testing import ConformanceError, check_backend, run_backend_check
-
-        tc.register_backend(my_engine.BACKEND_NAME)(my_engine.TemplateBackend)
-        run_backend_check("my_engine", "protocol_methods")
-        try:
-            check_backend("my_engine")
-        except ConformanceError as err:
-            failure = {"check": err.check, "detail": err.detail}
-        print(json.dumps({"names": tc.backend_names(), "failure": failure}))
-        """,
+        BACKEND_KIT
+        + """
+    checks = check_backend("my_engine")
+    import gymnasium as gym
+    env = gym.make(tc.ENV_ID, backend="my_engine", object="cylinder", image_size=32, seed=1)
+    obs, info = env.reset(seed=1)
+    policy = tc.ScriptedGraspPolicy.for_env(env)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+    env.close()
+    outcome = {k: info[k] for k in ("success", "dropped", "broken", "sim_error")}
+    print(json.dumps({"checks": checks, "all": [n for n, _ in backend_checks()],
+                      "file": my_engine.__file__, "outcome": outcome,
+                      "peak_n": info["peak_pad_force_n"]}))
+    """,
     )
-    assert "my_engine" in out["names"]
-    assert out["failure"]["check"] == "initial_state"
-    assert "NotImplementedError: build the engine's world here" in out["failure"]["detail"]
+    assert Path(out["file"]).parent == tmp_path
+    assert out["checks"] == out["all"] and len(out["all"]) == 16  # interface and physics
+    assert out["outcome"] == {
+        "success": True,
+        "dropped": False,
+        "broken": False,
+        "sim_error": False,
+    }
+    assert out["peak_n"] > 1.0
 
 
-def test_robot_template_copy_registers_and_passes_the_interface_checks(tmp_path: Path) -> None:
+def test_robot_template_copy_registers_and_passes_the_whole_kit(tmp_path: Path) -> None:
     """A renamed copy registers (its URDF checked as gym.make checks it), builds an env by
-    name, and passes the kit's interface checks as the robot of the kinematic test backend
-    (the physics checks need a real engine: they run on PyBullet and SAPIEN in
-    tests/test_backend_conformance.py for the shipped robots)."""
+    name, and passes every check of the backend kit as the robot of the backend template's
+    reference engine (copied and renamed the same way); the shipped engines' kits on the
+    shipped robots are tests/test_backend_conformance.py."""
     renamed_copy(ROBOT_TEMPLATE, "ROBOT_NAME", "template_2f85", "my_2f85", tmp_path / "my_robot.py")
+    renamed_copy(
+        BACKEND_TEMPLATE, "BACKEND_NAME", "template", "my_engine", tmp_path / "my_engine.py"
+    )
     out = run_outside(
         tmp_path,
-        """
-        import json
-        import gymnasium as gym
-        import my_robot
-        import tactile_core as tc
-        from kinematic_backend import register
-        from tactile_core.testing import backend_checks, check_backend
+        BACKEND_KIT
+        + """
+    import gymnasium as gym
+    import my_robot
 
-        assert "my_2f85" not in tc.ROBOTS.names()  # importing registers nothing
-        tc.register_robot(my_robot.robot())
-        backend = register()
-        env = gym.make("TactileGrasp-v0", backend=backend, robot="my_2f85")
-        env.reset(seed=0)
-        env.close()
-        checks = check_backend(
-            backend, robot="my_2f85", checks=[n for n, _ in backend_checks("interface")]
-        )
-        print(json.dumps({"robot": tc.get_robot("my_2f85").name, "checks": checks}))
-        """,
+    assert "my_2f85" not in tc.ROBOTS.names()  # importing registers nothing
+    tc.register_robot(my_robot.robot())
+    env = gym.make("TactileGrasp-v0", backend="my_engine", robot="my_2f85", image_size=32)
+    env.reset(seed=0)
+    env.close()
+    checks = check_backend("my_engine", robot="my_2f85")
+    print(json.dumps({"robot": tc.get_robot("my_2f85").name, "checks": checks,
+                      "all": [n for n, _ in backend_checks()], "file": my_robot.__file__}))
+    """,
     )
     assert out["robot"] == "my_2f85"
-    assert len(out["checks"]) == 6
+    assert Path(out["file"]).parent == tmp_path
+    assert out["checks"] == out["all"] and len(out["all"]) == 16
 
 
-PUBLIC_MODULES_WITHOUT_ALL = ("tactile_core.base.validation", "tactile_core.physics.backend")
-"""Documented public modules whose every name without a leading underscore is public."""
+PUBLIC_MODULES_WITHOUT_ALL = (
+    "tactile_core.base.validation",
+    "tactile_core.base.geometry",
+    "tactile_core.physics.backend",
+    "tactile_core.scene.urdf",
+)
+"""Documented public modules whose every name without a leading underscore is public (the
+pose helpers, the backend protocol, the one URDF reader)."""
 
 
 def test_templates_import_only_public_absolute_names() -> None:
