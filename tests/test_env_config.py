@@ -238,12 +238,12 @@ def test_an_object_spec_is_checked_like_a_registered_one() -> None:
 
 def test_a_reset_option_object_may_be_a_spec(registered) -> None:
     spec = replace(tc.get_object("box"), name="config_test_box2", size_m=(0.05, 0.06, 0.07))
-    by_name = _first_obs(object=registered(spec))
     env = TactileGraspEnv(backend=register_kinematic(), image_size=32)
     try:
-        obs, info = env.reset(seed=3, options={"object": spec})
+        obs, info = env.reset(seed=3, options={"object": spec})  # not registered yet
     finally:
         env.close()
     assert info["object"] == "config_test_box2"
+    by_name = _first_obs(object=registered(spec))
     for key in obs:
         np.testing.assert_array_equal(obs[key], by_name[key], err_msg=key)
