@@ -247,3 +247,29 @@ def test_a_reset_option_object_may_be_a_spec(registered) -> None:
     by_name = _first_obs(object=registered(spec))
     for key in obs:
         np.testing.assert_array_equal(obs[key], by_name[key], err_msg=key)
+
+
+def test_a_scenario_may_list_object_specs(registered) -> None:
+    """A scenario's object list takes specs beside names; the env draws and checks them as
+    it does registered ones."""
+    from tactile_core.task import SCENARIOS, Scenario
+
+    spec = replace(tc.get_object("box"), name="config_test_box3", size_m=(0.05, 0.06, 0.07))
+    SCENARIOS.add("config_test_specs", Scenario("config_test_specs", (spec,)))
+    try:
+        env = TactileGraspEnv(
+            backend=register_kinematic(), image_size=32, scenario="config_test_specs"
+        )
+        try:
+            assert env.scenario_objects == ("config_test_box3",)
+            obs, info = env.reset(seed=3)
+        finally:
+            env.close()
+    finally:
+        SCENARIOS.remove("config_test_specs")
+    assert info["object"] == "config_test_box3"
+    by_name = _first_obs(object=registered(spec))
+    for key in obs:
+        np.testing.assert_array_equal(obs[key], by_name[key], err_msg=key)
+    with pytest.raises(ValueError, match=r"unknown object 'no_such'"):
+        Scenario("config_test_bad", (spec, "no_such"))

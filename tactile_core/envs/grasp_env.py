@@ -477,10 +477,9 @@ class TactileGraspEnv(gym.Env[dict[str, NDArray], NDArray[np.float32]]):
         self.fixed_object = self._checked_object(object) if object is not None else None
         # The scenario's object set (unless an object is fixed), resolved now against the
         # live registry; every object is checked.
-        self.scenario_objects: tuple[str, ...] = (
-            self.scenario.object_names(self.robot) if self.fixed_object is None else ()
-        )
-        self._scenario_specs = tuple(self._checked_object(n) for n in self.scenario_objects)
+        entries = self.scenario.object_entries(self.robot) if self.fixed_object is None else ()
+        self._scenario_specs = tuple(self._checked_object(n) for n in entries)
+        self.scenario_objects: tuple[str, ...] = tuple(s.name for s in self._scenario_specs)
         require_int_range("image_size", image_size, 16, 512)
         if image_size % 2:
             raise ValueError(f"image_size must be even (two pads side by side), got {image_size}")

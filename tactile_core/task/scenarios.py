@@ -1,8 +1,9 @@
 """Evaluation scenarios: which objects appear and how the arm lifts.
 
-A :class:`Scenario` takes its objects from configuration: a tuple of registered names, or a
-selector, a callable ``(robot) -> names`` resolved against the live ``OBJECTS`` registry when
-an env is built (so objects registered before ``gym.make`` join it). Built in:
+A :class:`Scenario` takes its objects from configuration: a tuple of registered names and
+object specs, or a selector, a callable ``(robot) -> names`` resolved against the live
+``OBJECTS`` registry when an env is built (so objects registered before ``gym.make`` join
+it). Built in:
 
 - ``basic``, ``random_move``: the two training objects, lifted straight / along a zig-zag;
 - ``more_objects``: every registered object that the robot can grasp
@@ -143,9 +144,9 @@ class Scenario:
     """Objects drawn uniformly per episode, and the lift path kind."""
 
     name: str
-    objects: tuple[str, ...] | ObjectSelector
-    """Registered object names, or a selector ``(robot) -> names`` resolved when the env is
-    built (:meth:`object_names`)."""
+    objects: tuple[str | ObjectSpec, ...] | ObjectSelector
+    """Registered object names or object specs (each used as a registered one is), or a
+    selector ``(robot) -> names`` resolved when the env is built (:meth:`object_entries`)."""
     path: str = "straight"
     """A registered lift path (:data:`LIFT_PATHS`): ``"straight"`` (vertical lift),
     ``"zigzag"`` (three random way points, random goal), or one of your own."""
@@ -160,11 +161,18 @@ class Scenario:
 
             VARIATIONS.get(self.variation)  # raises ValueError listing the valid names
         if not callable(self.objects):
-            objects = require_names("objects", self.objects)
+            if isinstance(self.objects, str | bytes) or not isinstance(self.objects, Iterable):
+                raise ValueError(
+                    f"objects must be a sequence of object names or ObjectSpecs, got "
+                    f"{type(self.objects).__name__} {self.objects!r}"
+                )
+            objects = tuple(self.objects)
             if not objects:
                 raise ValueError("objects must name at least one registered object")
-            for obj in objects:
-                OBJECTS.get(obj)  # raises ValueError listing the valid names
+            for i, obj in enumerate(objects):
+                if not isinstance(obj, ObjectSpec):
+                    require_name(f"objects[{i}]", obj)
+                    OBJECTS.get(obj)  # raises ValueError listing the valid names
             object.__setattr__(self, "objects", objects)
         # Checked against the live registry (entry points by name, imported only when the
         # path is drawn), so a path registered or installed later is accepted.
@@ -175,8 +183,13 @@ class Scenario:
             )
 
     def object_names(self, robot: RobotSpec | None = None) -> tuple[str, ...]:
-        """The scenario's objects now: the names, or what the selector picks for ``robot``
-        (the default floating gripper if None); each must be registered."""
+        """The names of :meth:`object_entries` (a spec's ``name``)."""
+        return tuple(o.name if isinstance(o, ObjectSpec) else o for o in self.object_entries(robot))
+
+    def object_entries(self, robot: RobotSpec | None = None) -> tuple[str | ObjectSpec, ...]:
+        """The scenario's objects now: the names and specs given, or what the selector picks
+        for ``robot`` (the default floating gripper if None); each name must be registered."""
+        names: tuple[str | ObjectSpec, ...]
         if not callable(self.objects):
             names = self.objects
         else:
@@ -192,7 +205,8 @@ class Scenario:
                 f"{', '.join(OBJECTS.names())}"
             )
         for obj in names:
-            OBJECTS.get(obj)
+            if not isinstance(obj, ObjectSpec):
+                OBJECTS.get(obj)
         return names
 
     def draw_object(self, rng: np.random.Generator, names: tuple[str, ...] | None = None) -> str:
