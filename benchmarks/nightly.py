@@ -3,6 +3,7 @@
     python -m benchmarks.nightly             # everything; results in benchmarks/results/nightly
     python -m benchmarks.nightly --resume    # skip the steps already done there
     python -m benchmarks.nightly --list      # the steps, without running them
+    python -m benchmarks.nightly --report    # write the report again from the steps done
 
 Steps, each in its own process:
 
@@ -12,11 +13,12 @@ Steps, each in its own process:
 * ``tests_<file>``: the full-budget versions of the slow tests (``-m nightly``), one pytest
   session per test file that holds some.
 
-Each finished step writes ``steps/<step>.json`` (its command, exit code, start, wall time and,
-for tests, each test's outcome and duration) and its log under ``logs/``; after every step
-``nightly.md`` and ``nightly.json`` are written again from all the steps there, so an interrupted
-run shows what it had done, and ``--resume`` carries on from it. The exit code is 1 when a step
-failed, 0 when every step passed.
+Each finished step writes ``steps/<step>.json`` (its command, exit code, start, wall and CPU
+time and, for tests, each test's outcome and duration) and its log under ``logs/``; after every
+step ``nightly.md`` and ``nightly.json`` are written again from all the steps there, so an
+interrupted run shows what it had done (and ``--report`` adds the last line of the log of a step
+that was stopped), and ``--resume`` carries on from it. The exit code is 1 when a step failed, 0
+when every step passed.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import json
 import os
 import platform
 import re
+import resource
 import subprocess
 import sys
 import time
@@ -138,16 +141,19 @@ def run_step(step: Step, out: Path) -> dict[str, Any]:
     log = out / "logs" / f"{step.name}.log"
     started = dt.datetime.now(dt.timezone.utc)
     t0 = time.perf_counter()
+    cpu0 = _children_cpu_s()
     with open(log, "w") as fh:
         code = subprocess.run(
             step.command, cwd=REPO, stdout=fh, stderr=subprocess.STDOUT
         ).returncode
+    cpu_s = _children_cpu_s() - cpu0
     record: dict[str, Any] = {
         "step": step.name,
         "kind": step.kind,
         "command": " ".join(_relative(part) for part in step.command),
         "started_utc": started.strftime("%Y-%m-%d %H:%M:%S"),
         "wall_s": round(time.perf_counter() - t0, 1),
+        "cpu_s": round(cpu_s, 1),
         "returncode": code,
         "passed": code == 0,
         "commit": git_commit(),
@@ -162,6 +168,20 @@ def run_step(step: Step, out: Path) -> dict[str, Any]:
         if soak_json.is_file():
             record["soak"] = json.loads(soak_json.read_text())
     return record
+
+
+def _children_cpu_s() -> float:
+    """User and system CPU seconds of the finished child processes so far (and theirs): the
+    difference over a step is its CPU time, which a loaded machine does not inflate as it
+    inflates the wall time."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _last_line(log: Path) -> str:
+    """The last non-empty line of a log (how far an interrupted step had come)."""
+    lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    return lines[-1] if lines else "(empty)"
 
 
 def _relative(part: str) -> str:
@@ -209,6 +229,7 @@ def report(
                 "commit",
                 "started (UTC)",
                 "wall min",
+                "CPU min",
                 "load avg (1/5/15 min, at end)",
                 "result",
             ],
@@ -218,6 +239,7 @@ def report(
                     r.get("commit", ""),
                     r["started_utc"],
                     f"{r['wall_s'] / 60:.1f}",
+                    f"{r['cpu_s'] / 60:.1f}" if "cpu_s" in r else "",
                     " / ".join(f"{x:.1f}" for x in r["load_average"]),
                     "passed" if r["passed"] else f"FAILED (exit {r['returncode']}, {r['log']})",
                 ]
@@ -265,8 +287,19 @@ def report(
         ]
     if running:
         lines += ["", f"Running now: {running} (progress in `logs/{running}.log`)."]
+    stopped = [n for n in pending if n != running and (out / "logs" / f"{n}.log").is_file()]
+    if stopped:
+        lines += ["", "Started but not finished (stopped, or still running in another process):"]
+        for name in stopped:
+            log = out / "logs" / f"{name}.log"
+            when = dt.datetime.fromtimestamp(log.stat().st_mtime, dt.timezone.utc)
+            lines.append(
+                f"* {name}: `logs/{name}.log`, last written {when:%Y-%m-%d %H:%M} UTC: "
+                f"`{_last_line(log)}`"
+            )
     if pending:
-        lines += ["", "Not finished yet: " + ", ".join(pending) + f" (`{command} --resume`)."]
+        resume = "python -m benchmarks.nightly --resume"  # carries on from every step done
+        lines += ["", "Not finished yet: " + ", ".join(pending) + f" (`{resume}`)."]
     (out / "nightly.md").write_text("\n".join(lines) + "\n")
 
 
@@ -275,6 +308,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="results folder")
     parser.add_argument("--resume", action="store_true", help="skip the steps already done")
     parser.add_argument("--list", action="store_true", help="print the steps and exit")
+    parser.add_argument(
+        "--report",
+        action="store_true",
+        help="only write nightly.md and nightly.json again from the steps done (after a run "
+        "was stopped)",
+    )
     parser.add_argument(
         "--only", nargs="+", default=None, metavar="STEP", help="run only these steps"
     )
@@ -294,12 +333,21 @@ def main(argv: list[str] | None = None) -> int:
     given = sys.argv[1:] if argv is None else argv
     command = " ".join(["python -m benchmarks.nightly", *given])
     (out / "steps").mkdir(parents=True, exist_ok=True)
-    if not args.resume:
+    if not (args.resume or args.report):
         for old in (out / "steps").glob("*.json"):
             old.unlink()
     records: dict[str, dict[str, Any]] = {
         p.stem: json.loads(p.read_text()) for p in sorted((out / "steps").glob("*.json"))
     }
+    if args.report:
+        # The command of the run that made the results, not this one's.
+        summary = out / "nightly.json"
+        if summary.is_file():
+            command = json.loads(summary.read_text()).get("command", command)
+        done = [records[n] for n in names if n in records]
+        report(out, done, command, [n for n in names if n not in records])
+        print(f"results: {out / 'nightly.md'}")
+        return 0
     for step in plan:
         if step.name in records and args.resume:
             print(
