@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import inspect
+import json
 import re
 import sys
 import tempfile
@@ -210,6 +211,17 @@ def _check_env_keywords(spec: Any, make_kwargs: Mapping[str, Any]) -> None:
     }
     allowed -= {"self", "id"}
     unknown = sorted(set(make_kwargs) - allowed)
+    if unknown and isinstance(spec.entry_point, str) and spec.entry_point.startswith("tactile_"):
+        from tactile_core.envs.grasp_env import upgrade_env_kwargs
+
+        upgraded, notes = upgrade_env_kwargs(make_kwargs)
+        if notes:  # a replaced keyword: show the JSON of the sensors= that replaces it
+            old = [k for k in unknown if k not in upgraded]
+            new = json.dumps({"sensors": upgraded["sensors"]})
+            raise ValueError(
+                f"--env-kwargs: {', '.join(old)} {'was' if len(old) == 1 else 'were'} "
+                f"replaced by sensors: pass {new} in --env-kwargs instead"
+            )
     if unknown:
         raise ValueError(
             f"--env-kwargs: {spec.id} takes no argument {', '.join(map(repr, unknown))}; "

@@ -9,6 +9,8 @@ well as a registered name.
 from __future__ import annotations
 
 import inspect
+import json
+import re
 import warnings
 from dataclasses import replace
 
@@ -273,3 +275,18 @@ def test_a_scenario_may_list_object_specs(registered) -> None:
         np.testing.assert_array_equal(obs[key], by_name[key], err_msg=key)
     with pytest.raises(ValueError, match=r"unknown object 'no_such'"):
         Scenario("config_test_bad", (spec, "no_such"))
+
+
+def test_a_command_lines_env_kwargs_of_the_replaced_form_show_the_json_to_pass() -> None:
+    from agents.cli import check_env
+
+    with pytest.raises(ValueError) as refused:
+        check_env(tc.ENV_ID, "", {"backend": "pybullet", "gel_model": "proximity"})
+    assert str(refused.value) == (
+        '--env-kwargs: gel_model was replaced by sensors: pass {"sensors": ["segmentation", '
+        '{"name": "gel_depth", "gel_model": "proximity"}, "proprio"]} in --env-kwargs instead'
+    )
+    # The JSON it shows passes the same check.
+    shown = re.search(r"pass (\{.*\}) in --env-kwargs", str(refused.value))
+    assert shown is not None
+    check_env(tc.ENV_ID, "", {"backend": "pybullet", **json.loads(shown.group(1))})
