@@ -80,12 +80,14 @@ class TemplateBackend:
     robot or object needing anything else before any world is built. Add ``"arm"`` and
     ``"mesh_objects"`` once ``load`` builds them."""
     default_physics_dt_s: ClassVar[float] = 5e-4
-    """Physics substep (s) where the scene gives none for :attr:`name`: the explicit step is
-    stable for the catalogue's soft objects (their stiffest mode needs about 1 ms)."""
+    """Physics substep (s) where the scene gives none for :attr:`name`. The stiffest elastic
+    mode of the catalogue's objects is ~1400 rad/s, so omega x dt ~ 0.7, well inside the
+    explicit step's limit of 2; a finer mesh needs a shorter step."""
     contact_omega_per_dt: ClassVar[float] = 0.5
     """Penalty stiffness of each node is its mass x (this / dt)^2: the contact's own period is
     about 12 substeps on any mesh, so the explicit step stays stable."""
     contact_damping_ratio: ClassVar[float] = 0.3
+    """Damping of each node's pad spring, as a fraction of its critical damping."""
     deformation_damping_per_s: ClassVar[float] = 1000.0
     """Rate (1/s) at which the object's deformation velocities decay (its rigid motion is not
     damped). It stands in for ``MaterialSpec.damping`` (stiffness-proportional), which an
