@@ -4,6 +4,8 @@ the conformance kit run for it in tests/test_backend_conformance.py."""
 
 from __future__ import annotations
 
+import json
+import math
 import warnings
 
 import numpy as np
@@ -152,3 +154,44 @@ def test_panda_pad_forces_follow_the_jaw_drives_through_a_held_lift() -> None:
     env.close()
     assert not info["broken"] and info["peak_pad_force_n"] <= limit
     assert len(misses) > 20 and max(misses) < 2.0, max(misses)
+
+
+def test_calibrated_cylinder_squeezes_like_the_reference() -> None:
+    # Under stiffness="reference" the flex is Neo-Hookean: with St. Venant-Kirchhoff the
+    # cylinder's compression over the FEM's grew 1.38x over this range, more than one
+    # modulus factor can keep within 15 %.
+    from benchmarks.compliance import squeeze_curve
+    from benchmarks.fidelity.calibrate import REFERENCES, squeeze_from_contact_m, width_observer
+    from benchmarks.fidelity.engine_curves import CONTACT_FORCE_N
+    from benchmarks.fidelity.reference import interpolate_curve
+
+    ref = json.loads(REFERENCES[0].read_text())["results"]["cylinder"]
+    forces = np.geomspace(1.0, ref["force_at_5pct_strain_n"], 4)
+    pts = interpolate_curve(ref["curve"], [CONTACT_FORCE_N, *forces])["compression_mm"]
+    ref_m = 1e-3 * (np.asarray(pts[1:]) - pts[0])
+    spec = tc.get_object("cylinder")
+    run = squeeze_curve(
+        "mujoco",
+        spec,
+        0.002,
+        forces[-1] + 0.5,
+        max_time_s=30.0,
+        observer=width_observer(spec),
+        stiffness="reference",
+    )
+    ratios = squeeze_from_contact_m(run, forces) / ref_m
+    assert np.all(np.abs(np.log(ratios)) < np.log(1.15)), ratios
+
+
+def test_the_shipped_table_calibrates_the_catalogue_objects() -> None:
+    from benchmarks.fidelity.calibrate import WRITE_LIMIT
+    from tactile_core.physics.backend import backend_class
+    from tactile_core.physics.calibration import load_table
+    from tactile_core.scene.catalogue import TRAIN_OBJECTS
+
+    table = load_table(backend_class("mujoco").stiffness_calibration_path)  # type: ignore[attr-defined]
+    for name in ("box", "cylinder", "box_small", "box_large", "cylinder_small", "cylinder_large"):
+        entry = [e for e in table if e.matches(tc.get_object(name))]
+        assert len(entry) == 1, name
+        limit = 1.15 if name in TRAIN_OBJECTS else WRITE_LIMIT
+        assert abs(math.log(entry[0].fit["worst_ratio"])) <= math.log(limit), entry[0]

@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import ClassVar
 
 import mujoco
@@ -101,6 +103,13 @@ class MujocoBackend:
     control period (a contact on a node flickers from step to step)."""
     gains: ClassVar[DriveGains] = DriveGains()
     contact: ClassVar[ContactParams] = ContactParams()
+    elasticity: ClassVar[Mapping[str, str]] = MappingProxyType(
+        {"engine": "stvk", "reference": "neo_hookean"}
+    )
+    """The object's material model (:data:`.model.ELASTICITY_MODELS`) per
+    ``SimulationSpec.stiffness``: MuJoCo's own St. Venant-Kirchhoff for ``"engine"``, and for
+    ``"reference"`` the Neo-Hookean material, whose compression follows the FEM reference's
+    over the calibrated range (StVK softens under compression, see docs/mujoco.md)."""
     ik_iterations: ClassVar[int] = 4
     """Damped least-squares iterations per physics step for an arm (seeded with the last
     solution, the target moves little per step); the start posture gets 200."""
@@ -133,6 +142,7 @@ class MujocoBackend:
         self._dt = sim.control_dt_s / self._substeps
         self._force_steps = min(self._substeps, max(1, round(self.force_window_s / self._dt)))
         self.modulus_factor = scene_modulus_factor(scene, self.stiffness_calibration_path)
+        material = self.elasticity[sim.stiffness]
         self._mesh = object_mesh(scene.object)
         object_pose = pose_from_rpy(scene.object_position_m, (0.0, 0.0, scene.object_yaw_rad))
         key = (
@@ -146,6 +156,7 @@ class MujocoBackend:
             id(self._mesh),
             self.gains,
             self.contact,
+            material,
         )
         built = _MODEL_CACHE.get(key)
         if built is None:
@@ -157,6 +168,7 @@ class MujocoBackend:
                 self._dt,
                 self.gains,
                 self.contact,
+                material,
             )
             if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
                 _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))

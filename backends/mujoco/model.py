@@ -190,6 +190,14 @@ def robot_file(scene: SceneSpec) -> Path:
     return urdf
 
 
+ELASTICITY_MODELS: dict[str, int] = {"stvk": 0, "neo_hookean": 1}
+"""MuJoCo's 3D flex materials (``mjsFlex.elastic3d``, set through MjSpec only): St.
+Venant-Kirchhoff, and the simplified Stable Neo-Hookean. StVK softens under compression: on
+the catalogue cylinder its compression over the FEM reference's grows 1.38x from 1 N to the
+5 % strain force at any modulus factor, Neo-Hookean 1.25x (and StVK leaves a reflected
+tetrahedron without strain energy, inverted for good)."""
+
+
 def build_model(
     scene: SceneSpec,
     mesh: TetMesh,
@@ -198,14 +206,22 @@ def build_model(
     dt_s: float,
     gains: DriveGains,
     contact: ContactParams,
+    elasticity: str = "stvk",
 ) -> BuiltModel:
-    """Compile the scene's model (robot at the origin of its joints; the backend poses it)."""
+    """Compile the scene's model (robot at the origin of its joints; the backend poses it);
+    ``elasticity`` is a key of :data:`ELASTICITY_MODELS`."""
+    if elasticity not in ELASTICITY_MODELS:
+        raise ValueError(
+            f"elasticity must be one of {', '.join(ELASTICITY_MODELS)}, got {elasticity!r}"
+        )
     robot = scene.robot
     grip = robot.gripper
     urdf = robot_file(scene)
     world = mujoco.MjSpec.from_string(
         _object_xml(mesh, object_pose, scene, modulus_factor, dt_s, contact)
     )
+    for flex in world.flexes:
+        flex.elastic3d = ELASTICITY_MODELS[elasticity]
     try:
         rspec = mujoco.MjSpec.from_file(str(urdf))
     except ValueError as err:

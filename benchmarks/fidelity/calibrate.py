@@ -20,10 +20,11 @@ Usage (from the repository root)::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -148,15 +149,19 @@ def fit_object(
     trials: list[dict[str, Any]] = []
     factor = start
     for _ in range(iterations):
-        # stiffness="engine" (the default): the backend applies no table, the spec carries m.
-        run = squeeze_curve(
-            backend,
-            scaled_modulus(spec, factor),
-            SPEED_MPS,
-            max(2.5 * f5, 10.0),
-            max_time_s=30.0,
-            observer=width_observer(spec),
-        )
+        # The spec carries m; the run is stiffness="reference" (an engine may simulate that
+        # setting with other physics than "engine": MuJoCo's Neo-Hookean material) with the
+        # backend's table switched off, so that no factor applies on top of m.
+        with _no_table(backend):
+            run = squeeze_curve(
+                backend,
+                scaled_modulus(spec, factor),
+                SPEED_MPS,
+                max(2.5 * f5, 10.0),
+                max_time_s=30.0,
+                observer=width_observer(spec),
+                stiffness="reference",
+            )
         ratios = squeeze_from_contact_m(run, forces) / ref_m
         error = worst_log_error(ratios)
         trials.append({"modulus_factor": factor, "ratios": ratios.tolist(), "worst": error})
@@ -185,6 +190,18 @@ def fit_object(
 def _worst(ratios: Sequence[float]) -> float:
     r = np.asarray(ratios, dtype=np.float64)
     return float(r[np.argmax(np.abs(np.log(r)))]) if np.all(r > 0) else math.nan
+
+
+@contextlib.contextmanager
+def _no_table(backend: str) -> Iterator[None]:
+    """The backend's stiffness table switched off (every object at its spec's modulus)."""
+    cls = backend_class(backend)
+    path = getattr(cls, "stiffness_calibration_path", None)
+    cls.stiffness_calibration_path = None  # type: ignore[attr-defined]
+    try:
+        yield
+    finally:
+        cls.stiffness_calibration_path = path  # type: ignore[attr-defined]
 
 
 def _table_path(backend: str) -> Path | None:
