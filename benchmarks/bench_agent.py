@@ -61,7 +61,8 @@ EPISODE_LENGTH = 50  # for the per-transition cost of our one extra frame per ep
 
 
 def obs_space(size: int) -> spaces.Dict:
-    """The TactileGrasp observation layout at ``size`` pixels (``tactile_dtype="uint8"``)."""
+    """The TactileGrasp observation layout at ``size`` pixels
+    (``sensors=default_sensors(tactile_dtype="uint8")``)."""
     return spaces.Dict(
         {
             "segmentation": spaces.Box(0, 2, (1, size, size), np.uint8),
