@@ -2,7 +2,8 @@
 (meshes, poses, forces), so every engine yields observations of the same form, made by the same
 code.
 
-The default set (:data:`DEFAULT_SENSORS`) is the paper's three observations:
+The default set (:data:`DEFAULT_SENSORS` by name; as specs, with the usual changes,
+:func:`tactile_core.sensors.default_sensors`) is the paper's three observations:
 
 - ``segmentation``: (1, S, S) uint8 labels from a fixed scene camera: 0 background, 1 robot,
   2 object (:mod:`tactile_core.sensors.cameras`);
