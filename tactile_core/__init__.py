@@ -34,6 +34,7 @@ from tactile_core.scene.catalogue import (
 from tactile_core.scene.resolve import resolve_object, resolve_robot
 from tactile_core.scene.robot_checks import check_robot_files as _check_robot_files  # noqa: F401
 from tactile_core.sensing.surface import SensingSurface, sensing_surface
+from tactile_core.sensors.defaults import default_sensors
 from tactile_core.specs import (
     ArmSpec,
     CameraSpec,
@@ -70,6 +71,7 @@ __all__ = [
     "TetMesh",
     "VisualMesh",
     "backend_names",
+    "default_sensors",
     "get_object",
     "get_robot",
     "make_backend",

@@ -70,7 +70,7 @@ def test_the_papers_scenarios_keep_their_objects() -> None:
 
 def test_an_object_registered_before_make_joins_more_objects(registered) -> None:
     joins = registered(box_like("extra_box"))
-    too_low = registered(box_like("extra_flat", height_m=0.02, mesh_resolution_m=0.01))
+    too_low = registered(box_like("extra_flat", height_m=0.012, mesh_resolution_m=0.005))
     grouped = registered(box_like("extra_everyday", group="everyday"))
     names = SCENARIOS.get("more_objects").object_names(ROBOT)
     assert joins in names
