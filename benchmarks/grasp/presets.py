@@ -4,8 +4,9 @@
   policies are barely trained and the numbers mean nothing beyond "it runs".
 - ``cpu``: all methods, three seeds, 4,000 updates each, evaluated with per-trial variation;
   sized (from measured costs, below) to finish in at most 150 minutes on a 2-core CPU.
-- ``transfer``: EF and CMA trained on SAPIEN, on PyBullet and on both (episodes alternating),
-  each evaluated on both engines beside the scripted baseline: the transfer table.
+- ``transfer``: EF and CMA trained on SAPIEN, on PyBullet, on MuJoCo and on SAPIEN and
+  PyBullet together (episodes alternating), each evaluated on every engine beside the scripted
+  baseline: the transfer table.
 - ``paper``: the paper's settings (128x128, batch 216, 20k random steps): meant for a GPU.
 
 Costs behind the ``cpu`` and ``transfer`` sizes, measured on this 2-core machine (CPU seconds
@@ -178,8 +179,10 @@ PRESETS: dict[str, SweepPreset] = {
     # SAPIEN runs 3 x (2,000 x (0.305 + 0.113) + 2 x 2,500 x 0.022) = 2,838; PyBullet runs
     # 3 x (836 + 2 x 2,500 x 0.122) = 4,338; mixed runs (half the steps each) 3 x (836 + 2 x
     # 2,500 x 0.072) = 3,588; evaluation of 19 policies on basic, 20 trials on each engine,
-    # 19 x 20 x 64 x (0.022 + 0.122) = 3,502; total 14,266 = 119 min on 2 cores. Training
-    # with domain randomisation: add "env_kwargs": {"variation": "domain_randomization"}.
+    # 19 x 20 x 64 x (0.022 + 0.122) = 3,502; total 14,266 = 119 min on 2 cores. The MuJoCo
+    # training runs and every evaluation on MuJoCo come on top, not sized here (its env step
+    # is ~1.35x SAPIEN's, docs/mujoco.md). Training with domain randomisation: add
+    # "env_kwargs": {"variation": "domain_randomization"}.
     "transfer": SweepPreset(
         name="transfer",
         train_preset="cpu-small",
@@ -198,7 +201,7 @@ PRESETS: dict[str, SweepPreset] = {
         scenarios=("basic",),
         eval_episodes=20,
         eval_variation="trial",
-        train_sets=("pybullet", "sapien,pybullet"),
+        train_sets=("pybullet", "mujoco", "sapien,pybullet"),
     ),
     "paper": SweepPreset(
         name="paper",
