@@ -49,29 +49,28 @@ def _check_pair(fa: Tensor, fb: Tensor, channels: int) -> None:
         )
 
 
-def _bin_matrix(n: int, bins: int, like: Tensor) -> Tensor:
-    """``(bins, n)`` averaging matrix with adaptive average pooling's bins."""
-    start = (torch.arange(bins) * n) // bins
-    end = -((-(torch.arange(1, bins + 1)) * n) // bins)  # ceil((i + 1) n / bins)
-    index = torch.arange(n)
-    inside = (index >= start[:, None]) & (index < end[:, None])
-    return (inside / (end - start)[:, None]).to(like)
+def _pool_tokens(x: Tensor, grid: int) -> Tensor:
+    """Average-pool a (B, C, h, w) map to at most ``grid x grid`` positions (the bins of
+    ``adaptive_avg_pool2d``), as (B, N, C) tokens in row-major order; the map's own pixels
+    if it is already that small. On a channels-last map the token view is free."""
+    b, c, h, w = x.shape
+    gh, gw = min(grid, h), min(grid, w)
+    x = x.contiguous(memory_format=torch.channels_last)
+    if (gh, gw) != (h, w):
+        # The pooling kernel on a channels-last map: 2-3x faster, forward and backward, than
+        # two bin-matrix matmuls at 64 px and batch 32 on a CPU (torch 2.x).
+        x = F.adaptive_avg_pool2d(x, (gh, gw))
+    return _pixels(x).reshape(b, gh * gw, c)
 
 
 def _pool(x: Tensor, grid: int) -> Tensor:
-    """Average-pool a (B, C, h, w) map to at most ``grid x grid`` (identity if already small).
-
-    Same bins as ``adaptive_avg_pool2d``, written as two small matmuls over the channels-last
-    layout: forward and backward are ~2.5x faster than the pooling kernel on a CPU."""
+    """Average-pool a (B, C, h, w) map to at most ``grid x grid`` (identity if already small),
+    as a (B, C, gh, gw) map: :func:`_pool_tokens` in map form."""
     b, c, h, w = x.shape
     gh, gw = min(grid, h), min(grid, w)
     if (gh, gw) == (h, w):
         return x
-    rows, cols = _bin_matrix(h, gh, x), _bin_matrix(w, gw, x)
-    pixels = x.permute(0, 2, 3, 1)  # (B, h, w, C); a view for channels-last maps
-    pooled = torch.matmul(rows, pixels.reshape(b, h, w * c)).reshape(b, gh, w, c)
-    pooled = torch.matmul(cols, pooled.transpose(1, 2).reshape(b, w, gh * c))
-    return pooled.reshape(b, gw, gh, c).permute(0, 3, 2, 1)  # (B, C, gh, gw)
+    return _pool_tokens(x, grid).reshape(b, gh, gw, c).permute(0, 3, 1, 2)
 
 
 def _project(x: Tensor, weight: Tensor, bias: Tensor | None = None) -> Tensor:
@@ -102,8 +101,8 @@ class _Mix(torch.autograd.Function):
     Inputs: ``F_a``, ``F_b`` (B, C, h, w), the difference weights ``w_a``, ``w_b`` (C,) of the
     logit ``F_a . w_a + F_b . w_b + extra`` and ``extra`` (B, 1, h, w) (bias plus the upsampled
     attention term). With ``W = sigmoid(logit)`` and ``F_agg = W F_a + (1 - W) F_b`` it returns
-    ``((F_agg + F_a) / 2, (F_agg + F_b) / 2)``, or ``F_agg`` alone when ``feedback`` is False
-    (the last block).
+    ``((F_agg + F_a) / 2, (F_agg + F_b) / 2, W)``, or ``(F_agg, W)`` when ``feedback`` is False
+    (the last block); ``W`` (B, 1, h, w), the modality weight of ``F_a``, carries no gradient.
 
     Written out because autograd runs about twice as many full-resolution passes (separate
     projections, broadcasts and gradient accumulations; each map is ~25 MB at batch 216); the
@@ -118,6 +117,7 @@ class _Mix(torch.autograd.Function):
         # custom backward); the gradients go back in each input's own dtype.
         dtype = torch.promote_types(fa.dtype, fb.dtype)
         ctx.input_dtypes = (fa.dtype, fb.dtype, w_a.dtype, w_b.dtype, extra.dtype)
+        ctx.set_materialize_grads(False)  # no zero maps for unused outputs (W, an unused next)
         pa, pb = _pixels(fa.to(dtype)), _pixels(fb.to(dtype))  # (B, h, w, C)
         w_a, w_b = w_a.to(dtype), w_b.to(dtype)
         logit = torch.matmul(pa, w_a.reshape(-1, 1))
@@ -126,12 +126,15 @@ class _Mix(torch.autograd.Function):
         diff = pa - pb
         ctx.feedback = feedback
         ctx.save_for_backward(pa, pb, diff, weight, w_a, w_b)
+        # The recorded modality weight, a copy so that the saved one cannot be changed.
+        weight_out = weight.permute(0, 3, 1, 2).clone()
+        ctx.mark_non_differentiable(weight_out)
         if not feedback:
-            return torch.addcmul(pb, weight, diff).permute(0, 3, 1, 2)
+            return torch.addcmul(pb, weight, diff).permute(0, 3, 1, 2), weight_out
         # (F_agg + F_a) / 2 = F_a - (1 - W) / 2 (F_a - F_b);  (F_agg + F_b) / 2 = F_b + W / 2 (...)
-        next_a = torch.addcmul(pa, (weight - 1.0) * 0.5, diff)
-        next_b = torch.addcmul(pb, weight * 0.5, diff)
-        return next_a.permute(0, 3, 1, 2), next_b.permute(0, 3, 1, 2)
+        next_a = torch.addcmul(pa, weight - 1.0, diff, value=0.5)
+        next_b = torch.addcmul(pb, weight, diff, value=0.5)
+        return next_a.permute(0, 3, 1, 2), next_b.permute(0, 3, 1, 2), weight_out
 
     @staticmethod
     def backward(ctx: Any, *grads: Tensor | None) -> Any:
@@ -143,19 +146,25 @@ class _Mix(torch.autograd.Function):
             g_a = torch.zeros_like(pa) if grads[0] is None else _pixels(grads[0])
             g_b = torch.zeros_like(pb) if grads[1] is None else _pixels(grads[1])
             both = g_a + g_b
-            grad_logit = (both * diff).sum(-1, keepdim=True).mul_(0.5).mul_(slope)
-            # dL/dF_a = g_a + m, dL/dF_b = g_b - m with m = (W (g_a + g_b) - g_a) / 2.
-            half = torch.addcmul(-g_a, weight, both).mul_(0.5)
-            grad_a, grad_b = g_a + half, g_b - half
+            grad_logit = (both * diff).sum(-1, keepdim=True).mul_(slope).mul_(0.5)
+            flat_logit = grad_logit.reshape(-1, 1)
+            # Without the logit's projections, dL/dF_a = (g_a + W (g_a + g_b)) / 2 and
+            # dL/dF_b = (g_a + g_b) - dL/dF_a. Each full-size map is written in as few passes
+            # as possible: the halving rides on the in-place addmm of the projection term, and
+            # dL/dF_b goes into the buffer of the sum, which is no longer needed.
+            grad_a = torch.addcmul(g_a, weight, both)
+            grad_a.reshape(-1, channels).addmm_(flat_logit, w_a.reshape(1, -1), beta=0.5)
+            grad_b = both.sub_(grad_a)  # minus dL/dF_a's projection term, added back below
+            grad_b.reshape(-1, channels).addmm_(flat_logit, (w_a + w_b).reshape(1, -1))
         else:
             g = torch.zeros_like(pa) if grads[0] is None else _pixels(grads[0])
             grad_logit = (g * diff).sum(-1, keepdim=True).mul_(slope)
+            flat_logit = grad_logit.reshape(-1, 1)
             grad_a = g * weight
             grad_b = g - grad_a
-        # Through the logit's projections, accumulated in place (no extra full-size maps).
-        flat_logit = grad_logit.reshape(-1, 1)
-        grad_a.reshape(-1, channels).addmm_(flat_logit, w_a.reshape(1, -1))
-        grad_b.reshape(-1, channels).addmm_(flat_logit, w_b.reshape(1, -1))
+            # Through the logit's projections, accumulated in place (no extra full-size maps).
+            grad_a.reshape(-1, channels).addmm_(flat_logit, w_a.reshape(1, -1))
+            grad_b.reshape(-1, channels).addmm_(flat_logit, w_b.reshape(1, -1))
         grad_w_a = (pa.reshape(-1, channels).T @ flat_logit).reshape(w_a.shape)
         grad_w_b = (pb.reshape(-1, channels).T @ flat_logit).reshape(w_b.shape)
         out = (
@@ -235,6 +244,86 @@ class SpatialCrossAttention(nn.Module):
             qa, qb = _pool(fa, self.query_grid), _pool(fb, self.query_grid)
         # Query from one modality, key and value from the other.
         return self._attend(qa, self.query_a, kv_b), self._attend(qb, self.query_b, kv_a)
+
+    def _fused_projection(
+        self, query: nn.Linear, key_value: nn.Linear, w_out: Tensor, with_query: bool
+    ) -> tuple[Tensor, Tensor]:
+        """One modality's projections as one linear map: ``[query |] key | value . w_out``.
+
+        The value of each head is only ever used through the 1x1 weight ``w_out`` (C,) that CFA
+        applies to the attention result, so its projection folds into one output per head:
+        ``(P V) w = P (V w)`` and ``V w = X (W_v^T w) + b_v . w``, per head's channels."""
+        c, heads = self.channels, self.attention_heads
+        d = c // heads
+        w_key, w_value = key_value.weight[:c], key_value.weight[c:]  # (out, in) each
+        b_key, b_value = key_value.bias[:c], key_value.bias[c:]
+        w_out_heads = w_out.reshape(heads, 1, d)
+        w_folded = torch.bmm(w_out_heads, w_value.reshape(heads, d, c)).reshape(heads, c)
+        b_folded = torch.bmm(w_out_heads, b_value.reshape(heads, d, 1)).reshape(heads)
+        weights, biases = [w_key, w_folded], [b_key, b_folded]
+        if with_query:
+            weights.insert(0, query.weight)
+            biases.insert(0, query.bias)
+        return torch.cat(weights), torch.cat(biases)
+
+    def _attend_folded(self, q: Tensor, k: Tensor, v: Tensor) -> Tensor:
+        """Queries (B, Nq, C) over keys (B, Nk, C) and folded values (B, Nk, heads): (B, Nq),
+        the attention result already projected (summed over the heads)."""
+        b, nq, c = q.shape
+        nk, heads = k.shape[1], self.attention_heads
+        d = c // heads
+        # Softmax attention as scaled_dot_product_attention computes it, with one value
+        # channel per head (its fused kernel only saves time with full-width values).
+        if heads == 1:  # plain batched matmuls: no head axis to fold
+            scores = torch.bmm(q, k.transpose(1, 2)).mul_(d**-0.5).softmax(dim=-1)
+            return torch.bmm(scores, v).reshape(b, nq)
+        qh = q.reshape(b, nq, heads, d).transpose(1, 2)  # (B, heads, Nq, d)
+        kh = k.reshape(b, nk, heads, d).permute(0, 2, 3, 1)  # (B, heads, d, Nk)
+        scores = torch.matmul(qh, kh).mul_(d**-0.5).softmax(dim=-1)
+        out = torch.matmul(scores, v.transpose(1, 2).unsqueeze(-1))  # (B, heads, Nq, 1)
+        return out.sum(dim=1).reshape(b, nq)
+
+    def coarse_logits(
+        self, fa: Tensor, fb: Tensor, w_a: Tensor, w_b: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """The attention results projected by 1x1 weights, ``(A_a . w_a, A_b . w_b)``, each
+        (B, 1, gh, gw) on the query grid, before scaling by gamma: what :class:`CSCABlock`
+        needs of :meth:`coarse`, computed without building ``A_a``, ``A_b`` (C channels)."""
+        _check_pair(fa, fb, self.channels)
+        c = self.channels
+        b, _, h, w = fa.shape
+        heads = self.attention_heads
+        shared = self.query_grid == self.attention_grid  # the queries' tokens are the keys'
+        # Both modalities, and then both directions, go through each step as one batch (half
+        # the small kernels). Modality a's tokens give its queries (direction a) and its keys
+        # and values for modality b's queries, whose result CFA projects with w_b, and the
+        # other way round.
+        tokens = torch.stack(
+            (_pool_tokens(fa, self.attention_grid), _pool_tokens(fb, self.attention_grid))
+        )  # (2, B, N, C)
+        fused = (
+            self._fused_projection(self.query_a, self.key_value_a, w_b, shared),
+            self._fused_projection(self.query_b, self.key_value_b, w_a, shared),
+        )
+        weight = torch.stack([f[0] for f in fused]).transpose(1, 2)  # (2, C, outputs)
+        bias = torch.stack([f[1] for f in fused]).unsqueeze(1)  # (2, 1, outputs)
+        proj = torch.baddbmm(bias, tokens.flatten(1, 2), weight)  # (2, B * N, outputs)
+        # split, not slices: its backward joins the pieces' gradients in one pass.
+        if shared:
+            q, k, v = proj.split([c, c, heads], dim=-1)
+            q = q.reshape(2 * b, -1, c)
+            gh, gw = min(self.attention_grid, h), min(self.attention_grid, w)
+        else:
+            grid = self.query_grid if self.query_grid is not None else max(h, w)
+            k, v = proj.split([c, heads], dim=-1)
+            q = torch.cat(
+                (self.query_a(_pool_tokens(fa, grid)), self.query_b(_pool_tokens(fb, grid)))
+            )
+            gh, gw = min(grid, h), min(grid, w)
+        # Direction a attends over modality b's keys and values: swap the modality halves.
+        k, v = k.flip(0).reshape(2 * b, -1, c), v.flip(0).reshape(2 * b, -1, heads)
+        logits = self._attend_folded(q, k, v).reshape(2, b, 1, gh, gw)
+        return logits[0], logits[1]
 
     def forward(self, fa: Tensor, fb: Tensor) -> tuple[Tensor, Tensor]:
         """The refined maps ``(F_a + gamma_a up(A_a), F_b + gamma_b up(A_b))``, input-shaped."""
@@ -317,19 +406,16 @@ class CSCABlock(nn.Module):
     ) -> CSCAOutput:
         """Fuse ``fa`` and ``fb``; ``return_next=False`` skips the next-layer maps (last block),
         ``return_aggregated=False`` skips ``F_agg`` where only the next-layer maps are used."""
-        att_a, att_b = self.sca.coarse(fa, fb)
         w_a, w_b, bias = self.cfa.logit_difference_weights()
+        w_a, w_b = w_a.reshape(-1), w_b.reshape(-1)
         # logit(F + gamma up(A)) = logit(F) + up(gamma logit_nobias(A)) for 1x1 conv + bilinear.
-        coarse_logit = self.sca.gamma_a * F.conv2d(att_a, w_a) + self.sca.gamma_b * F.conv2d(
-            att_b, w_b
-        )
+        logit_a, logit_b = self.sca.coarse_logits(fa, fb, w_a, w_b)
+        coarse_logit = self.sca.gamma_a * logit_a + self.sca.gamma_b * logit_b
         extra = _upsample(coarse_logit, (fa.shape[-2], fa.shape[-1])) + bias.reshape(1, 1, 1, 1)
-        outputs = _Mix.apply(fa, fb, w_a.reshape(-1), w_b.reshape(-1), extra, return_next)
-        with torch.no_grad():  # the recorded modality weights (cheap: one channel)
-            weight_a = torch.sigmoid(_project(fa, w_a) + _project(fb, w_b) + extra)
-            weights = torch.cat((weight_a, 1.0 - weight_a), dim=1)
+        *outputs, weight_a = _Mix.apply(fa, fb, w_a, w_b, extra, return_next)
+        weights = torch.cat((weight_a, 1.0 - weight_a), dim=1)  # the recorded modality weights
         if not return_next:  # last block: F_agg only
-            return CSCAOutput(outputs, None, None, weights)
+            return CSCAOutput(outputs[0], None, None, weights)
         next_a, next_b = outputs
         # F_agg = next_a + next_b - (F_a + F_b) / 2; the encoder skips it between blocks.
         aggregated = (next_a + next_b).sub_(fa + fb, alpha=0.5) if return_aggregated else None

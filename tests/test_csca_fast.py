@@ -47,8 +47,8 @@ def test_mixing_backward_matches_finite_differences(feedback: bool, outputs: tup
     extra = torch.randn(2, 1, 4, 5, dtype=torch.float64, requires_grad=True)
 
     def mix(*args: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        out = _Mix.apply(*args, feedback)
-        return tuple(out[k] for k in outputs) if feedback else (out,)
+        out = _Mix.apply(*args, feedback)  # the maps, then the (gradient-free) weight
+        return tuple(out[k] for k in outputs) if feedback else (out[0],)
 
     assert torch.autograd.gradcheck(mix, (fa, fb, w_a, w_b, extra))
 
@@ -170,3 +170,42 @@ def test_bench_agent_reads_encoder_settings_and_refuses_bad_ones() -> None:
         encoder_spec("csca:num_blocks=two")
     with pytest.raises(ValueError, match="expected name:key=value"):
         encoder_spec("csca:num_blocks")
+
+
+def test_csca_encoder_equals_the_composed_modules_with_fixed_weights() -> None:
+    """The whole encoder (pooled tokens, folded value projections, both directions batched,
+    the fused mixing) gives the embedding and gradients of the same weights run through the
+    composed modules, ``cfa(*sca(fa, fb), fa, fb)`` per block, within float32 rounding."""
+    from encoders import make_encoder
+    from encoders.base import flatten_features
+
+    torch.manual_seed(0)
+    encoder = make_encoder("csca", image_size=64).to(memory_format=torch.channels_last)
+    with torch.no_grad():  # nonzero residual scales: the attention path counts
+        for i, block in enumerate(encoder.blocks):
+            block.sca.gamma_a.fill_(0.5 + 0.1 * i)
+            block.sca.gamma_b.fill_(-0.3 - 0.1 * i)
+    seg = torch.randint(0, 3, (4, 1, 64, 64), dtype=torch.uint8)
+    tactile = torch.randint(0, 256, (4, 1, 64, 64), dtype=torch.uint8)
+
+    def composed() -> torch.Tensor:
+        fa, fb = encoder._prepare(seg, tactile)
+        for layer in range(4):
+            fa, fb = encoder.seg_cnn.layer(layer, fa), encoder.tactile_cnn.layer(layer, fb)
+            if layer < encoder.first_block_layer:
+                continue
+            block = encoder.blocks[layer - encoder.first_block_layer]
+            aggregated, _ = block.cfa(*block.sca(fa, fb), fa, fb)
+            fa, fb = (aggregated + fa) / 2, (aggregated + fb) / 2
+        return encoder.head(flatten_features(aggregated))
+
+    weight = torch.randn(4, encoder.out_dim)
+    params = list(encoder.parameters())
+    got = encoder(seg, tactile)
+    want = composed()
+    torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+    grads = torch.autograd.grad((got * weight).sum(), params)
+    ref = torch.autograd.grad((want * weight).sum(), params)
+    scale = max(float(r.abs().max()) for r in ref)
+    for g, r in zip(grads, ref, strict=True):
+        torch.testing.assert_close(g, r, atol=1e-5 * scale, rtol=1e-4)
