@@ -6,7 +6,8 @@ chosen with ``benchmarks/bench_physics_mujoco.py``) under MuJoCo's ``discrete`` 
 the one that runs flex elasticity (the implicit integrators refuse it) and treats the drives'
 stiffness and damping implicitly. The model is built by :mod:`.model`: the robot from its
 URDF (MuJoCo's compiler, pad links kept as bodies), the object as a flex of the core's
-tetrahedral mesh.
+tetrahedral mesh: St. Venant-Kirchhoff with ``stiffness="engine"``, Neo-Hookean with
+``"reference"`` (:attr:`MujocoBackend.elasticity`).
 
 Faults: MuJoCo does not raise on a numerical blow-up. After a bad acceleration it resets the
 data to the model's initial state and counts a warning; its St. Venant-Kirchhoff elasticity

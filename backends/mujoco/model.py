@@ -10,11 +10,11 @@ position and velocity error whose total force the actuator's force range clamps.
 
 The object is the core's tetrahedral mesh as a ``flexcomp type="direct"``: flex vertex i is
 node i of :class:`tactile_core.meshing.TetMesh`, each a point mass of an equal share of the
-object's mass, with MuJoCo's 3D elasticity from the material's Young's modulus (times the
-calibration factor), Poisson ratio and damping. Its contacts carry ``priority`` over the
-robot's and the floor's, so that the object's friction and contact softness are those used
-for every contact it makes (with MuJoCo's default mixing the pads sank ~2 mm into the object
-and carried it even at zero friction).
+object's mass, with MuJoCo's 3D elasticity (:data:`ELASTICITY_MODELS`) from the material's
+Young's modulus (times the calibration factor), Poisson ratio and damping. Its contacts carry
+``priority`` over the robot's and the floor's, so that the object's friction and contact
+softness are those used for every contact it makes (with MuJoCo's default mixing the pads
+sank ~2 mm into the object and carried it even at zero friction).
 """
 
 from __future__ import annotations
