@@ -276,8 +276,16 @@ def _united_parts(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
         if part.volume < 0:
             part.invert()
     union = trimesh.boolean.union(parts, engine="manifold")
-    if not isinstance(union, trimesh.Trimesh) or not union.is_volume:
+    if not isinstance(union, trimesh.Trimesh):
         return mesh  # the union failed: the checks downstream name the surface's fault
+    # Tidied as any input is (and as the float32 copy of a rest pose is read back): where
+    # parts share faces exactly, the union holds zero-area slivers whose removal would open
+    # it; such a union is not used, and the surface is refused downstream as it is.
+    union = trimesh.Trimesh(union.vertices, union.faces, process=True)
+    union.update_faces(union.nondegenerate_faces())
+    union.remove_unreferenced_vertices()
+    if not union.is_volume:
+        return mesh
     total = float(sum(p.volume for p in parts))
     fewer = len(union.split(only_watertight=False)) < len(parts)
     if not fewer and union.volume >= total * (1.0 - UNION_VOLUME_TOLERANCE):
