@@ -495,6 +495,40 @@ def test_culling_outside_the_pad_keeps_a_soup_of_edge_straddling_triangles_bit_f
     np.testing.assert_array_equal(got, expected)
 
 
+def test_depth_of_several_frames_in_one_pass_is_each_frames_depth_bit_for_bit() -> None:
+    from tactile_core.base.geometry import invert
+    from tactile_core.sensing.render.raster import OrthoView, ortho_depth, ortho_depth_frames
+
+    view = OrthoView(rows=16, cols=8, width_m=0.02, length_m=0.04, z_near_m=-0.001, z_far_m=0.003)
+    rng = np.random.default_rng(5)
+    vertices = rng.uniform(-0.03, 0.03, (3000, 3))
+    faces = rng.integers(0, len(vertices), (8000, 3))
+    frames = []
+    for k in range(3):
+        pose = np.eye(4)
+        pose[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        pose[:3, 3] = rng.uniform(-0.01, 0.01, 3)
+        frames.append(invert(pose))
+    # Vertices exactly at the depth range's ends in the first frame: the pre-cull's margin
+    # must keep their faces (the exact cull decides).
+    inv0 = np.linalg.inv(frames[0])
+    for z, rows in ((view.z_near_m, slice(0, 100)), (view.z_far_m, slice(100, 200))):
+        local = rng.uniform([-0.01, -0.02, 0.0], [0.01, 0.02, 0.0], (100, 3))
+        local[:, 2] = z
+        vertices[rows] = local @ inv0[:3, :3].T + inv0[:3, 3]
+    faces = np.vstack([faces, rng.integers(0, 200, (1000, 3))])
+    got = ortho_depth_frames(view, vertices, faces, frames)
+    assert len(got) == 3
+    for image, m in zip(got, frames, strict=True):
+        local = vertices @ m[:3, :3].T + m[:3, 3]
+        expected = ortho_depth(view, local, faces)
+        assert np.isfinite(expected).sum() > 20
+        np.testing.assert_array_equal(image, expected)
+    assert ortho_depth_frames(view, vertices, faces, []) == []
+    empty = ortho_depth_frames(view, vertices, faces[:0], frames[:1])[0]
+    assert empty.shape == (16, 8) and np.isinf(empty).all()
+
+
 @pytest.mark.parametrize("backend", ["sapien", "pybullet"])
 def test_pad_images_of_scripted_episodes_are_those_of_the_unculled_renderer(
     backend: str, monkeypatch
@@ -503,16 +537,19 @@ def test_pad_images_of_scripted_episodes_are_those_of_the_unculled_renderer(
     # the rendering of every face: the tactile image must not move by even one uint8 step.
     pytest.importorskip(backend if backend != "sapien" else "sapien")
     raster = tc.sensing.render.raster
-    rendered = raster.ortho_depth
+    rendered = raster.ortho_depth_frames
     touched = []
 
-    def checked(view, vertices, faces):
-        got = rendered(view, vertices, faces)
-        np.testing.assert_array_equal(got, _ortho_depth_unculled(view, vertices, faces))
-        touched.append(int(np.isfinite(got).sum()))
-        return got
+    def checked(view, vertices, faces, to_view):
+        images = rendered(view, vertices, faces, to_view)
+        assert len(images) == len(to_view) == 2  # both pads, in one pass
+        for got, m in zip(images, to_view, strict=True):
+            local = vertices @ m[:3, :3].T + m[:3, 3]
+            np.testing.assert_array_equal(got, _ortho_depth_unculled(view, local, faces))
+            touched.append(int(np.isfinite(got).sum()))
+        return images
 
-    monkeypatch.setattr(raster, "ortho_depth", checked)
+    monkeypatch.setattr(raster, "ortho_depth_frames", checked)
     env = TactileGraspEnv(backend=backend, image_size=64, seed=0)
     try:
         obs, _ = env.reset(seed=1)

@@ -13,6 +13,7 @@ Observation (``attach_to="pads"``): (1, S, S), the left and right pad images sid
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import ClassVar, Literal, TypeVar
 
 import gymnasium as gym
@@ -183,14 +184,24 @@ def pad_depths_m(
     """Raw depth (m, +inf where nothing) of each listed pad, as ``sensor`` renders it;
     computed once per state for every sensor with the same view and renderer."""
 
-    def render(i: int, vertices: NDArray[np.float64]) -> NDArray[np.float64]:
-        key = ("pad_depth", i, sensor.view, sensor.renderer_name)
-        return scene.cache.get(state, key, lambda: sensor.depth_m(vertices, scene.object_faces))
+    rendered: dict[int, NDArray[np.float64]] = {}
 
-    vertices = scene.cache.get(
-        state, ("pad_vertices", pads), lambda: object_in_pad_frames(scene, state, pads)
-    )
-    return [render(i, v) for i, v in zip(pads, vertices, strict=True)]
+    def render(i: int) -> NDArray[np.float64]:
+        # The first pad not yet in the cache renders every listed pad in one pass (the same
+        # images as one pad at a time, each moved into its pad's frame).
+        if i not in rendered:
+            frames = [invert(state.pad_poses[j]) for j in pads]
+            vertices = scene.object_surface_vertices(state)
+            depths = sensor.depth_m_frames(vertices, scene.object_faces, frames)
+            rendered.update(zip(pads, depths, strict=True))
+        return rendered[i]
+
+    return [
+        scene.cache.get(
+            state, ("pad_depth", i, sensor.view, sensor.renderer_name), partial(render, i)
+        )
+        for i in pads
+    ]
 
 
 @dataclass(frozen=True)

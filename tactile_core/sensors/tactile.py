@@ -192,6 +192,23 @@ class TactileSensor:
         what :meth:`normalise` turns into the image (sensors share it between them)."""
         return self._renderer.depth(vertices_pad, faces)
 
+    def depth_m_frames(
+        self,
+        vertices: NDArray[np.float64],
+        faces: NDArray[np.int64],
+        to_pad: Sequence[NDArray[np.float64]],
+    ) -> list[NDArray[np.float64]]:
+        """:meth:`depth_m` of one checked surface (``vertices`` in a common frame, e.g. the
+        world) seen from several pads, ``to_pad`` holding each pad's (4, 4) transform from
+        that frame (the inverse of its pose). The same images as moving the vertices into
+        each pad and calling :meth:`depth_m`; renderers that can (the numpy one) do it in one
+        pass over the surface."""
+        frames = [np.asarray(m, dtype=np.float64) for m in to_pad]
+        batched = getattr(self._renderer, "depth_frames", None)
+        if batched is not None:
+            return list(batched(vertices, faces, frames))
+        return [self._renderer.depth(vertices @ m[:3, :3].T + m[:3, 3], faces) for m in frames]
+
     def normalise(
         self, depth_m: NDArray[np.float64], rng: np.random.Generator | None = None
     ) -> NDArray[np.float32]:

@@ -125,6 +125,7 @@ def scan_triangles(
     attr: NDArray[np.float64],
     rows: int,
     cols: int,
+    image: NDArray[np.int64] | None = None,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
     """Scan-convert triangles given in screen coordinates (pixel centres at integers).
 
@@ -133,74 +134,115 @@ def scan_triangles(
         attr: (T, 3) a per-vertex quantity that is affine in screen space; it is interpolated
             to every covered pixel centre.
         rows, cols: image size; pixels outside it are never produced.
+        image: (T,) optional index of the image (all of the same size) each triangle is drawn
+            into; its pixels are then numbered ``image * rows * cols + flat``. Several images in
+            one call give each the numbers it would get alone (every step is per triangle),
+            for a fraction of the per-call cost.
 
     Returns:
         (flat pixel index, interpolated attribute, triangle index), one entry per covered
         (triangle, pixel) pair.
     """
-    empty = (np.empty(0, np.int64), np.empty(0, np.float64), np.empty(0, np.int64))
     if len(px) == 0:
-        return empty
+        return _empty_scan()
+    # Corner by corner (three rows of T numbers): the same operations, in the same order, as
+    # on (T, 3) arrays, but each over T numbers instead of an inner loop of three.
+    return scan_corners(px.T, py.T, attr.T, rows, cols, image)
+
+
+def _empty_scan() -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    return np.empty(0, np.int64), np.empty(0, np.float64), np.empty(0, np.int64)
+
+
+def scan_corners(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    attr: NDArray[np.float64],
+    rows: int,
+    cols: int,
+    image: NDArray[np.int64] | None = None,
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """:func:`scan_triangles` of (3, T) corner arrays (row k: every triangle's corner k), bit
+    for bit the same result; the layout in which the scan runs."""
+    if px.shape[1] == 0:
+        return _empty_scan()
+    x0, x1, x2 = px[0], px[1], px[2]
+    y0, y1, y2 = py[0], py[1], py[2]
     # Bounding boxes of the covered pixel centres, clipped to the image; drop empty and edge-on
     # triangles before computing anything per triangle.
-    ymin = np.maximum(np.ceil(_min3(py) - _EDGE_EPS_PX), 0.0)
-    ymax = np.minimum(np.floor(_max3(py) + _EDGE_EPS_PX), rows - 1.0)
-    xmin = np.maximum(np.ceil(_min3(px) - _EDGE_EPS_PX), 0.0)
-    xmax = np.minimum(np.floor(_max3(px) + _EDGE_EPS_PX), cols - 1.0)
-    x0, x1, x2 = px[:, 0], px[:, 1], px[:, 2]
-    y0, y1, y2 = py[:, 0], py[:, 1], py[:, 2]
+    ymin = np.maximum(np.ceil(np.minimum(np.minimum(y0, y1), y2) - _EDGE_EPS_PX), 0.0)
+    ymax = np.minimum(np.floor(np.maximum(np.maximum(y0, y1), y2) + _EDGE_EPS_PX), rows - 1.0)
+    xmin = np.maximum(np.ceil(np.minimum(np.minimum(x0, x1), x2) - _EDGE_EPS_PX), 0.0)
+    xmax = np.minimum(np.floor(np.maximum(np.maximum(x0, x1), x2) + _EDGE_EPS_PX), cols - 1.0)
     area2 = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
     keep = (ymin <= ymax) & (xmin <= xmax) & (np.abs(area2) > _MIN_AREA2_PX)
-    if not keep.any():
-        return empty
     tri_ids = np.flatnonzero(keep)
-    px, py, attr, area2 = px[keep], py[keep], attr[keep], area2[keep]
-    ymin, ymax, xmin, xmax = ymin[keep], ymax[keep], xmin[keep], xmax[keep]
+    if len(tri_ids) == 0:
+        return _empty_scan()
+    xs, ys, zs = [x0, x1, x2], [y0, y1, y2], [attr[0], attr[1], attr[2]]
+    if len(tri_ids) < len(keep):
+        xs, ys, zs = ([np.take(v, tri_ids) for v in group] for group in (xs, ys, zs))
+        area2, ymin, ymax = np.take(area2, tri_ids), np.take(ymin, tri_ids), np.take(ymax, tri_ids)
+        xmin, xmax = np.take(xmin, tri_ids), np.take(xmax, tri_ids)
+        if image is not None:
+            image = np.take(image, tri_ids)
 
     # Barycentric coordinate i is an affine function a_i x + b_i y + c_i, from the edge (j, k)
     # opposite vertex i, divided by the signed area so that "inside" is >= 0 for either winding.
-    inv = (1.0 / area2)[:, None]
-    xj, yj = px[:, [1, 2, 0]], py[:, [1, 2, 0]]
-    xk, yk = px[:, [2, 0, 1]], py[:, [2, 0, 1]]
-    a = (yj - yk) * inv
-    b = (xk - xj) * inv
-    c = ((yk - yj) * xj - (xk - xj) * yj) * inv
-    # Attribute plane attr(x, y) = A x + B y + C.
-    pa = _sum3(a * attr)
-    pb = _sum3(b * attr)
-    pc = _sum3(c * attr)
+    inv = 1.0 / area2
+    a, b, c = [], [], []
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        a.append((ys[j] - ys[k]) * inv)
+        b.append((xs[k] - xs[j]) * inv)
+        c.append(((ys[k] - ys[j]) * xs[j] - (xs[k] - xs[j]) * ys[j]) * inv)
+    # Attribute plane attr(x, y) = A x + B y + C (sums in corner order 0 + 1, then 2).
+    pa = a[0] * zs[0] + a[1] * zs[1] + a[2] * zs[2]
+    pb = b[0] * zs[0] + b[1] * zs[1] + b[2] * zs[2]
+    pc = c[0] * zs[0] + c[1] * zs[1] + c[2] * zs[2]
 
     # One span per (triangle, covered row): solve the three half-plane inequalities for x.
     nrows = (ymax - ymin).astype(np.int64) + 1
     span_tri = np.repeat(np.arange(len(nrows)), nrows)
     row_start = np.cumsum(nrows) - nrows
-    y = ymin[span_tri] + (np.arange(len(span_tri)) - row_start[span_tri])
-    sa = a[span_tri]
-    rhs = -(b[span_tri] * y[:, None] + c[span_tri])
-    # a_i == 0 (edge parallel to x): a tiny positive a turns the constraint into x >= -inf when
-    # it holds for the whole row and into x >= +inf (empty span) when it fails, as it should.
-    sa = np.where(sa == 0.0, 1e-300, sa)
+    y = np.take(ymin, span_tri) + (np.arange(len(span_tri)) - np.take(row_start, span_tri))
+    lo = np.full(len(span_tri), -np.inf)
+    hi = np.full(len(span_tri), np.inf)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        t = rhs / sa
-    lo = _max3(np.where(sa > 0.0, t, -np.inf))
-    hi = _min3(np.where(sa < 0.0, t, np.inf))
-    # Clip in float before converting: the bounds may be +-inf.
-    xl = np.maximum(np.ceil(np.clip(lo, -1.0, cols) - _EDGE_EPS_PX), xmin[span_tri])
-    xr = np.minimum(np.floor(np.clip(hi, -1.0, cols) + _EDGE_EPS_PX), xmax[span_tri])
+        for i in range(3):
+            sa = np.take(a[i], span_tri)
+            rhs = -(np.take(b[i], span_tri) * y + np.take(c[i], span_tri))
+            # a_i == 0 (edge parallel to x): a tiny positive a turns the constraint into
+            # x >= -inf when it holds for the whole row and into x >= +inf (empty span) when
+            # it fails, as it should.
+            sa = np.where(sa == 0.0, 1e-300, sa)
+            t = rhs / sa
+            lo = np.maximum(lo, np.where(sa > 0.0, t, -np.inf))
+            hi = np.minimum(hi, np.where(sa < 0.0, t, np.inf))
+    # Clip in float before converting: the bounds may be +-inf (max then min: np.clip's
+    # numbers without its overhead).
+    xl = np.maximum(
+        np.ceil(np.minimum(np.maximum(lo, -1.0), cols) - _EDGE_EPS_PX), np.take(xmin, span_tri)
+    )
+    xr = np.minimum(
+        np.floor(np.minimum(np.maximum(hi, -1.0), cols) + _EDGE_EPS_PX), np.take(xmax, span_tri)
+    )
     count = np.maximum(xr - xl + 1.0, 0.0).astype(np.int64)
     total = int(count.sum())
     if total == 0:
-        return empty
+        return _empty_scan()
 
     # Expand spans to pixels; the attribute steps by A per pixel along a row.
-    step = pa[span_tri]
-    base = step * xl + pb[span_tri] * y + pc[span_tri]
+    step = np.take(pa, span_tri)
+    base = step * xl + np.take(pb, span_tri) * y + np.take(pc, span_tri)
     start = (y * cols + xl).astype(np.int64)
+    if image is not None:
+        start += np.take(image, span_tri) * (rows * cols)
     span = np.repeat(np.arange(len(count)), count)
     local = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-    flat = start[span] + local
-    values = base[span] + step[span] * local
-    return flat, values, tri_ids[span_tri[span]]
+    flat = np.take(start, span) + local
+    values = np.take(base, span) + np.take(step, span) * local
+    return flat, values, np.take(tri_ids, np.take(span_tri, span))
 
 
 def cull_depth_range(z_faces: NDArray[np.float64], near: float, far: float) -> NDArray[np.bool_]:
@@ -247,14 +289,92 @@ def ortho_depth(
         col, row = view.to_pixels(vertices[:, :2])
         keep = _cull_ortho(view, col, row, vertices[:, 2], faces)
         if keep.any():
-            faces = faces[keep]
-            fz = vertices[:, 2][faces]
-            flat, z, _ = scan_triangles(col[faces], row[faces], fz, view.rows, view.cols)
+            corners = faces[keep].T  # (3, F): the scan's layout
+            fz = vertices[:, 2][corners]
+            flat, z, _ = scan_corners(col[corners], row[corners], fz, view.rows, view.cols)
             # Per-pixel near test: exactly what clipping at a near plane does for an
             # orthographic projection, so it matches the GL renderer's near plane.
             ok = z >= view.z_near_m
             np.minimum.at(zbuf, flat[ok], z[ok])
     return zbuf.reshape(view.rows, view.cols)
+
+
+# Margin (m) of the depth pre-cull of :func:`ortho_depth_frames`: its z is one dot product per
+# vertex, which may differ from the full transform's z by a few ulps (~1e-16 m); a vertex is
+# counted beyond the depth range only when it is further than this beyond it.
+_PRECULL_MARGIN_M = 1e-9
+
+
+def ortho_depth_frames(
+    view: OrthoView,
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    to_view: list[NDArray[np.float64]],
+) -> list[NDArray[np.float64]]:
+    """:func:`ortho_depth` of one surface seen from several frames, bit for bit.
+
+    ``vertices`` (N, 3) are in a common frame (the world) and ``to_view`` holds one (4, 4)
+    rigid transform per view from that frame into the view's (e.g. the inverse of each pad's
+    pose). Each image equals ``ortho_depth(view, vertices @ m[:3, :3].T + m[:3, 3], faces)``;
+    the work is less: the faces wholly beyond the depth range of a view (most of an object)
+    are dropped from one z per vertex and view first, so only the vertices of the rest are
+    moved into that view, and every view's remaining triangles are scanned in one call."""
+    n = len(to_view)
+    if n == 0:
+        return []
+    size = view.rows * view.cols
+    if len(faces) == 0 or len(vertices) == 0:
+        return [np.full((view.rows, view.cols), np.inf) for _ in range(n)]
+    mats = np.stack([np.asarray(m, dtype=np.float64) for m in to_view])
+    # z of every vertex in every view, (N, n): used only to cull, with a margin. (Sums and
+    # products are taken column by column: numpy is slow on a last axis of two or three.)
+    rotated_z = np.dot(vertices, np.ascontiguousarray(mats[:, 2, :3].T))
+    code = np.zeros(len(vertices), np.uint8)
+    for i in range(n):  # two bits per view (nearer, further), as in _cull_ortho
+        z = rotated_z[:, i] + mats[i, 2, 3]
+        code |= (z < view.z_near_m - _PRECULL_MARGIN_M).astype(np.uint8) << (2 * i)
+        code |= (z > view.z_far_m + _PRECULL_MARGIN_M).astype(np.uint8) << (2 * i + 1)
+    corners = np.ascontiguousarray(faces.T)
+    shared = code[corners[0]] & code[corners[1]] & code[corners[2]]
+    dx, dy = view.pixel_size_m
+    pxs, pys, zs, images = [], [], [], []
+    for i in range(n):
+        near = np.take(faces, np.flatnonzero((shared & np.uint8(3 << (2 * i))) == 0), axis=0)
+        if not len(near):
+            continue
+        used = np.zeros(len(vertices), bool)
+        used[near] = True
+        rows = np.flatnonzero(used)
+        remap = np.empty(len(vertices), np.int64)
+        remap[rows] = np.arange(len(rows))
+        m = mats[i]
+        # The same numbers as moving every vertex (vertices @ R.T + t), on the rows needed;
+        # the translation added column by column (the same sums).
+        rotated = np.take(vertices, rows, axis=0) @ m[:3, :3].T
+        x, y, z = (rotated[:, k] + m[k, 3] for k in range(3))
+        col = (x + 0.5 * view.width_m) / dx - 0.5  # OrthoView.to_pixels, term for term
+        row = (0.5 * view.length_m - y) / dy - 0.5
+        near = remap[near]
+        keep = _cull_ortho(view, col, row, z, near)
+        if keep.any():
+            kept = np.take(near, np.flatnonzero(keep), axis=0).T  # (3, F): the scan's layout
+            pxs.append(col[kept])
+            pys.append(row[kept])
+            zs.append(z[kept])
+            images.append(np.full(kept.shape[1], i, np.int64))
+    zbuf = np.full(n * size, np.inf)
+    if pxs:
+        flat, depth, _ = scan_corners(
+            np.concatenate(pxs, axis=1),
+            np.concatenate(pys, axis=1),
+            np.concatenate(zs, axis=1),
+            view.rows,
+            view.cols,
+            np.concatenate(images),
+        )
+        ok = depth >= view.z_near_m
+        np.minimum.at(zbuf, flat[ok], depth[ok])
+    return [zbuf[i * size : (i + 1) * size].reshape(view.rows, view.cols) for i in range(n)]
 
 
 def clip_near(
@@ -332,15 +452,23 @@ def perspective_fragments(
     empty = (np.empty(0, np.int64), np.empty(0, np.float64), np.empty(0, np.int64))
     if len(faces) == 0:
         return empty
-    cam = view.to_camera(vertices)
-    face_z = cam[:, 2][faces]
-    keep = cull_depth_range(face_z, view.near_m, view.far_m)
-    if not keep.any():
+    # view.to_camera, with the translation added column by column (the same numbers; numpy
+    # is slow on a last axis of three).
+    m = view.world_to_camera
+    rotated = vertices @ m[:3, :3].T
+    cam_x, cam_y, cam_z = (rotated[:, k] + m[k, 3] for k in range(3))
+    zc = cam_z[faces.T]  # (3, F)
+    zmax = np.maximum(np.maximum(zc[0], zc[1]), zc[2])
+    zmin = np.minimum(np.minimum(zc[0], zc[1]), zc[2])
+    keep = np.flatnonzero((zmax >= view.near_m) & (zmin <= view.far_m))  # cull_depth_range
+    if not len(keep):
         return empty
-    faces, ids = faces[keep], face_ids[keep]
-    if (face_z[keep] < view.near_m).any():
+    faces, ids = np.take(faces, keep, axis=0), np.take(face_ids, keep)
+    if (np.take(zmin, keep) < view.near_m).any():
         # Some triangle crosses the near plane: clip, then project the pieces.
+        cam = np.stack([cam_x, cam_y, cam_z], axis=1)
         tris, ids = clip_near(cam[faces], ids, view.near_m)
+        tris = np.transpose(tris, (1, 0, 2))  # (3, T, 3): the scan's corner-major layout
         inv_z = 1.0 / tris[:, :, 2]
         # Screen coordinates, pixel centres at integers (u = c + 0.5 is column c's centre).
         px = view.fx * tris[:, :, 0] * inv_z + (view.cx - 0.5)
@@ -349,23 +477,22 @@ def perspective_fragments(
         # Nothing to clip: project each vertex once (surfaces share each vertex between about
         # six triangles), the same numbers as projecting the triangles' corners.
         with np.errstate(divide="ignore", invalid="ignore"):  # culled vertices may be at z=0
-            inv_zv = 1.0 / cam[:, 2]
-            pxv = view.fx * cam[:, 0] * inv_zv + (view.cx - 0.5)
-            pyv = view.fy * cam[:, 1] * inv_zv + (view.cy - 0.5)
-        inv_z, px, py = inv_zv[faces], pxv[faces], pyv[faces]
+            inv_zv = 1.0 / cam_z
+            pxv = view.fx * cam_x * inv_zv + (view.cx - 0.5)
+            pyv = view.fy * cam_y * inv_zv + (view.cy - 0.5)
+        corners = np.ascontiguousarray(faces.T)  # (3, T): the scan's layout
+        inv_z, px, py = (np.take(v, corners) for v in (inv_zv, pxv, pyv))
     if cull_back_faces:
         # A front face (counter-clockwise seen from outside) gives area2 < 0 on this screen.
-        area2 = (px[:, 1] - px[:, 0]) * (py[:, 2] - py[:, 0]) - (px[:, 2] - px[:, 0]) * (
-            py[:, 1] - py[:, 0]
-        )
+        area2 = (px[1] - px[0]) * (py[2] - py[0]) - (px[2] - px[0]) * (py[1] - py[0])
         front = area2 < 0.0
-        px, py, inv_z, ids = px[front], py[front], inv_z[front], ids[front]
-    flat, inv_depth, tri = scan_triangles(px, py, inv_z, view.height, view.width)
+        px, py, inv_z, ids = px[:, front], py[:, front], inv_z[:, front], ids[front]
+    flat, inv_depth, tri = scan_corners(px, py, inv_z, view.height, view.width)
     z = 1.0 / inv_depth
     # Far plane per pixel (the surface beyond it is not drawn); the tolerance keeps points on
     # the near plane that rounding put a hair in front of it.
-    ok = (z <= view.far_m) & (z >= view.near_m * (1.0 - 1e-9))
-    return flat[ok], z[ok], ids[tri[ok]]
+    ok = np.flatnonzero((z <= view.far_m) & (z >= view.near_m * (1.0 - 1e-9)))
+    return np.take(flat, ok), np.take(z, ok), np.take(ids, np.take(tri, ok))
 
 
 def _depth_steps(view: PinholeView, z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -447,6 +574,15 @@ class NumpyTactileRenderer:
     def depth(self, vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.float64]:
         """Nearest surface z per pixel (+inf where none); see :func:`ortho_depth`."""
         return ortho_depth(self.view, vertices, faces)
+
+    def depth_frames(
+        self,
+        vertices: NDArray[np.float64],
+        faces: NDArray[np.int64],
+        to_view: list[NDArray[np.float64]],
+    ) -> list[NDArray[np.float64]]:
+        """One depth image per frame of ``to_view``; see :func:`ortho_depth_frames`."""
+        return ortho_depth_frames(self.view, vertices, faces, to_view)
 
     def close(self) -> None:
         """Nothing to release."""
