@@ -74,14 +74,18 @@ def record(out: str, new: bool, tet: bool, replay: str | None) -> None:
                 actions = old[f"{name}/action"][:-1] if replay else None
                 ep = _episode(backend, obj, seed, new, tet, actions)
                 arrays |= {f"{name}/{k}": v for k, v in ep.items()}
-                print(name, len(ep["tactile"]), "steps, peak", float(ep["peak_force_n"]), flush=True)
+                print(
+                    name, len(ep["tactile"]), "steps, peak", float(ep["peak_force_n"]), flush=True
+                )
     np.savez_compressed(out, **arrays)
 
 
 def compare(a_path: str, b_path: str) -> None:
     a, b = np.load(a_path), np.load(b_path)
-    print("| engine | object | seed | steps | first step tactile differs | max abs tactile diff "
-          "| first step proprio differs | peak pad force (N) | success |")
+    print(
+        "| engine | object | seed | steps | first step tactile differs | max abs tactile diff "
+        "| first step proprio differs | peak pad force (N) | success |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|---:|---|")
     for backend in BACKENDS:
         for obj in OBJECTS:
