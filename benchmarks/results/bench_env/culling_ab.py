@@ -1,7 +1,8 @@
-"""Env step CPU time with the pads' depth rendered with and without the outcode cull of
-``tactile_core.sensing.render.raster.ortho_depth``, alternating episode by episode on the same
-seeds in
-one process (SAPIEN, default sensors, 64 px, numpy renderer, bench_env's timers).
+"""Env step CPU time with the pads' depth rendered with and without the culls of
+``tactile_core.sensing.render.raster.ortho_depth_frames`` (every face in the depth range
+scanned, one pad at a time, against today's one-pass render), alternating episode by episode
+on the same seeds in one process (SAPIEN, default sensors, 64 px, numpy renderer,
+bench_env's timers).
 
     .venv/bin/python benchmarks/results/bench_env/culling_ab.py 4
 """
@@ -29,7 +30,12 @@ def unculled(view, vertices, faces):
     return zbuf.reshape(view.rows, view.cols)
 
 
-culled = R.ortho_depth
+def unculled_frames(view, vertices, faces, to_view):
+    # The pads' path renders both pads through ortho_depth_frames: each pad unculled here.
+    return [unculled(view, vertices @ m[:3, :3].T + m[:3, 3], faces) for m in to_view]
+
+
+culled = R.ortho_depth_frames
 episodes = int(sys.argv[1]) if len(sys.argv) > 1 else 4
 runs = {
     "unculled (before)": Run("sapien", DEFAULT_SENSORS, 64, "numpy"),
@@ -37,7 +43,7 @@ runs = {
 }
 for ep in range(episodes):
     for name, run in runs.items():
-        R.ortho_depth = unculled if name.startswith("unculled") else culled
+        R.ortho_depth_frames = unculled_frames if name.startswith("unculled") else culled
         run.episode(ep, None)
 for name, run in runs.items():
     s = run.summary()
