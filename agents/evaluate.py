@@ -7,6 +7,12 @@ CLI::
 
     python -m agents.evaluate --checkpoint runs/x/checkpoint.pt --episodes 20 \
         --scenario basic --backend pybullet [--out runs/x/eval]
+    python -m agents.evaluate --checkpoint benchmarks/results/cpu/weights/DRQ-CMA.pt
+
+``--checkpoint`` also takes an exported weights file (:mod:`agents.export`): the evaluation it
+records (backend, scenario, episodes, first seed, variation) is then the default of each of
+those flags, so the bare command reproduces the row of the table the weights were released
+for.
 """
 
 from __future__ import annotations
@@ -66,9 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--checkpoint", required=True, help="checkpoint.pt written by training")
     parser.add_argument(
-        "--episodes", type=int_at_least(1), default=20, help="evaluation episodes (>= 1)"
+        "--checkpoint",
+        required=True,
+        help="checkpoint.pt written by training, or a weights file from agents.export",
+    )
+    parser.add_argument(
+        "--episodes",
+        type=int_at_least(1),
+        help="evaluation episodes (>= 1; default 20, or the weights file's)",
     )
     parser.add_argument("--scenario", help="scenario (default: the training one)")
     parser.add_argument("--backend", help="physics backend (default: the training one)")
@@ -78,7 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--env-kwargs", type=parse_json_dict, metavar="JSON", help="extra env kwargs as JSON"
     )
     parser.add_argument(
-        "--seed", type=int_at_least(0), default=10_000, help="seed of the first episode (>= 0)"
+        "--seed",
+        type=int_at_least(0),
+        help="seed of the first episode (>= 0; default 10000, or the weights file's)",
     )
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
     parser.add_argument("--out", help="directory for eval.json / eval.md")
@@ -110,28 +124,40 @@ def _run(args: argparse.Namespace) -> dict[str, float]:
     check_device(args.device)
     check_checkpoint_path(args.checkpoint, "--checkpoint")
     from agents.checkpoint import load_checkpoint
+    from agents.export import is_weights_file, load_weights
 
-    ckpt = load_checkpoint(args.checkpoint)
+    weights = load_weights(args.checkpoint) if is_weights_file(args.checkpoint) else None
+    ckpt = weights if weights is not None else load_checkpoint(args.checkpoint)
+    # An exported weights file records the evaluation it was released for: its defaults.
+    row = weights["evaluation"] if weights is not None else {}
+    episodes = args.episodes if args.episodes is not None else int(row.get("episodes", 20))
+    seed = args.seed if args.seed is not None else int(row.get("seed", 10_000))
+    env_kwargs = args.env_kwargs
+    if row.get("variation") is not None and "variation" not in (env_kwargs or {}):
+        env_kwargs = {**ckpt["config"].get("env_kwargs", {}), **(env_kwargs or {})}
+        env_kwargs["variation"] = row["variation"]
     overrides = {
-        "scenario": args.scenario,
-        "backend": args.backend,
+        "scenario": args.scenario or row.get("scenario"),
+        "backend": args.backend or row.get("backend"),
         "env_id": args.env_id,
         "env_module": args.env_module,
-        "env_kwargs": args.env_kwargs,
+        "env_kwargs": env_kwargs,
         "device": args.device,
     }
     data = {**ckpt["config"], **{k: v for k, v in overrides.items() if v is not None}}
     config = TrainConfig.from_dict(data)
     check_env(config.env_id, config.env_module, config.env_make_kwargs())
+    from agents.export import load_weights_agent
     from agents.policies import evaluate_policy, load_agent
     from agents.training import make_env
 
     env = make_env(config)
     try:
-        agent = load_agent(ckpt, env, device=config.device)
-        result = evaluate_policy(
-            agent, env, args.episodes, args.seed, progress=not args.no_progress
-        )
+        if weights is not None:
+            agent = load_weights_agent(weights, env, device=config.device)
+        else:
+            agent = load_agent(ckpt, env, device=config.device)
+        result = evaluate_policy(agent, env, episodes, seed, progress=not args.no_progress)
     finally:
         env.close()
     title = f"{config.encoder} on {config.env_id} ({config.backend}/{config.scenario})"

@@ -140,14 +140,20 @@ def encoder_spec(text: str) -> tuple[str, dict[str, Any]]:
 
 
 def ours(
-    encoder: str, size: int, batch: int, n: int, precision: str = "fp32"
+    encoder: str,
+    size: int,
+    batch: int,
+    n: int,
+    precision: str = "fp32",
+    train_preset: str = "paper",
 ) -> tuple[Callable[[int], None], int]:
     """A function running ``k`` of our updates, and the buffer's bytes per slot (``encoder``
-    as :func:`encoder_spec` reads it)."""
+    as :func:`encoder_spec` reads it; networks and optimiser settings of ``train_preset``,
+    with the image size, batch and precision given here)."""
     pad = 6 if size >= 128 else 4
     name, kwargs = encoder_spec(encoder)
     config = get_preset(
-        "paper", encoder=name, image_size=size, pad=pad, batch_size=batch, precision=precision,
+        train_preset, encoder=name, image_size=size, pad=pad, batch_size=batch, precision=precision,
         encoder_kwargs=kwargs,
     )  # fmt: skip
     agent = DrQSACAgent(obs_space(size), ACTION_SPACE, config)
@@ -248,6 +254,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )  # fmt: skip
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
     parser.add_argument(
+        "--train-preset", default="paper",
+        help="agents preset of our networks (paper: hidden 1024; cpu-small: the cpu sweep's 256)",
+    )  # fmt: skip
+    parser.add_argument(
         "--precisions", default="fp32,bf16",
         help="TrainConfig.precision values of our runs (bf16 only where it is native)",
     )  # fmt: skip
@@ -272,7 +282,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for enc in [e for e in args.encoders.split(",") if e]:
         for precision in precisions:
             name = f"ours-{enc}" + ("" if precision == "fp32" else f"-{precision}")
-            methods[name], per_slot = ours(enc, size, batch, args.transitions, precision)
+            methods[name], per_slot = ours(
+                enc, size, batch, args.transitions, precision, args.train_preset
+            )
             replay_bytes["ours"] = per_slot
     for ext in [e for e in args.sb3_extractors.split(",") if e]:
         name = "sb3-default" if ext == "default" else f"sb3-{ext}"

@@ -2,35 +2,41 @@
 
 - ``smoke``: every stage of the pipeline in minutes on a 2-core CPU (used by ``.ci/run``); the
   policies are barely trained and the numbers mean nothing beyond "it runs".
-- ``cpu``: all methods, three seeds, 4,000 updates each, evaluated with per-trial variation;
-  sized (from measured costs, below) to finish in at most 150 minutes on a 2-core CPU.
-- ``transfer``: EF and CMA trained on SAPIEN, on PyBullet, on MuJoCo and on SAPIEN and
-  PyBullet together (episodes alternating), each evaluated on every engine beside the scripted
-  baseline: the transfer table.
+- ``cpu``: all methods, three seeds, 4,000 updates each with the exploration settings of the
+  ``cpu-explore`` training preset, evaluated with per-trial variation on ``basic``,
+  ``random_move``, ``more_objects`` and ``varied`` beside the ``scripted`` and ``blind``
+  baselines; sized (from measured costs, below) to finish in at most 150 minutes on a 2-core CPU.
+- ``transfer``: EF and CMA trained on SAPIEN, on PyBullet and on both (episodes alternating),
+  each evaluated on both engines beside the scripted baseline: the transfer table.
 - ``paper``: the paper's settings (128x128, batch 216, 20k random steps): meant for a GPU.
 
 Costs behind the ``cpu`` and ``transfer`` sizes, measured on this 2-core machine (CPU seconds
 of one thread, so a busy machine does not inflate them; with the sweep's two single-thread
 workers alone on the two cores, wall time is about CPU time):
 
-- one update, batch 32, 64x64, fp32, 1 thread (``python benchmarks/bench_agent.py
-  --image-size 64 --batch-size 32 --updates 10 --rounds 2 --warmup 3 --encoders
-  csca,ef,lf,so --sb3-extractors "" --threads 1 --precisions fp32``, updates/CPU-s): CSCA
-  0.305 s, EF 0.113 s, LF 0.196 s, SO 0.120 s (at hidden_dim 1024; ``cpu-small``'s 256 is
-  cheaper, so these over-estimate);
-- one env step at 64x64 with ``variation="trial"``, resets included (scripted episodes):
-  SAPIEN 17 ms, PyBullet 117 ms; a learned policy's action adds ~5 ms.
+- one update at the ``cpu`` preset's networks (``cpu-explore``: hidden 256), batch 32, 64x64,
+  fp32, 1 thread (``python benchmarks/bench_agent.py --image-size 64 --batch-size 32
+  --updates 10 --rounds 3 --warmup 3 --encoders csca,ef,lf,so --sb3-extractors ""
+  --threads 1 --precisions fp32 --train-preset cpu-explore``, median updates/CPU-s, 2026-12-24):
+  CSCA 0.262 s, EF 0.121 s, LF 0.202 s, SO 0.109 s;
+- one env step at 64x64 with ``variation="trial"``, resets included: SAPIEN about 28 ms with a
+  learned policy acting (the EF pilot below: CPU time of the run less its updates, over its
+  env steps; 22 ms for scripted episodes before the fine sensing surfaces), PyBullet 122 ms,
+  MuJoCo about 30 ms (1.35x SAPIEN's, docs/mujoco.md).
 
 ``cpu`` (core-seconds; 2 cores give 150 min = 18,000):
 
 - training, per seed, U = 4,000 updates and 4,500 env steps (500 random) on SAPIEN:
-  U x (0.305 + 0.113 + 0.196 + 0.120) + 4 x 4,500 x 0.022 = 2,936 + 396 = 3,332; three
-  seeds 9,996;
-- evaluation, 13 policies (4 methods x 3 seeds + scripted), 3 scenarios, at most 64 steps an
-  episode: 20 trials on SAPIEN 13 x 3 x 20 x 64 x 0.022 = 1,098; 5 cross-engine trials on
-  PyBullet 13 x 3 x 5 x 64 x 0.122 = 1,523;
-- total 12,617 core-s = 105 min on 2 cores; the 45 min left absorb the last job's tail (12
-  runs on 2 workers, longest first), process start-up, checkpoints and a busier machine.
+  U x (0.262 + 0.121 + 0.202 + 0.109) + 4 x 4,500 x 0.028 = 2,776 + 504 = 3,280; three
+  seeds 9,840;
+- evaluation, 14 policies (4 methods x 3 seeds, scripted, blind), 4 scenarios, at most 64
+  steps an episode: 20 trials on SAPIEN 14 x 4 x 20 x 64 x 0.028 = 2,007; 5 cross-engine
+  trials on PyBullet 14 x 4 x 5 x 64 x 0.122 = 2,186 and on MuJoCo 14 x 4 x 5 x 64 x 0.030 =
+  538 (the sweep evaluates on every registered engine unless ``--eval-backends`` says less);
+- total 14,571 core-s = 121 min on 2 cores; the 29 min left absorb the last job's tail (12
+  runs on 2 workers, longest first: a CMA run is about 20 min), process start-up, checkpoints
+  and a busier machine. If a machine is slower, ``env_steps_per_update=2`` (2,000 updates a
+  run) saves about 4,200 core-s; it was not piloted.
 """
 
 from __future__ import annotations
@@ -153,11 +159,14 @@ PRESETS: dict[str, SweepPreset] = {
         job_timeout_s=1200.0,
         plumbing_check=True,
     ),
-    # Sized in the module docstring: 3 seeds x 4 methods x 4,000 updates on SAPIEN (7x
-    # cheaper per step than PyBullet), 20 varied trials per scenario, ~105 of 150 min.
+    # Sized in the module docstring: 3 seeds x 4 methods x 4,000 updates on SAPIEN (4x
+    # cheaper per step than PyBullet), 20 varied trials per scenario, ~121 of 150 min.
     "cpu": SweepPreset(
         name="cpu",
-        train_preset="cpu-small",
+        # cpu-small plus the exploration for narrow success windows (docs/training.md): the
+        # actor's sigma capped from 0.3 to 0.03 by env step 1,500, target entropy -3, warm-up
+        # actions held for 8 steps.
+        train_preset="cpu-explore",
         backend="sapien",
         train_overrides={
             "total_steps": 4_500,
@@ -166,11 +175,12 @@ PRESETS: dict[str, SweepPreset] = {
             "eval_every": 0,
             "log_every": 100,
             "checkpoint_every": 500,
-            # Pinned: the committed results and the costs above were made in fp32 (the
-            # TrainConfig default was fp32 then; "auto" would train in bf16 on this CPU).
+            # Pinned: the costs above were measured in fp32 ("auto" would train in bf16 where
+            # the CPU has it natively, and a sweep's numbers would depend on the machine).
             "precision": "fp32",
         },
         seeds=(0, 1, 2),
+        scenarios=("basic", "random_move", "more_objects", "varied"),
         eval_episodes=20,
         cross_engine_episodes=5,
         eval_variation="trial",
