@@ -504,7 +504,7 @@ def test_depth_of_several_frames_in_one_pass_is_each_frames_depth_bit_for_bit() 
     vertices = rng.uniform(-0.03, 0.03, (3000, 3))
     faces = rng.integers(0, len(vertices), (8000, 3))
     frames = []
-    for k in range(3):
+    for _ in range(3):
         pose = np.eye(4)
         pose[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
         pose[:3, 3] = rng.uniform(-0.01, 0.01, 3)
@@ -524,6 +524,17 @@ def test_depth_of_several_frames_in_one_pass_is_each_frames_depth_bit_for_bit() 
         expected = ortho_depth(view, local, faces)
         assert np.isfinite(expected).sum() > 20
         np.testing.assert_array_equal(image, expected)
+    # Faces edited in place between two calls are read again (only read-only faces that own
+    # their data are kept between calls); read-only ones give the same images twice.
+    faces[:3000] = rng.integers(0, 200, (3000, 3))  # faces culled before now in the range
+    edited = ortho_depth_frames(view, vertices, faces, frames[:1])[0]
+    local = vertices @ frames[0][:3, :3].T + frames[0][:3, 3]
+    np.testing.assert_array_equal(edited, ortho_depth(view, local, faces))
+    frozen = faces.copy()
+    frozen.setflags(write=False)
+    for _ in range(2):
+        again = ortho_depth_frames(view, vertices, frozen, frames[:1])[0]
+        np.testing.assert_array_equal(again, edited)
     assert ortho_depth_frames(view, vertices, faces, []) == []
     empty = ortho_depth_frames(view, vertices, faces[:0], frames[:1])[0]
     assert empty.shape == (16, 8) and np.isinf(empty).all()

@@ -305,6 +305,21 @@ def ortho_depth(
 _PRECULL_MARGIN_M = 1e-9
 
 
+_CORNERS: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = []
+
+
+def _corner_rows(faces: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``faces.T`` as a contiguous (3, F) array; kept for the last read-only ``faces`` seen
+    that owns its data (a sensing surface's faces: the same array every step, and nothing
+    can change it)."""
+    if _CORNERS and _CORNERS[0][0] is faces:
+        return _CORNERS[0][1]
+    corners = np.ascontiguousarray(faces.T)
+    if not faces.flags.writeable and faces.base is None:
+        _CORNERS[:] = [(faces, corners)]
+    return corners
+
+
 def ortho_depth_frames(
     view: OrthoView,
     vertices: NDArray[np.float64],
@@ -334,7 +349,7 @@ def ortho_depth_frames(
         z = rotated_z[:, i] + mats[i, 2, 3]
         code |= (z < view.z_near_m - _PRECULL_MARGIN_M).astype(np.uint8) << (2 * i)
         code |= (z > view.z_far_m + _PRECULL_MARGIN_M).astype(np.uint8) << (2 * i + 1)
-    corners = np.ascontiguousarray(faces.T)
+    corners = _corner_rows(faces)
     shared = code[corners[0]] & code[corners[1]] & code[corners[2]]
     dx, dy = view.pixel_size_m
     pxs, pys, zs, images = [], [], [], []
