@@ -165,7 +165,8 @@ PRESETS: dict[str, SweepPreset] = {
         name="cpu",
         # cpu-small plus the exploration for narrow success windows (docs/training.md): the
         # actor's sigma capped from 0.3 to 0.03 by env step 1,500, target entropy -3, warm-up
-        # actions held for 8 steps.
+        # actions held for 8 steps. The cap's end step stays the measured 1,500 (not scaled
+        # with the budget): the 3,000 steps after it refine the squeeze at the final cap.
         train_preset="cpu-explore",
         backend="sapien",
         train_overrides={

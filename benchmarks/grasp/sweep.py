@@ -278,11 +278,13 @@ class Sweep:
         ]
 
     # -- planning ------------------------------------------------------------------------
-    def _train_config_value(self, field: str) -> Any:
+    def _train_config(self) -> Any:
         from agents.config import get_preset
 
-        config = get_preset(self.preset.train_preset, **self.preset.train_overrides)
-        return getattr(config, field)
+        return get_preset(self.preset.train_preset, **self._train_overrides())
+
+    def _train_config_value(self, field: str) -> Any:
+        return getattr(self._train_config(), field)
 
     def train_jobs(self) -> list[dict[str, Any]]:
         threads = 1 if self.preset.workers > 1 else 0
@@ -409,6 +411,9 @@ class Sweep:
             evaluations.append({**job, "status": "pending", **self._recorded(job["id"])})
         return {
             "preset": asdict(self.preset),
+            # Every TrainConfig field of the training runs, resolved from the training preset
+            # and the overrides (each run's own config sets its encoder, seed and backend).
+            "train_config": self._train_config().to_dict(),
             "train_backend": self.train_backend,
             "train_sets": [train_set_label(names) for names in self.train_sets],
             "eval_backends": self.eval_backends,
