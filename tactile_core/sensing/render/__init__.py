@@ -14,9 +14,12 @@ one, register factories for both views::
     RENDERERS.add("mine", RendererBackend(tactile=MyPadRenderer, camera=MyCameraRenderer))
 
 A tactile renderer is built from an :class:`OrthoView` and has ``depth(vertices, faces)``
-returning the smallest z per pixel (``+inf`` where nothing is over it); a camera renderer is
-built from a :class:`PinholeView` and has ``labels(layers)`` returning a uint8 label image.
-Both have ``close()``.
+returning the smallest z per pixel (``+inf`` where nothing is over it), and may have
+``depth_frames(vertices, faces, to_view)``, the same for one surface seen from several frames
+(one image per (4, 4) transform; the numpy renderer draws them in one pass, and
+:meth:`~tactile_core.sensors.tactile.TactileSensor.depth_m_frames` uses it where present); a
+camera renderer is built from a :class:`PinholeView` and has ``labels(layers)`` returning a
+uint8 label image. Both have ``close()``.
 """
 
 from __future__ import annotations
