@@ -155,3 +155,18 @@ def test_the_best_seed_of_each_method_is_exported_with_its_row(
     assert load_weights(tmp_path / "weights" / "DRQ-CMA.pt")["source"]["seed"] == 1
     saved = json.loads((tmp_path / "weights" / "manifest.json").read_text())
     assert saved["methods"]["DRQ-EF"]["bytes"] > 0
+
+
+def test_the_cpu_sweep_records_every_training_setting(tmp_path: Path) -> None:
+    """results.json of the cpu preset holds the resolved TrainConfig of its runs (the
+    exploration settings of its training preset included), its gel model and scenarios."""
+    from benchmarks.grasp.presets import get_sweep_preset
+    from benchmarks.grasp.sweep import Sweep
+
+    results = Sweep(get_sweep_preset("cpu"), tmp_path, "sapien", ["sapien"]).collect()
+    config = TrainConfig.from_dict(results["train_config"])  # every field, valid
+    assert config.std_cap_schedule == "linear(0.3,0.03,1500)" and config.target_entropy == -3
+    assert (config.random_action_repeat, config.total_steps, config.batch_size) == (8, 4500, 32)
+    assert results["preset"]["gel_model"] == "indentation"
+    assert "varied" in results["preset"]["scenarios"]
+    assert {e["policy"] for e in results["evaluations"]} >= {"blind", "scripted", "DRQ-CMA"}
