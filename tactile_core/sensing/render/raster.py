@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tactile_core.sensing.render import kernels
+
 # Tolerance (in pixels) of the covered-pixel test: centres within this distance outside an edge
 # count as covered, so two triangles sharing an edge never leave an unpainted pixel between them.
 _EDGE_EPS_PX = 1e-6
@@ -166,83 +168,7 @@ def scan_corners(
     for bit the same result; the layout in which the scan runs."""
     if px.shape[1] == 0:
         return _empty_scan()
-    x0, x1, x2 = px[0], px[1], px[2]
-    y0, y1, y2 = py[0], py[1], py[2]
-    # Bounding boxes of the covered pixel centres, clipped to the image; drop empty and edge-on
-    # triangles before computing anything per triangle.
-    ymin = np.maximum(np.ceil(np.minimum(np.minimum(y0, y1), y2) - _EDGE_EPS_PX), 0.0)
-    ymax = np.minimum(np.floor(np.maximum(np.maximum(y0, y1), y2) + _EDGE_EPS_PX), rows - 1.0)
-    xmin = np.maximum(np.ceil(np.minimum(np.minimum(x0, x1), x2) - _EDGE_EPS_PX), 0.0)
-    xmax = np.minimum(np.floor(np.maximum(np.maximum(x0, x1), x2) + _EDGE_EPS_PX), cols - 1.0)
-    area2 = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-    keep = (ymin <= ymax) & (xmin <= xmax) & (np.abs(area2) > _MIN_AREA2_PX)
-    tri_ids = np.flatnonzero(keep)
-    if len(tri_ids) == 0:
-        return _empty_scan()
-    xs, ys, zs = [x0, x1, x2], [y0, y1, y2], [attr[0], attr[1], attr[2]]
-    if len(tri_ids) < len(keep):
-        xs, ys, zs = ([np.take(v, tri_ids) for v in group] for group in (xs, ys, zs))
-        area2, ymin, ymax = np.take(area2, tri_ids), np.take(ymin, tri_ids), np.take(ymax, tri_ids)
-        xmin, xmax = np.take(xmin, tri_ids), np.take(xmax, tri_ids)
-        if image is not None:
-            image = np.take(image, tri_ids)
-
-    # Barycentric coordinate i is an affine function a_i x + b_i y + c_i, from the edge (j, k)
-    # opposite vertex i, divided by the signed area so that "inside" is >= 0 for either winding.
-    inv = 1.0 / area2
-    a, b, c = [], [], []
-    for i in range(3):
-        j, k = (i + 1) % 3, (i + 2) % 3
-        a.append((ys[j] - ys[k]) * inv)
-        b.append((xs[k] - xs[j]) * inv)
-        c.append(((ys[k] - ys[j]) * xs[j] - (xs[k] - xs[j]) * ys[j]) * inv)
-    # Attribute plane attr(x, y) = A x + B y + C (sums in corner order 0 + 1, then 2).
-    pa = a[0] * zs[0] + a[1] * zs[1] + a[2] * zs[2]
-    pb = b[0] * zs[0] + b[1] * zs[1] + b[2] * zs[2]
-    pc = c[0] * zs[0] + c[1] * zs[1] + c[2] * zs[2]
-
-    # One span per (triangle, covered row): solve the three half-plane inequalities for x.
-    nrows = (ymax - ymin).astype(np.int64) + 1
-    span_tri = np.repeat(np.arange(len(nrows)), nrows)
-    row_start = np.cumsum(nrows) - nrows
-    y = np.take(ymin, span_tri) + (np.arange(len(span_tri)) - np.take(row_start, span_tri))
-    lo = np.full(len(span_tri), -np.inf)
-    hi = np.full(len(span_tri), np.inf)
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        for i in range(3):
-            sa = np.take(a[i], span_tri)
-            rhs = -(np.take(b[i], span_tri) * y + np.take(c[i], span_tri))
-            # a_i == 0 (edge parallel to x): a tiny positive a turns the constraint into
-            # x >= -inf when it holds for the whole row and into x >= +inf (empty span) when
-            # it fails, as it should.
-            sa = np.where(sa == 0.0, 1e-300, sa)
-            t = rhs / sa
-            lo = np.maximum(lo, np.where(sa > 0.0, t, -np.inf))
-            hi = np.minimum(hi, np.where(sa < 0.0, t, np.inf))
-    # Clip in float before converting: the bounds may be +-inf (max then min: np.clip's
-    # numbers without its overhead).
-    xl = np.maximum(
-        np.ceil(np.minimum(np.maximum(lo, -1.0), cols) - _EDGE_EPS_PX), np.take(xmin, span_tri)
-    )
-    xr = np.minimum(
-        np.floor(np.minimum(np.maximum(hi, -1.0), cols) + _EDGE_EPS_PX), np.take(xmax, span_tri)
-    )
-    count = np.maximum(xr - xl + 1.0, 0.0).astype(np.int64)
-    total = int(count.sum())
-    if total == 0:
-        return _empty_scan()
-
-    # Expand spans to pixels; the attribute steps by A per pixel along a row.
-    step = np.take(pa, span_tri)
-    base = step * xl + np.take(pb, span_tri) * y + np.take(pc, span_tri)
-    start = (y * cols + xl).astype(np.int64)
-    if image is not None:
-        start += np.take(image, span_tri) * (rows * cols)
-    span = np.repeat(np.arange(len(count)), count)
-    local = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-    flat = np.take(start, span) + local
-    values = np.take(base, span) + np.take(step, span) * local
-    return flat, values, np.take(tri_ids, np.take(span_tri, span))
+    return kernels.scan(px, py, attr, rows, cols, image)
 
 
 def cull_depth_range(z_faces: NDArray[np.float64], near: float, far: float) -> NDArray[np.bool_]:
@@ -291,11 +217,11 @@ def ortho_depth(
         if keep.any():
             corners = faces[keep].T  # (3, F): the scan's layout
             fz = vertices[:, 2][corners]
-            flat, z, _ = scan_corners(col[corners], row[corners], fz, view.rows, view.cols)
             # Per-pixel near test: exactly what clipping at a near plane does for an
             # orthographic projection, so it matches the GL renderer's near plane.
-            ok = z >= view.z_near_m
-            np.minimum.at(zbuf, flat[ok], z[ok])
+            kernels.scan_depth_min(
+                col[corners], row[corners], fz, view.rows, view.cols, None, view.z_near_m, zbuf
+            )
     return zbuf.reshape(view.rows, view.cols)
 
 
@@ -341,14 +267,14 @@ def ortho_depth_frames(
     if len(faces) == 0 or len(vertices) == 0:
         return [np.full((view.rows, view.cols), np.inf) for _ in range(n)]
     mats = np.stack([np.asarray(m, dtype=np.float64) for m in to_view])
-    # z of every vertex in every view, (N, n): used only to cull, with a margin. (Sums and
-    # products are taken column by column: numpy is slow on a last axis of two or three.)
-    rotated_z = np.dot(vertices, np.ascontiguousarray(mats[:, 2, :3].T))
-    code = np.zeros(len(vertices), np.uint8)
-    for i in range(n):  # two bits per view (nearer, further), as in _cull_ortho
-        z = rotated_z[:, i] + mats[i, 2, 3]
-        code |= (z < view.z_near_m - _PRECULL_MARGIN_M).astype(np.uint8) << (2 * i)
-        code |= (z > view.z_far_m + _PRECULL_MARGIN_M).astype(np.uint8) << (2 * i + 1)
+    # z of every vertex in every view, used only to cull, with a margin: two bits per view
+    # (nearer, further), as in _cull_ortho.
+    code = kernels.precull_codes(
+        np.ascontiguousarray(vertices, dtype=np.float64),
+        mats,
+        view.z_near_m - _PRECULL_MARGIN_M,
+        view.z_far_m + _PRECULL_MARGIN_M,
+    )
     corners = _corner_rows(faces)
     shared = code[corners[0]] & code[corners[1]] & code[corners[2]]
     dx, dy = view.pixel_size_m
@@ -379,16 +305,16 @@ def ortho_depth_frames(
             images.append(np.full(kept.shape[1], i, np.int64))
     zbuf = np.full(n * size, np.inf)
     if pxs:
-        flat, depth, _ = scan_corners(
+        kernels.scan_depth_min(
             np.concatenate(pxs, axis=1),
             np.concatenate(pys, axis=1),
             np.concatenate(zs, axis=1),
             view.rows,
             view.cols,
             np.concatenate(images),
+            view.z_near_m,
+            zbuf,
         )
-        ok = depth >= view.z_near_m
-        np.minimum.at(zbuf, flat[ok], depth[ok])
     return [zbuf[i * size : (i + 1) * size].reshape(view.rows, view.cols) for i in range(n)]
 
 

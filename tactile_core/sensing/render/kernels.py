@@ -1,0 +1,228 @@
+"""Compiled inner loops of the rasteriser (numba, ahead of first use, cached on disk).
+
+Each kernel does, per triangle, per covered row and per pixel, the same IEEE float64
+operations in the same order as the vectorised numpy formulation it replaces (no fastmath, no
+fused multiply-add), so the images are the same bit for bit; what goes away is numpy's
+per-call overhead, which dominated at the few hundred triangles a pad or camera sees per step.
+``cache=True`` keeps the machine code next to this module, so only the first process after an
+edit compiles it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+# Keep in step with raster.py: the same tolerances give the same pixels.
+EDGE_EPS_PX = 1e-6
+MIN_AREA2_PX = 1e-12
+
+_jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+
+
+@_jit
+def _max(a: float, b: float) -> float:
+    # np.maximum's rule: NaN wins, else the first when not smaller.
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a >= b else b
+
+
+@_jit
+def _min(a: float, b: float) -> float:
+    # np.minimum's rule: NaN wins, else the first when not larger.
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a <= b else b
+
+
+@_jit
+def _triangle(px, py, attr, t, rows, cols, coef):  # type: ignore[no-untyped-def]
+    """Set up triangle ``t``: fills ``coef`` (a0..2, b0..2, c0..2, pa, pb, pc, ymin, ymax,
+    xmin, xmax) and returns False when it covers no pixel centre (empty or edge-on)."""
+    x0, x1, x2 = px[0, t], px[1, t], px[2, t]
+    y0, y1, y2 = py[0, t], py[1, t], py[2, t]
+    ymin = _max(math.ceil(_min(_min(y0, y1), y2) - EDGE_EPS_PX), 0.0)
+    ymax = _min(math.floor(_max(_max(y0, y1), y2) + EDGE_EPS_PX), rows - 1.0)
+    xmin = _max(math.ceil(_min(_min(x0, x1), x2) - EDGE_EPS_PX), 0.0)
+    xmax = _min(math.floor(_max(_max(x0, x1), x2) + EDGE_EPS_PX), cols - 1.0)
+    area2 = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+    if not ((ymin <= ymax) and (xmin <= xmax) and (abs(area2) > MIN_AREA2_PX)):
+        return False
+    inv = 1.0 / area2
+    xs = (x0, x1, x2)
+    ys = (y0, y1, y2)
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        coef[i] = (ys[j] - ys[k]) * inv
+        coef[3 + i] = (xs[k] - xs[j]) * inv
+        coef[6 + i] = ((ys[k] - ys[j]) * xs[j] - (xs[k] - xs[j]) * ys[j]) * inv
+    z0, z1, z2 = attr[0, t], attr[1, t], attr[2, t]
+    coef[9] = coef[0] * z0 + coef[1] * z1 + coef[2] * z2
+    coef[10] = coef[3] * z0 + coef[4] * z1 + coef[5] * z2
+    coef[11] = coef[6] * z0 + coef[7] * z1 + coef[8] * z2
+    coef[12], coef[13], coef[14], coef[15] = ymin, ymax, xmin, xmax
+    return True
+
+
+@_jit
+def _span(coef, y, cols):  # type: ignore[no-untyped-def]
+    """(first column, pixel count) of a triangle's covered pixels on row ``y``."""
+    lo = -np.inf
+    hi = np.inf
+    for i in range(3):
+        sa = coef[i]
+        rhs = -(coef[3 + i] * y + coef[6 + i])
+        # a_i == 0 (edge parallel to x): a tiny positive a gives x >= -inf when the row
+        # satisfies the constraint and x >= +inf (an empty span) when it does not.
+        if sa == 0.0:
+            sa = 1e-300
+        t = rhs / sa
+        lo = _max(lo, t if sa > 0.0 else -np.inf)
+        hi = _min(hi, t if sa < 0.0 else np.inf)
+    xl = _max(math.ceil(_min(_max(lo, -1.0), float(cols)) - EDGE_EPS_PX), coef[14])
+    xr = _min(math.floor(_min(_max(hi, -1.0), float(cols)) + EDGE_EPS_PX), coef[15])
+    count = _max(xr - xl + 1.0, 0.0)
+    return xl, np.int64(count)
+
+
+@_jit
+def scan_count(px, py, attr, rows, cols):  # type: ignore[no-untyped-def]
+    """Covered pixels per triangle (int64, (T,))."""
+    n = px.shape[1]
+    counts = np.zeros(n, np.int64)
+    coef = np.empty(16)
+    for t in range(n):
+        if not _triangle(px, py, attr, t, rows, cols, coef):
+            continue
+        total = 0
+        for r in range(np.int64(coef[13] - coef[12]) + 1):
+            y = coef[12] + float(r)
+            total += _span(coef, y, cols)[1]
+        counts[t] = total
+    return counts
+
+
+@_jit
+def scan_fill(px, py, attr, rows, cols, image, counts):  # type: ignore[no-untyped-def]
+    """The (flat pixel, attribute, triangle) samples, triangle by triangle, row by row, left
+    to right; ``image`` (T,) numbers each triangle's image (empty: all in image 0)."""
+    n = px.shape[1]
+    total = counts.sum()
+    flat = np.empty(total, np.int64)
+    values = np.empty(total, np.float64)
+    tri = np.empty(total, np.int64)
+    coef = np.empty(16)
+    size = rows * cols
+    out = 0
+    for t in range(n):
+        if counts[t] == 0 or not _triangle(px, py, attr, t, rows, cols, coef):
+            continue
+        offset = image[t] * size if len(image) else 0
+        step, pb, pc = coef[9], coef[10], coef[11]
+        for r in range(np.int64(coef[13] - coef[12]) + 1):
+            y = coef[12] + float(r)
+            xl, count = _span(coef, y, cols)
+            if count == 0:
+                continue
+            base = step * xl + pb * y + pc
+            start = np.int64(y * cols + xl) + offset
+            for k in range(count):
+                flat[out] = start + k
+                values[out] = base + step * float(k)
+                tri[out] = t
+                out += 1
+    return flat, values, tri
+
+
+@_jit
+def scan_min(px, py, attr, rows, cols, image, near, zbuf):  # type: ignore[no-untyped-def]
+    """Keep in ``zbuf`` the smallest sampled attribute that is >= ``near`` per pixel: the
+    z-buffer of the samples :func:`scan_fill` lists, without listing them."""
+    n = px.shape[1]
+    coef = np.empty(16)
+    size = rows * cols
+    for t in range(n):
+        if not _triangle(px, py, attr, t, rows, cols, coef):
+            continue
+        offset = image[t] * size if len(image) else 0
+        step, pb, pc = coef[9], coef[10], coef[11]
+        for r in range(np.int64(coef[13] - coef[12]) + 1):
+            y = coef[12] + float(r)
+            xl, count = _span(coef, y, cols)
+            if count == 0:
+                continue
+            base = step * xl + pb * y + pc
+            start = np.int64(y * cols + xl) + offset
+            for k in range(count):
+                v = base + step * float(k)
+                f = start + k
+                if v >= near and v < zbuf[f]:
+                    zbuf[f] = v
+
+
+def scan(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    attr: NDArray[np.float64],
+    rows: int,
+    cols: int,
+    image: NDArray[np.int64] | None = None,
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Every covered (pixel, triangle) sample of (3, T) corner arrays; see
+    :func:`tactile_core.sensing.render.raster.scan_corners`."""
+    px, py, attr = (np.ascontiguousarray(a, dtype=np.float64) for a in (px, py, attr))
+    img = _image_ids(image)
+    counts = scan_count(px, py, attr, rows, cols)
+    return scan_fill(px, py, attr, rows, cols, img, counts)  # type: ignore[no-any-return]
+
+
+def _image_ids(image: NDArray[np.int64] | None) -> NDArray[np.int64]:
+    if image is None:
+        return np.empty(0, np.int64)
+    return np.ascontiguousarray(image, dtype=np.int64)
+
+
+def scan_depth_min(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    attr: NDArray[np.float64],
+    rows: int,
+    cols: int,
+    image: NDArray[np.int64] | None,
+    near: float,
+    zbuf: NDArray[np.float64],
+) -> None:
+    """Lower ``zbuf`` (flat, float64, one block of rows x cols per image) to the nearest
+    sample >= ``near`` of each pixel, in place."""
+    px, py, attr = (np.ascontiguousarray(a, dtype=np.float64) for a in (px, py, attr))
+    scan_min(px, py, attr, rows, cols, _image_ids(image), float(near), zbuf)
+
+
+@_jit
+def precull_codes(vertices, mats, near, far):  # type: ignore[no-untyped-def]
+    """Two bits per view (z beyond ``near``, beyond ``far``) of every vertex (uint8)."""
+    n = vertices.shape[0]
+    codes = np.zeros(n, np.uint8)
+    for v in range(n):
+        c = 0
+        for i in range(mats.shape[0]):
+            z = (
+                vertices[v, 0] * mats[i, 2, 0]
+                + vertices[v, 1] * mats[i, 2, 1]
+                + vertices[v, 2] * mats[i, 2, 2]
+                + mats[i, 2, 3]
+            )
+            if z < near:
+                c |= 1 << (2 * i)
+            if z > far:
+                c |= 2 << (2 * i)
+        codes[v] = c
+    return codes
