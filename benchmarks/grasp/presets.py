@@ -19,22 +19,27 @@ workers alone on the two cores, wall time is about CPU time):
   --updates 10 --rounds 3 --warmup 3 --encoders csca,ef,lf,so --sb3-extractors ""
   --threads 1 --precisions fp32 --train-preset cpu-explore``, median updates/CPU-s, 2026-12-24):
   CSCA 0.262 s, EF 0.121 s, LF 0.202 s, SO 0.109 s;
-- one env step at 64x64 with ``variation="trial"``, resets included: SAPIEN about 28 ms with a
-  learned policy acting (the EF pilot below: CPU time of the run less its updates, over its
-  env steps; 22 ms for scripted episodes before the fine sensing surfaces), PyBullet 122 ms,
-  MuJoCo about 30 ms (1.35x SAPIEN's, docs/mujoco.md).
+- one env step at 64x64, resets included, with a learned policy acting: SAPIEN about 22 ms
+  (the EF pilot below: its 584 CPU-s less its 4,000 updates, over its 4,500 steps; its
+  evaluation, 20 ``basic`` trials with ``variation="trial"``, took 29 CPU-s, 1.45 s an
+  episode), PyBullet 122 ms, MuJoCo about 30 ms (1.35x SAPIEN's, docs/mujoco.md).
+
+Pilot (2026-12-24, ``cpu`` preset's training job DRQ-EF seed 0, SAPIEN, on the shared machine,
+nice 5): 3,452 s wall, 584 s CPU; evaluated on ``basic`` with ``variation="trial"``, 20 trials:
+12 successes (box 5/10, cylinder 7/10, the rest broken); with no variation box 0/10 (broken),
+cylinder 10/10; its last 20 training episodes (sampled actions) 95% successes.
 
 ``cpu`` (core-seconds; 2 cores give 150 min = 18,000):
 
 - training, per seed, U = 4,000 updates and 4,500 env steps (500 random) on SAPIEN:
-  U x (0.262 + 0.121 + 0.202 + 0.109) + 4 x 4,500 x 0.028 = 2,776 + 504 = 3,280; three
-  seeds 9,840;
-- evaluation, 14 policies (4 methods x 3 seeds, scripted, blind), 4 scenarios, at most 64
-  steps an episode: 20 trials on SAPIEN 14 x 4 x 20 x 64 x 0.028 = 2,007; 5 cross-engine
-  trials on PyBullet 14 x 4 x 5 x 64 x 0.122 = 2,186 and on MuJoCo 14 x 4 x 5 x 64 x 0.030 =
-  538 (the sweep evaluates on every registered engine unless ``--eval-backends`` says less);
-- total 14,571 core-s = 121 min on 2 cores; the 29 min left absorb the last job's tail (12
-  runs on 2 workers, longest first: a CMA run is about 20 min), process start-up, checkpoints
+  U x (0.262 + 0.202 + 0.109) + 3 x 4,500 x 0.022 + 584 (EF, measured) = 2,292 + 297 + 584
+  = 3,173; three seeds 9,519;
+- evaluation, 14 policies (4 methods x 3 seeds, scripted, blind), 4 scenarios: 20 trials on
+  SAPIEN 14 x 4 x 20 x 1.45 = 1,624; 5 cross-engine trials of at most 64 steps on PyBullet
+  14 x 4 x 5 x 64 x 0.122 = 2,186 and on MuJoCo 14 x 4 x 5 x 64 x 0.030 = 538 (the sweep
+  evaluates on every registered engine unless ``--eval-backends`` says less);
+- total 13,867 core-s = 116 min on 2 cores; the 34 min left absorb the last job's tail (12
+  runs on 2 workers, longest first: a CMA run is about 19 min), process start-up, checkpoints
   and a busier machine. If a machine is slower, ``env_steps_per_update=2`` (2,000 updates a
   run) saves about 4,200 core-s; it was not piloted.
 """
@@ -160,7 +165,7 @@ PRESETS: dict[str, SweepPreset] = {
         plumbing_check=True,
     ),
     # Sized in the module docstring: 3 seeds x 4 methods x 4,000 updates on SAPIEN (4x
-    # cheaper per step than PyBullet), 20 varied trials per scenario, ~121 of 150 min.
+    # cheaper per step than PyBullet), 20 varied trials per scenario, ~116 of 150 min.
     "cpu": SweepPreset(
         name="cpu",
         # cpu-small plus the exploration for narrow success windows (docs/training.md): the
