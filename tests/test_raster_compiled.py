@@ -191,3 +191,74 @@ def test_empty_inputs() -> None:
     py = np.array([[1.0], [1.0], [3.0]])
     for g in kernels.scan(px, py, px, 8, 8):
         assert len(g) == 0
+
+
+def _reference_labels(view, vertices, faces, face_labels):  # type: ignore[no-untyped-def]
+    """perspective_labels as numpy does it: every sample listed, keyed, then np.minimum.at."""
+    h, w = view.height, view.width
+    flat, z, labels = raster.perspective_fragments(view, vertices, faces, face_labels)
+    key = raster._depth_steps(view, z) * 256.0 + labels
+    kbuf = np.full(h * w, np.inf)
+    np.minimum.at(kbuf, flat, key)
+    hit = np.isfinite(kbuf)
+    out = np.zeros(h * w, np.uint8)
+    out[hit] = np.mod(kbuf[hit], 256.0).astype(np.uint8)
+    return out.reshape(h, w), kbuf
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_label_image_matches_numpy_zbuffer(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(200 + seed)
+    view = raster.PinholeView(
+        width=48, height=40, fx=40.0, fy=40.0, cx=24.0, cy=20.0, near_m=0.05, far_m=2.0,
+        world_to_camera=np.eye(4),
+    )  # fmt: skip
+    n = 300
+    # Triangles in front of the camera, some crossing the near plane (clipped) and some
+    # beyond the far plane; two labels that overlap.
+    centre = rng.uniform([-0.6, -0.5, -0.1], [0.6, 0.5, 2.3], (n, 3))
+    vertices = (centre[:, None, :] + rng.normal(scale=0.08, size=(n, 3, 3))).reshape(-1, 3)
+    faces = np.arange(3 * n).reshape(n, 3)
+    labels = rng.integers(1, 3, n)
+    want, want_keys = _reference_labels(view, vertices, faces, labels)
+    got = raster.perspective_labels(view, vertices, faces, labels)
+    assert (want == 1).sum() > 20 and (want == 2).sum() > 20
+    np.testing.assert_array_equal(got, want)
+    # The keys themselves (depth step and label), not only the labels they give.
+    keys = []
+    compiled = kernels.scan_label_min
+    monkeypatch.setattr(
+        kernels,
+        "scan_label_min",
+        lambda *a: (compiled(*a), keys.append(a[-1])),
+    )
+    raster.perspective_labels(view, vertices, faces, labels)
+    assert keys[0].tobytes() == want_keys.tobytes()
+
+
+def test_near_faces_and_ortho_corners_match_numpy() -> None:
+    rng = np.random.default_rng(11)
+    n_v, n_f = 400, 700
+    faces = rng.integers(0, n_v, (n_f, 3))
+    corners = np.ascontiguousarray(faces.T)
+    shared = rng.integers(0, 16, n_f).astype(np.uint8)
+    rows, near = kernels.near_faces(corners, shared, 3 << 2, n_v)
+    want = faces[(shared & np.uint8(3 << 2)) == 0]
+    want_rows = np.unique(want)
+    np.testing.assert_array_equal(rows, want_rows)
+    np.testing.assert_array_equal(rows[near.T], want)  # the same faces, renumbered
+    view = raster.OrthoView(32, 16, 0.02, 0.04, -0.01, 0.003)
+    xyz = rng.uniform([-0.015, -0.025, -0.015], [0.015, 0.025, 0.006], (len(rows), 3))
+    # A third of the vertices on the last column's centres, a third on the first row's: the
+    # faces there sit on the outcode tests' boundaries.
+    third = len(rows) // 3
+    xyz[:third, 0] = 0.01 - 0.5 * 0.02 / 16
+    xyz[third : 2 * third, 1] = 0.02 - 0.5 * 0.04 / 32
+    x, y, z = (np.ascontiguousarray(xyz[:, k]) for k in range(3))
+    got = kernels.ortho_corners(x, y, z, near, 32, 16, 0.02, 0.04, -0.01, 0.003)
+    col, row = view.to_pixels(xyz[:, :2])
+    keep = raster._cull_ortho(view, col, row, z, near.T)
+    assert 0 < keep.sum() < len(keep)
+    kept = near[:, keep]
+    for g, w in zip(got, (col[kept], row[kept], z[kept]), strict=True):
+        assert g.tobytes() == w.tobytes()

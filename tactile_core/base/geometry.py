@@ -6,6 +6,8 @@ convert at their boundary.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -34,9 +36,54 @@ def matrix_to_pos_quat(m: Matrix4) -> tuple[NDArray[np.float64], NDArray[np.floa
     return m[:3, 3].copy(), Rotation.from_matrix(m[:3, :3]).as_quat()
 
 
+# Gimbal lock: scipy's threshold (rad) on the middle angle of its Euler algorithm.
+_GIMBAL_EPS_RAD = 1e-7
+
+
 def matrix_to_rpy(m: Matrix4) -> NDArray[np.float64]:
-    """Extrinsic roll-pitch-yaw (rad) of a transform's rotation."""
-    return Rotation.from_matrix(m[:3, :3]).as_euler("xyz")
+    """Extrinsic roll-pitch-yaw (rad) of a transform's rotation, R = Rz(yaw) Ry(pitch) Rx(roll).
+
+    scipy's ``Rotation.from_matrix(...).as_euler("xyz")``, operation for operation on
+    scalars (the quaternion of the largest diagonal term, then the quaternion-to-Euler
+    formulae, yaw = 0 in gimbal lock), so the angles are the same bit for bit; one call costs
+    microseconds where ``Rotation``'s per-call overhead is ~0.3 ms (it runs every env step).
+    A matrix that is not orthonormal to 1e-12 goes to scipy itself (which re-orthonormalises
+    it)."""
+    r = np.asarray(m, dtype=np.float64)[:3, :3]
+    if not np.abs(r @ r.T - np.eye(3)).max() <= 1e-12:
+        return Rotation.from_matrix(r).as_euler("xyz")
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = r.tolist()
+    trace = m00 + m11 + m22
+    # Quaternion (x, y, z, w) from the largest of the diagonal and the trace (first on ties).
+    pick = max(range(4), key=lambda i: ((m00, m11, m22, trace)[i], -i))
+    if pick == 0:
+        q = (1 - trace + 2 * m00, m10 + m01, m20 + m02, m21 - m12)
+    elif pick == 1:
+        q = (m10 + m01, 1 - trace + 2 * m11, m21 + m12, m02 - m20)
+    elif pick == 2:
+        q = (m20 + m02, m21 + m12, 1 - trace + 2 * m22, m10 - m01)
+    else:
+        q = (m21 - m12, m02 - m20, m10 - m01, 1 + trace)
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    x, y, z, w = (v / norm for v in q)
+    # The Tait-Bryan x-y-z case of scipy's quaternion-to-Euler algorithm (extrinsic, sign +1).
+    a, b, c, d = w - y, x + z, y + w, z - x
+    # np.hypot, not math.hypot: the two round differently, and scipy uses the former.
+    middle = 2 * math.atan2(float(np.hypot(c, d)), float(np.hypot(a, b)))
+    half_sum, half_diff = math.atan2(b, a), math.atan2(d, c)
+    if abs(middle) <= _GIMBAL_EPS_RAD:
+        roll, yaw = 2 * half_sum, 0.0
+    elif abs(middle - math.pi) <= _GIMBAL_EPS_RAD:
+        roll, yaw = -2 * half_diff, 0.0
+    else:
+        roll, yaw = half_sum - half_diff, half_sum + half_diff
+    out = [roll, middle - math.pi / 2, yaw]
+    for i, angle in enumerate(out):  # into [-pi, pi]
+        if angle < -math.pi:
+            out[i] = angle + 2 * math.pi
+        elif angle > math.pi:
+            out[i] = angle - 2 * math.pi
+    return np.array(out)
 
 
 def invert(m: Matrix4) -> Matrix4:

@@ -226,3 +226,117 @@ def precull_codes(vertices, mats, near, far):  # type: ignore[no-untyped-def]
                 c |= 2 << (2 * i)
         codes[v] = c
     return codes
+
+
+@_jit
+def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf):  # type: ignore[no-untyped-def]
+    """Keep in ``kbuf`` the smallest (depth step, label) key per pixel of perspective
+    triangles (attribute 1/z): the z-buffer of ``raster.perspective_labels``, sample by
+    sample, with its far test, near tolerance and depth quantisation."""
+    n = px.shape[1]
+    coef = np.empty(16)
+    near_ok = near * (1.0 - 1e-9)
+    span_m = far - near
+    for t in range(n):
+        if not _triangle(px, py, inv_z, t, rows, cols, coef):
+            continue
+        label = float(labels[t])
+        step, pb, pc = coef[9], coef[10], coef[11]
+        for r in range(np.int64(coef[13] - coef[12]) + 1):
+            y = coef[12] + float(r)
+            xl, count = _span(coef, y, cols)
+            if count == 0:
+                continue
+            base = step * xl + pb * y + pc
+            start = np.int64(y * cols + xl)
+            for k in range(count):
+                z = 1.0 / (base + step * float(k))
+                if not (z <= far and z >= near_ok):
+                    continue
+                frac = _min(_max((z - near) / span_m, 0.0), 1.0)
+                key = math.floor(frac * levels) * 256.0 + label
+                f = start + k
+                if key < kbuf[f]:
+                    kbuf[f] = key
+
+
+@_jit
+def near_faces(corners, shared, mask, n_vertices):  # type: ignore[no-untyped-def]
+    """The faces (3, F) none of whose pre-cull bits ``mask`` all three corners share, their
+    corners renumbered over the vertices they use, and those vertices (ascending)."""
+    n = corners.shape[1]
+    used = np.zeros(n_vertices, np.bool_)
+    count = 0
+    for f in range(n):
+        if shared[f] & mask == 0:
+            count += 1
+            for c in range(3):
+                used[corners[c, f]] = True
+    remap = np.empty(n_vertices, np.int64)
+    n_rows = 0
+    for v in range(n_vertices):
+        if used[v]:
+            remap[v] = n_rows
+            n_rows += 1
+    rows = np.empty(n_rows, np.int64)
+    for v in range(n_vertices):
+        if used[v]:
+            rows[remap[v]] = v
+    out = np.empty((3, count), np.int64)
+    k = 0
+    for f in range(n):
+        if shared[f] & mask == 0:
+            for c in range(3):
+                out[c, k] = remap[corners[c, f]]
+            k += 1
+    return rows, out
+
+
+@_jit
+def ortho_corners(x, y, z, faces, rows, cols, width_m, length_m, z_near, z_far):  # type: ignore[no-untyped-def]
+    """(col, row, z) corner arrays (3, F') of the faces (3, F) over an orthographic view's
+    image and depth range: ``OrthoView.to_pixels`` per vertex, then ``raster._cull_ortho``'s
+    outcode test (a face is dropped when its three corners lie beyond one side)."""
+    n_v = len(x)
+    dx = width_m / cols
+    dy = length_m / rows
+    col = np.empty(n_v)
+    row = np.empty(n_v)
+    code = np.empty(n_v, np.uint8)
+    margin = 2.0 * EDGE_EPS_PX
+    for v in range(n_v):
+        col[v] = (x[v] + 0.5 * width_m) / dx - 0.5
+        row[v] = (0.5 * length_m - y[v]) / dy - 0.5
+        c = 0
+        if z[v] < z_near:
+            c |= 1
+        if z[v] > z_far:
+            c |= 2
+        if col[v] < -margin:
+            c |= 4
+        if col[v] > cols - 1.0 + margin:
+            c |= 8
+        if row[v] < -margin:
+            c |= 16
+        if row[v] > rows - 1.0 + margin:
+            c |= 32
+        code[v] = c
+    n = faces.shape[1]
+    keep = np.empty(n, np.bool_)
+    count = 0
+    for f in range(n):
+        keep[f] = (code[faces[0, f]] & code[faces[1, f]] & code[faces[2, f]]) == 0
+        count += keep[f]
+    pc = np.empty((3, count))
+    pr = np.empty((3, count))
+    pz = np.empty((3, count))
+    k = 0
+    for f in range(n):
+        if keep[f]:
+            for c in range(3):
+                v = faces[c, f]
+                pc[c, k] = col[v]
+                pr[c, k] = row[v]
+                pz[c, k] = z[v]
+            k += 1
+    return pc, pr, pz

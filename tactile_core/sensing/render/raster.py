@@ -277,32 +277,26 @@ def ortho_depth_frames(
     )
     corners = _corner_rows(faces)
     shared = code[corners[0]] & code[corners[1]] & code[corners[2]]
-    dx, dy = view.pixel_size_m
     pxs, pys, zs, images = [], [], [], []
     for i in range(n):
-        near = np.take(faces, np.flatnonzero((shared & np.uint8(3 << (2 * i))) == 0), axis=0)
-        if not len(near):
+        rows, near = kernels.near_faces(corners, shared, 3 << (2 * i), len(vertices))
+        if not near.shape[1]:
             continue
-        used = np.zeros(len(vertices), bool)
-        used[near] = True
-        rows = np.flatnonzero(used)
-        remap = np.empty(len(vertices), np.int64)
-        remap[rows] = np.arange(len(rows))
         m = mats[i]
         # The same numbers as moving every vertex (vertices @ R.T + t), on the rows needed;
         # the translation added column by column (the same sums).
         rotated = np.take(vertices, rows, axis=0) @ m[:3, :3].T
         x, y, z = (rotated[:, k] + m[k, 3] for k in range(3))
-        col = (x + 0.5 * view.width_m) / dx - 0.5  # OrthoView.to_pixels, term for term
-        row = (0.5 * view.length_m - y) / dy - 0.5
-        near = remap[near]
-        keep = _cull_ortho(view, col, row, z, near)
-        if keep.any():
-            kept = np.take(near, np.flatnonzero(keep), axis=0).T  # (3, F): the scan's layout
-            pxs.append(col[kept])
-            pys.append(row[kept])
-            zs.append(z[kept])
-            images.append(np.full(kept.shape[1], i, np.int64))
+        # OrthoView.to_pixels and _cull_ortho, term for term, gathered into the scan's layout.
+        px, py, pz = kernels.ortho_corners(
+            x, y, z, near, view.rows, view.cols, view.width_m, view.length_m,
+            view.z_near_m, view.z_far_m,
+        )  # fmt: skip
+        if px.shape[1]:
+            pxs.append(px)
+            pys.append(py)
+            zs.append(pz)
+            images.append(np.full(px.shape[1], i, np.int64))
     zbuf = np.full(n * size, np.inf)
     if pxs:
         kernels.scan_depth_min(
@@ -391,8 +385,29 @@ def perspective_fragments(
         entry per covered (triangle, pixel) pair; all empty when nothing is in view.
     """
     empty = (np.empty(0, np.int64), np.empty(0, np.float64), np.empty(0, np.int64))
-    if len(faces) == 0:
+    projected = _projected_corners(view, vertices, faces, face_ids, cull_back_faces)
+    if projected is None:
         return empty
+    px, py, inv_z, ids = projected
+    flat, inv_depth, tri = scan_corners(px, py, inv_z, view.height, view.width)
+    z = 1.0 / inv_depth
+    # Far plane per pixel (the surface beyond it is not drawn); the tolerance keeps points on
+    # the near plane that rounding put a hair in front of it.
+    ok = np.flatnonzero((z <= view.far_m) & (z >= view.near_m * (1.0 - 1e-9)))
+    return np.take(flat, ok), np.take(z, ok), np.take(ids, np.take(tri, ok))
+
+
+def _projected_corners(
+    view: PinholeView,
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    face_ids: NDArray[np.int64],
+    cull_back_faces: bool,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]] | None:
+    """(px, py, 1/z) corner arrays (3, T) on the screen and the id of each triangle, after
+    depth culling and near clipping (see :func:`perspective_fragments`); None if none."""
+    if len(faces) == 0:
+        return None
     # view.to_camera, with the translation added column by column (the same numbers; numpy
     # is slow on a last axis of three).
     m = view.world_to_camera
@@ -403,7 +418,7 @@ def perspective_fragments(
     zmin = np.minimum(np.minimum(zc[0], zc[1]), zc[2])
     keep = np.flatnonzero((zmax >= view.near_m) & (zmin <= view.far_m))  # cull_depth_range
     if not len(keep):
-        return empty
+        return None
     faces, ids = np.take(faces, keep, axis=0), np.take(face_ids, keep)
     if (np.take(zmin, keep) < view.near_m).any():
         # Some triangle crosses the near plane: clip, then project the pieces.
@@ -428,12 +443,7 @@ def perspective_fragments(
         area2 = (px[1] - px[0]) * (py[2] - py[0]) - (px[2] - px[0]) * (py[1] - py[0])
         front = area2 < 0.0
         px, py, inv_z, ids = px[:, front], py[:, front], inv_z[:, front], ids[front]
-    flat, inv_depth, tri = scan_corners(px, py, inv_z, view.height, view.width)
-    z = 1.0 / inv_depth
-    # Far plane per pixel (the surface beyond it is not drawn); the tolerance keeps points on
-    # the near plane that rounding put a hair in front of it.
-    ok = np.flatnonzero((z <= view.far_m) & (z >= view.near_m * (1.0 - 1e-9)))
-    return np.take(flat, ok), np.take(z, ok), np.take(ids, np.take(tri, ok))
+    return px, py, inv_z, ids
 
 
 def _depth_steps(view: PinholeView, z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -450,13 +460,18 @@ def perspective_labels(
 ) -> NDArray[np.uint8]:
     """Label of the nearest surface at every pixel centre (0 where none), (height, width)."""
     h, w = view.height, view.width
-    flat, z, labels = perspective_fragments(view, vertices, faces, face_labels)
-    if len(flat) == 0:
+    projected = _projected_corners(view, vertices, faces, face_labels, False)
+    if projected is None:
         return np.zeros((h, w), np.uint8)
-    # One z-buffer pass for depth and label together: the packed key orders by depth first.
-    key = _depth_steps(view, z) * 256.0 + labels
+    px, py, inv_z, labels = projected
+    # One z-buffer pass for depth and label together: the packed key orders by depth first
+    # (the samples of perspective_fragments, keyed as _depth_steps(z) * 256 + label).
     kbuf = np.full(h * w, np.inf)
-    np.minimum.at(kbuf, flat, key)
+    kernels.scan_label_min(
+        *(np.ascontiguousarray(a, dtype=np.float64) for a in (px, py, inv_z)),
+        h, w, np.ascontiguousarray(labels, dtype=np.int64),
+        view.near_m, view.far_m, _DEPTH_LEVELS, kbuf,
+    )  # fmt: skip
     hit = np.isfinite(kbuf)
     out = np.zeros(h * w, np.uint8)
     out[hit] = np.mod(kbuf[hit], 256.0).astype(np.uint8)
