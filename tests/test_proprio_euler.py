@@ -59,7 +59,25 @@ def test_exact_matrices() -> None:
     _assert_bits(np.array(rest))
 
 
-def test_a_matrix_off_orthonormal_is_what_scipy_makes_of_it() -> None:
-    m = Rotation.from_euler("xyz", [0.4, -0.3, 1.2]).as_matrix()
-    m[0, 1] += 1e-6  # scipy re-orthonormalises this one (SVD) before converting it
-    _assert_bits(m)
+def test_matrices_off_orthonormal_are_what_scipy_makes_of_them() -> None:
+    # An engine's pose from a float32 quaternion is orthonormal to ~1e-8 only: scipy then
+    # takes the nearest rotation (SVD) first.
+    rng = np.random.default_rng(5)
+    for m in Rotation.random(2000, random_state=4).as_matrix():
+        _assert_bits(m + rng.normal(scale=rng.choice([1e-14, 1e-9, 1e-7, 1e-5]), size=(3, 3)))
+
+
+def test_a_reflection_is_refused() -> None:
+    with pytest.raises(ValueError, match="determinant"):
+        matrix_to_rpy(np.diag([1.0, 1.0, -1.0]))
+
+
+@pytest.mark.parametrize(
+    "rpy", [(0.0, 0.0, 0.0), (-0.0, 0.0, -0.0), (0.0, 1e-300, 0.0), (0.3, -0.2, 2.0)]
+)
+def test_pose_from_rpy_is_scipys_matrix(rpy: tuple[float, float, float]) -> None:
+    from tactile_core.base.geometry import pose_from_rpy
+
+    pose = pose_from_rpy((0.1, -0.2, 0.3), rpy)
+    assert pose[:3, :3].tobytes() == Rotation.from_euler("xyz", rpy).as_matrix().tobytes()
+    assert pose[:3, 3].tolist() == [0.1, -0.2, 0.3] and pose[3].tolist() == [0, 0, 0, 1]

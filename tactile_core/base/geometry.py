@@ -26,7 +26,10 @@ def pose_matrix(position: ArrayLike, quat_xyzw: ArrayLike = (0.0, 0.0, 0.0, 1.0)
 def pose_from_rpy(position: ArrayLike, rpy: ArrayLike) -> Matrix4:
     """Homogeneous transform from a position (m) and extrinsic roll-pitch-yaw (rad)."""
     m = np.eye(4)
-    m[:3, :3] = Rotation.from_euler("xyz", np.asarray(rpy, dtype=float)).as_matrix()
+    angles = np.asarray(rpy, dtype=float)
+    # No rotation (the env's every step): the identity scipy gives, without its overhead.
+    if angles.any():
+        m[:3, :3] = Rotation.from_euler("xyz", angles).as_matrix()
     m[:3, 3] = np.asarray(position, dtype=float)
     return m
 
@@ -47,11 +50,16 @@ def matrix_to_rpy(m: Matrix4) -> NDArray[np.float64]:
     scalars (the quaternion of the largest diagonal term, then the quaternion-to-Euler
     formulae, yaw = 0 in gimbal lock), so the angles are the same bit for bit; one call costs
     microseconds where ``Rotation``'s per-call overhead is ~0.3 ms (it runs every env step).
-    A matrix that is not orthonormal to 1e-12 goes to scipy itself (which re-orthonormalises
-    it)."""
+    Like scipy, a matrix that is not orthonormal to 1e-12 is first replaced by the nearest
+    rotation (an SVD), and one that is not a rotation is refused (by scipy)."""
     r = np.asarray(m, dtype=np.float64)[:3, :3]
-    if not np.abs(r @ r.T - np.eye(3)).max() <= 1e-12:
-        return Rotation.from_matrix(r).as_euler("xyz")
+    if not np.linalg.det(r) > 0.0:
+        return Rotation.from_matrix(r).as_euler("xyz")  # raises, naming the matrix
+    # scipy's test and repair: isclose(R R^T, I, atol=1e-12) (rtol 1e-5), else U V^T.
+    eye = np.eye(3)
+    if not (np.abs(r @ r.T - eye) <= 1e-12 + 1e-5 * eye).all():
+        u, _, vt = np.linalg.svd(r[None], full_matrices=False)
+        r = (u @ vt)[0]
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = r.tolist()
     trace = m00 + m11 + m22
     # Quaternion (x, y, z, w) from the largest of the diagonal and the trace (first on ties).

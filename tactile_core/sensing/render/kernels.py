@@ -44,7 +44,7 @@ def _min(a: float, b: float) -> float:
 
 
 @_jit
-def _triangle(px, py, attr, t, rows, cols, coef):  # type: ignore[no-untyped-def]
+def _triangle(px, py, attr, t, rows, cols, coef):
     """Set up triangle ``t``: fills ``coef`` (a0..2, b0..2, c0..2, pa, pb, pc, ymin, ymax,
     xmin, xmax) and returns False when it covers no pixel centre (empty or edge-on)."""
     x0, x1, x2 = px[0, t], px[1, t], px[2, t]
@@ -73,7 +73,7 @@ def _triangle(px, py, attr, t, rows, cols, coef):  # type: ignore[no-untyped-def
 
 
 @_jit
-def _span(coef, y, cols):  # type: ignore[no-untyped-def]
+def _span(coef, y, cols):
     """(first column, pixel count) of a triangle's covered pixels on row ``y``."""
     lo = -np.inf
     hi = np.inf
@@ -94,7 +94,7 @@ def _span(coef, y, cols):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def scan_count(px, py, attr, rows, cols):  # type: ignore[no-untyped-def]
+def scan_count(px, py, attr, rows, cols):
     """Covered pixels per triangle (int64, (T,))."""
     n = px.shape[1]
     counts = np.zeros(n, np.int64)
@@ -111,7 +111,7 @@ def scan_count(px, py, attr, rows, cols):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def scan_fill(px, py, attr, rows, cols, image, counts):  # type: ignore[no-untyped-def]
+def scan_fill(px, py, attr, rows, cols, image, counts):
     """The (flat pixel, attribute, triangle) samples, triangle by triangle, row by row, left
     to right; ``image`` (T,) numbers each triangle's image (empty: all in image 0)."""
     n = px.shape[1]
@@ -143,7 +143,7 @@ def scan_fill(px, py, attr, rows, cols, image, counts):  # type: ignore[no-untyp
 
 
 @_jit
-def scan_min(px, py, attr, rows, cols, image, near, zbuf):  # type: ignore[no-untyped-def]
+def scan_min(px, py, attr, rows, cols, image, near, zbuf):
     """Keep in ``zbuf`` the smallest sampled attribute that is >= ``near`` per pixel: the
     z-buffer of the samples :func:`scan_fill` lists, without listing them."""
     n = px.shape[1]
@@ -181,7 +181,7 @@ def scan(
     px, py, attr = (np.ascontiguousarray(a, dtype=np.float64) for a in (px, py, attr))
     img = _image_ids(image)
     counts = scan_count(px, py, attr, rows, cols)
-    return scan_fill(px, py, attr, rows, cols, img, counts)  # type: ignore[no-any-return]
+    return scan_fill(px, py, attr, rows, cols, img, counts)
 
 
 def _image_ids(image: NDArray[np.int64] | None) -> NDArray[np.int64]:
@@ -207,7 +207,7 @@ def scan_depth_min(
 
 
 @_jit
-def precull_codes(vertices, mats, near, far):  # type: ignore[no-untyped-def]
+def precull_codes(vertices, mats, near, far):
     """Two bits per view (z beyond ``near``, beyond ``far``) of every vertex (uint8)."""
     n = vertices.shape[0]
     codes = np.zeros(n, np.uint8)
@@ -229,7 +229,7 @@ def precull_codes(vertices, mats, near, far):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf):  # type: ignore[no-untyped-def]
+def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf):
     """Keep in ``kbuf`` the smallest (depth step, label) key per pixel of perspective
     triangles (attribute 1/z): the z-buffer of ``raster.perspective_labels``, sample by
     sample, with its far test, near tolerance and depth quantisation."""
@@ -261,7 +261,7 @@ def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf): 
 
 
 @_jit
-def near_faces(corners, shared, mask, n_vertices):  # type: ignore[no-untyped-def]
+def near_faces(corners, shared, mask, n_vertices):
     """The faces (3, F) none of whose pre-cull bits ``mask`` all three corners share, their
     corners renumbered over the vertices they use, and those vertices (ascending)."""
     n = corners.shape[1]
@@ -293,7 +293,7 @@ def near_faces(corners, shared, mask, n_vertices):  # type: ignore[no-untyped-de
 
 
 @_jit
-def ortho_corners(x, y, z, faces, rows, cols, width_m, length_m, z_near, z_far):  # type: ignore[no-untyped-def]
+def ortho_corners(x, y, z, faces, rows, cols, width_m, length_m, z_near, z_far):
     """(col, row, z) corner arrays (3, F') of the faces (3, F) over an orthographic view's
     image and depth range: ``OrthoView.to_pixels`` per vertex, then ``raster._cull_ortho``'s
     outcode test (a face is dropped when its three corners lie beyond one side)."""

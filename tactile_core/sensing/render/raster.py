@@ -467,11 +467,11 @@ def perspective_labels(
     # One z-buffer pass for depth and label together: the packed key orders by depth first
     # (the samples of perspective_fragments, keyed as _depth_steps(z) * 256 + label).
     kbuf = np.full(h * w, np.inf)
+    px, py, inv_z = (np.ascontiguousarray(a, dtype=np.float64) for a in (px, py, inv_z))
+    labels = np.ascontiguousarray(labels, dtype=np.int64)
     kernels.scan_label_min(
-        *(np.ascontiguousarray(a, dtype=np.float64) for a in (px, py, inv_z)),
-        h, w, np.ascontiguousarray(labels, dtype=np.int64),
-        view.near_m, view.far_m, _DEPTH_LEVELS, kbuf,
-    )  # fmt: skip
+        px, py, inv_z, h, w, labels, view.near_m, view.far_m, _DEPTH_LEVELS, kbuf
+    )
     hit = np.isfinite(kbuf)
     out = np.zeros(h * w, np.uint8)
     out[hit] = np.mod(kbuf[hit], 256.0).astype(np.uint8)
