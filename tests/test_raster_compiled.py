@@ -262,3 +262,17 @@ def test_near_faces_and_ortho_corners_match_numpy() -> None:
     kept = near[:, keep]
     for g, w in zip(got, (col[kept], row[kept], z[kept]), strict=True):
         assert g.tobytes() == w.tobytes()
+
+
+def test_sensing_surface_vertices_match_scipys_sparse_product() -> None:
+    from tactile_core.scene.catalogue import OBJECTS
+    from tactile_core.sensing.surface import sensing_surface
+
+    rng = np.random.default_rng(3)
+    for name in ("cylinder", "box"):
+        surface = sensing_surface(OBJECTS.get(name))
+        n = surface._matrix.shape[1]
+        nodes = rng.normal(scale=0.03, size=(n + 2, 3))  # extra rows are ignored
+        want = np.asarray(surface._matrix @ nodes[:n])
+        got = surface.vertices(nodes)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from scipy.spatial import Delaunay, cKDTree
 
 from tactile_core.meshing import TetMesh, _disk_points, geometry_key, object_mesh, object_surface
+from tactile_core.sensing.render import kernels
 from tactile_core.specs import ObjectSpec
 
 REST_TOLERANCE_M = 1e-9
@@ -106,7 +107,12 @@ class SensingSurface:
                 f"object_vertices has {len(v)} rows; this surface needs at least "
                 f"{self._matrix.shape[1]} (the object's tetrahedral nodes)"
             )
-        return np.asarray(self._matrix @ v[: self._matrix.shape[1]])
+        # scipy's sparse product, entry for entry (the same sums), without its ~0.1 ms of
+        # per-call dispatch.
+        m = self._matrix
+        return kernels.csr_matvecs(
+            m.indptr, m.indices, m.data, np.ascontiguousarray(v[: m.shape[1]])
+        )
 
     def face_normals(self, vertices: NDArray[np.float64]) -> NDArray[np.float64]:
         """(F, 3) outward unit normals of the faces for ``vertices`` (from :meth:`vertices`);

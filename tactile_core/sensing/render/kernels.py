@@ -340,3 +340,19 @@ def ortho_corners(x, y, z, faces, rows, cols, width_m, length_m, z_near, z_far):
                 pz[c, k] = z[v]
             k += 1
     return pc, pr, pz
+
+
+@_jit
+def csr_matvecs(indptr, indices, data, x):
+    """``A @ x`` of a CSR matrix (indptr, indices, data) and a dense (N, 3) ``x``, summed
+    entry by entry in the matrix's order, as scipy's ``csr_matvecs`` does."""
+    n_rows = len(indptr) - 1
+    n_vecs = x.shape[1]
+    y = np.zeros((n_rows, n_vecs))
+    for i in range(n_rows):
+        for jj in range(indptr[i], indptr[i + 1]):
+            j = indices[jj]
+            a = data[jj]
+            for k in range(n_vecs):
+                y[i, k] += a * x[j, k]
+    return y
