@@ -78,8 +78,10 @@ def test_both_pads_and_uint8_images_are_read() -> None:
     np.testing.assert_allclose(pad_forces_from_image(pair), [2.0, 6.0], rtol=0.08)
     stored = np.round(pair * 255).astype(np.uint8)
     np.testing.assert_allclose(pad_forces_from_image(stored), [2.0, 6.0], rtol=0.08)
-    # A flat face pressed past full scale: the image cannot say how far past.
-    assert pad_force_from_image(np.ones((ROWS, COLS))) == float("inf")
+    # A flat face pressed past full scale: the image cannot say how far past, at any size
+    # (at 48 x 24 the fitted slope of the constant areas is ~1e-13, not 0).
+    for rows in (ROWS, 48, 96):
+        assert pad_force_from_image(np.ones((rows, rows // 2))) == float("inf")
 
 
 def run_closing(
@@ -117,7 +119,8 @@ def test_the_baseline_closes_until_the_force_holds_then_holds(depth: str) -> Non
     actions, _, force = run_closing(policy, surface, 0.055, stiffness_npm=2000.0)
     # Touch is read 0.5 mm per jaw past contact (1 N), at a width of 54 mm.
     target = policy.hold_force_for(0.054)
-    assert target - 1e-3 <= force <= target + 0.1  # eased: ends on the force, not a step past it
+    # Eased: ends on the force, not a step past it (a full step here adds 2 N).
+    assert target - 1e-3 <= force <= target + 0.15
     assert actions[-1] == 0.0 and actions[0] == pytest.approx(policy.closing_action)
     # A heavier (wider) object is held with more force, a light one with less.
     assert policy.hold_force_for(0.066) > 5.0 > policy.hold_force_for(0.044)
@@ -168,6 +171,39 @@ def test_the_force_baseline_regrips_when_the_force_sags() -> None:
     assert policy(obs)[0] == 0.0  # 4.5 N: enough
 
 
+def test_the_first_step_past_touch_closes_only_a_share() -> None:
+    """Touch read on a stiff object (4 N/mm per jaw): the step after it, with no stiffness
+    felt yet, closes ``first_squeeze_fraction`` of the closing action (a full one would add
+    4 N at once, past the hold force), and the squeeze still ends on the hold force."""
+    policy = tc.ScriptedGraspPolicy()
+    actions, _, force = run_closing(policy, FLAT, 0.055, stiffness_npm=4000.0)
+    first = next(i for i, a in enumerate(actions) if a < policy.closing_action)
+    assert actions[first] == pytest.approx(policy.first_squeeze_fraction * policy.closing_action)
+    # It ends within the least eased step (a twentieth of the closing action: 0.2 N here).
+    assert force == pytest.approx(policy.hold_force_for(0.054), abs=0.25)
+
+
+def test_after_a_saturated_squeeze_the_lift_keeps_the_force_squeezed_to() -> None:
+    """A 75 mm object with a wide round face saturates the image and is squeezed past its
+    hold force. When the reading then sags to 80% of what the squeeze reached (still above
+    0.7 of the hold force), the object needs it back: the baseline closes again; at 90% of
+    it, it holds."""
+    policy = tc.ScriptedGraspPolicy()
+    face = cap_depth(0.1)
+    _, travel, force = run_closing(policy, face, 0.075, stiffness_npm=2000.0)
+    target = policy.hold_force_for(0.074)
+    squeezed = pad_force_from_image(pad_image(face, force))
+    obs = {"proprio": np.zeros(7)}
+    obs["proprio"][-1] = travel
+    for share, closes in ((0.9, False), (0.8, True)):
+        image = pad_image(face, share * force)
+        read = pad_force_from_image(image)
+        assert read > policy.regrip_fraction * target  # the hold force alone says: enough
+        assert (read < policy.squeezed_regrip_fraction * squeezed) == closes
+        obs["tactile"] = np.hstack([image, image])[None]
+        assert (policy(obs)[0] > 0.0) == closes
+
+
 def test_bad_policy_settings_name_the_field() -> None:
     with pytest.raises(ValueError, match="max_squeeze"):
         tc.ScriptedGraspPolicy(max_squeeze=1.0)
@@ -175,6 +211,10 @@ def test_bad_policy_settings_name_the_field() -> None:
         tc.ScriptedGraspPolicy(min_hold_force_n=5.0, max_hold_force_n=2.0)
     with pytest.raises(ValueError, match="hold_force_n"):
         tc.ScriptedGraspPolicy(hold_force_n=0.0)
+    with pytest.raises(ValueError, match="first_squeeze_fraction"):
+        tc.ScriptedGraspPolicy(first_squeeze_fraction=0.0)
+    with pytest.raises(ValueError, match="squeezed_regrip_fraction"):
+        tc.ScriptedGraspPolicy(squeezed_regrip_fraction=1.5)
 
 
 # ------------------------------------------------------------- breakage judged on the object

@@ -64,6 +64,10 @@ TOUCH_PRESETS: dict[str, TouchPreset] = {
 
 SLOPE_LEVELS: NDArray[np.float64] = np.linspace(0.3, 0.95, 14)
 """Pixel levels over which :func:`pad_force_from_image` fits how the touched area shrinks."""
+MIN_SLOPE_PIXELS = 0.5
+"""The least fitted shrink (pixels per unit level) :func:`pad_force_from_image` extrapolates
+from: below it the areas over :data:`SLOPE_LEVELS` differ by under a third of a pixel, no
+shrink at all (a flat face pressed past full scale fits a slope of ~1e-13 from rounding)."""
 
 
 def pad_force_from_image(pad: NDArray, full_scale_force_n: float = 10.0) -> float:
@@ -88,7 +92,7 @@ def pad_force_from_image(pad: NDArray, full_scale_force_n: float = 10.0) -> floa
     if clipped:
         areas = [np.count_nonzero(image >= level) for level in SLOPE_LEVELS]
         slope = -float(np.polyfit(SLOPE_LEVELS, areas, 1)[0])
-        if slope <= 0.0:
+        if slope < MIN_SLOPE_PIXELS:
             return float("inf")
         total += clipped * clipped / (2.0 * slope)
     return total / max(1, image.size) * full_scale_force_n
@@ -169,6 +173,8 @@ class ScriptedGraspPolicy:
         regrip_fraction: float = 0.7,
         full_scale_force_n: float = 10.0,
         saturation_fraction: float = 0.4,
+        squeezed_regrip_fraction: float = 0.85,
+        first_squeeze_fraction: float = 0.25,
     ) -> None:
         self.target_contact_fraction = require_range(
             "target_contact_fraction", target_contact_fraction, 0.0, 1.0, low_inclusive=False
@@ -208,6 +214,12 @@ class ScriptedGraspPolicy:
         )
         self.saturation_fraction = require_range(
             "saturation_fraction", saturation_fraction, 0.0, 1.0, low_inclusive=False
+        )
+        self.squeezed_regrip_fraction = require_range(
+            "squeezed_regrip_fraction", squeezed_regrip_fraction, 0.0, 1.0
+        )
+        self.first_squeeze_fraction = require_range(
+            "first_squeeze_fraction", first_squeeze_fraction, 0.0, 1.0, low_inclusive=False
         )
         self.reset()
 
@@ -268,6 +280,9 @@ class ScriptedGraspPolicy:
         self._width_m = 0.0
         self._hold_target_n = 0.0
         self._held = False
+        # After a squeeze past the image's range: the force it reached (N), else None.
+        self._squeezed_force_n: float | None = None
+        self._squeezed = False  # whether the hold's travel target came from that squeeze
         self._last: tuple[float, float, float] | None = None  # travel, force, action
         self._per_action_m = 0.0  # jaw travel per step per unit of action, as measured
         self._stiffness_npm = 0.0  # force gained per travel on the last squeezing step
@@ -320,14 +335,31 @@ class ScriptedGraspPolicy:
             squeeze = 0.0
             if self.is_saturated(obs["tactile"], force):
                 squeeze = self.squeeze_gain * max(0.0, self._width_m - self.reference_width_m)
+            self._squeezed = squeeze > 0.0
             self._target_travel_m = min(travel + squeeze, limit_m)
         action = 0.0
         if self._target_travel_m is None:
             action = self._eased(travel, limit_m, target - force)
         elif travel < self._target_travel_m - 1e-7:
             action = self._eased(travel, self._target_travel_m, None)
-        elif force < self.regrip_fraction * target:
-            action = self._eased(travel, limit_m, target - force)  # sagged: close again
+        else:
+            if self._squeezed and self._squeezed_force_n is None:
+                # The squeeze went past what the image resolves because the object needs
+                # more than the hold force: that reading (where it reads inf, its plain
+                # mean, a lower bound), not the hold force, is what the lift must keep (a
+                # heavy soft object narrows as it hangs from the pads).
+                if not math.isfinite(force):
+                    force_floor = min(float(p.mean()) for p in pad_images(obs["tactile"]))
+                    force = force_floor * self.full_scale_force_n
+                self._squeezed_force_n = max(force, target)
+            keep = target if self._squeezed_force_n is None else self._squeezed_force_n
+            fraction = (
+                self.regrip_fraction
+                if self._squeezed_force_n is None
+                else (self.squeezed_regrip_fraction)
+            )
+            if force < fraction * keep:
+                action = self._eased(travel, limit_m, keep - force)  # sagged: close again
         self._last = (travel, force, action)
         return action
 
@@ -350,6 +382,11 @@ class ScriptedGraspPolicy:
             if missing_n is not None and self._stiffness_npm > 0.0:
                 wanted = missing_n / self._stiffness_npm / self._per_action_m
                 action = min(action, max(0.05 * self.closing_action, wanted))
+        if self.ease_in and missing_n is not None and self._stiffness_npm <= 0.0:
+            # The object's stiffness is not felt yet (the first step past touch): one full
+            # step into a stiff object under small pads can take it most of the way to its
+            # burst force, so this step closes only a share, and measures the stiffness.
+            action = min(action, self.first_squeeze_fraction * self.closing_action)
         return max(0.0, action)
 
     def _closing(self, travel: float, target: float) -> float:
