@@ -27,7 +27,12 @@ workers alone on the two cores, wall time is about CPU time):
 Pilot (2026-12-24, ``cpu`` preset's training job DRQ-EF seed 0, SAPIEN, on the shared machine,
 nice 5): 3,452 s wall, 584 s CPU; evaluated on ``basic`` with ``variation="trial"``, 20 trials:
 12 successes (box 5/10, cylinder 7/10, the rest broken); with no variation box 0/10 (broken),
-cylinder 10/10; its last 20 training episodes (sampled actions) 95% successes.
+cylinder 10/10; its last 20 training episodes (sampled actions) 95% successes. Seed 1 (three
+runs at once, nice 5, 638-668 s CPU each): this preset 17/20 (box 7/10); with a final cap of
+0.01 14/20 (box dropped 6/10); trained with ``env_kwargs={"variation": "trial"}`` 18/20 (box
+8/10, and 38 of 50 box trials over its last five checkpoints against this preset's 19): not a
+clear enough gain on one seed to change the preset (docs/training.md, "Piloting the ``cpu``
+preset's training settings").
 
 ``cpu`` (core-seconds; 2 cores give 150 min = 18,000):
 
