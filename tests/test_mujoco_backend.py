@@ -156,6 +156,23 @@ def test_panda_pad_forces_follow_the_jaw_drives_through_a_held_lift() -> None:
     assert len(misses) > 20 and max(misses) < 2.0, max(misses)
 
 
+def test_the_scripted_baseline_lifts_a_heavy_varied_cylinder() -> None:
+    # varied, seed 3: cylinder_large 7 % smaller, 2 kg at friction 0.99, so each pad needs
+    # about 9.8 N. Its hold force (9.2 N) saturates the image and is squeezed past; in the lift
+    # the soft cylinder narrows at the pads and the force sags: at 0.7 of the hold force the
+    # baseline closed again too late and the cylinder slipped out.
+    env = gym.make(tc.ENV_ID, backend="mujoco", scenario="varied", image_size=48)
+    policy = ScriptedGraspPolicy.for_env(env)
+    obs, info = env.reset(seed=3)
+    assert info["object"] == "cylinder_large"
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        done = terminated or truncated
+    env.close()
+    assert info["success"] and not info["dropped"], info
+
+
 def test_calibrated_cylinder_squeezes_like_the_reference() -> None:
     # Under stiffness="reference" the flex is Neo-Hookean: with St. Venant-Kirchhoff the
     # cylinder's compression over the FEM's grew 1.38x over this range, more than one
