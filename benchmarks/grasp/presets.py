@@ -3,9 +3,10 @@
 - ``smoke``: every stage of the pipeline in minutes on a 2-core CPU (used by ``.ci/run``); the
   policies are barely trained and the numbers mean nothing beyond "it runs".
 - ``cpu``: all methods, three seeds, 4,000 updates each with the exploration settings of the
-  ``cpu-explore`` training preset, evaluated with per-trial variation on ``basic``,
-  ``random_move``, ``more_objects`` and ``varied`` beside the ``scripted`` and ``blind``
-  baselines; sized (from measured costs, below) to finish in at most 150 minutes on a 2-core CPU.
+  ``cpu-explore`` training preset, trained on ``basic`` and evaluated on ``basic``,
+  ``random_move``, ``more_objects`` and ``varied``, both with per-trial variation, beside the
+  ``scripted`` and ``blind`` baselines; sized (from measured costs, below) to finish in at most
+  150 minutes on a 2-core CPU.
 - ``transfer``: EF and CMA trained on SAPIEN, on PyBullet and on both (episodes alternating),
   each evaluated on both engines beside the scripted baseline: the transfer table.
 - ``paper``: the paper's settings (128x128, batch 216, 20k random steps): meant for a GPU.
@@ -30,9 +31,11 @@ nice 5): 3,452 s wall, 584 s CPU; evaluated on ``basic`` with ``variation="trial
 cylinder 10/10; its last 20 training episodes (sampled actions) 95% successes. Seed 1 (three
 runs at once, nice 5, 638-668 s CPU each): this preset 17/20 (box 7/10); with a final cap of
 0.01 14/20 (box dropped 6/10); trained with ``env_kwargs={"variation": "trial"}`` 18/20 (box
-8/10, and 38 of 50 box trials over its last five checkpoints against this preset's 19): not a
-clear enough gain on one seed to change the preset (docs/training.md, "Piloting the ``cpu``
-preset's training settings").
+8/10, and 38 of 50 box trials over its last five checkpoints against 19 without it). Seed 0's
+failures under ``trial`` variation all came in the grasp phase, closing past contact at pose
+offsets it had never trained on, so the preset trains with ``env_kwargs={"variation": "trial"}``,
+the variation it is evaluated with (one seed of evidence; its cost is the same;
+docs/training.md, "Piloting the ``cpu`` preset's training settings").
 
 ``cpu`` (core-seconds; 2 cores give 150 min = 18,000):
 
@@ -189,6 +192,9 @@ PRESETS: dict[str, SweepPreset] = {
             # Pinned: the costs above were measured in fp32 ("auto" would train in bf16 where
             # the CPU has it natively, and a sweep's numbers would depend on the machine).
             "precision": "fp32",
+            # Trained on the pose offsets it is evaluated on (the pilots below: the nominal
+            # pose alone taught one squeeze that broke the box at unseen offsets).
+            "env_kwargs": {"variation": "trial"},
         },
         seeds=(0, 1, 2),
         scenarios=("basic", "random_move", "more_objects", "varied"),
