@@ -41,6 +41,14 @@ def pytest_unconfigure(config: pytest.Config) -> None:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The modules that hold slow tests run first, each kept whole (its module fixtures are set
+    up once). With CI's two workers the long tests then start early and the run ends on short
+    ones: a long test started last would leave the other worker idle for its whole length."""
+    slow_modules = {item.nodeid.split("::")[0] for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.nodeid.split("::")[0] not in slow_modules)  # stable
+
+
 @pytest.fixture(scope="session")
 def session_mesh_cache() -> Path:
     """The session's temporary mesh cache folder (the one ``mesh_cache_dir()`` returns)."""

@@ -315,6 +315,52 @@ def test_report_gives_intervals_and_a_pairwise_verdict(tmp_path) -> None:
     assert write_report(tmp_path)[0].read_text() == text  # fixed RNG: reproducible
 
 
+def test_report_says_whether_each_fusion_method_beats_vision_alone_and_blind(tmp_path) -> None:
+    """Known answers: CMA (70% of 40) beats SO (5%) and the blind baseline (10%), LF (45%) is
+    undecided against a blind baseline of 40%; one verdict per cell."""
+    results = _fake_results()
+    for rate, name in ((0.1, "blind-low"), (0.4, "blind-mid")):
+        results_copy = json.loads(json.dumps(results))
+        results_copy["evaluations"].append(
+            {
+                "id": name,
+                "policy": "blind",
+                "seed": None,
+                "backend": "pybullet",
+                "scenario": "basic",
+                "status": "ok",
+                "summary": {
+                    "success_rate": rate,
+                    "dropped_rate": 1 - rate,
+                    "broken_rate": 0.0,
+                    "episodes": 40,
+                },
+            }
+        )
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "results.json").write_text(json.dumps(results_copy))
+        text = write_report(folder)[0].read_text()
+        rows = {
+            tuple(cell.strip() for cell in line.strip("|").split("|")[:2]): line
+            for line in text.splitlines()
+            if line.startswith("| DRQ-") and ("| DRQ-SO |" in line or "| blind |" in line)
+        }
+        assert rows[("DRQ-CMA", "DRQ-SO")].endswith("beats it |")
+        assert rows[("DRQ-LF", "DRQ-SO")].endswith("beats it |")
+        if name == "blind-low":
+            assert rows[("DRQ-CMA", "blind")].endswith("beats it |")
+        else:
+            assert "+5 [" in rows[("DRQ-LF", "blind")]
+            assert rows[("DRQ-LF", "blind")].endswith("undecided |")
+        touch = json.loads((folder / "stats.json").read_text())["pybullet"]["touch"]["basic"]
+        assert len(touch) == 6  # three fusion methods x two references
+    # Without a blind row, only the SO comparisons are made.
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    text = write_report(tmp_path)[0].read_text()
+    assert "| DRQ-EF | DRQ-SO |" in text and "| DRQ-EF | blind |" not in text
+
+
 def test_transfer_path_trains_every_set_and_evaluates_it_everywhere(tmp_path, monkeypatch) -> None:
     """A fake sweep (jobs replaced, planning and report real): every training set, the mix
     included, is evaluated on every engine with the trial variation, beside the baseline."""

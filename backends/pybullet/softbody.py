@@ -13,7 +13,6 @@ import contextlib
 import hashlib
 import os
 import sys
-import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ import pybullet as p
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tactile_core.base.scratch import scratch_dir
 from tactile_core.meshing import TetMesh, object_mesh, write_vtk
 from tactile_core.specs import ObjectSpec
 
@@ -30,7 +30,6 @@ COLLISION_MARGIN_M = 0.001
 """Soft-body collision margin (m). Nodes rest this far above the floor; smaller margins let
 rigid pads tunnel into the mesh at 1 ms steps, larger ones leave a visible air gap."""
 
-_CACHE_DIR: Path | None = None
 _VTK_FILES: dict[str, Path] = {}
 """``.vtk`` file of each shared mesh written so far, by a digest of its nodes and tets."""
 
@@ -43,20 +42,13 @@ def _mesh_key(mesh: TetMesh) -> str:
     return h.hexdigest()[:16]
 
 
-def _cache_dir() -> Path:
-    global _CACHE_DIR
-    if _CACHE_DIR is None or not _CACHE_DIR.is_dir():
-        _CACHE_DIR = Path(tempfile.mkdtemp(prefix="tactile_pybullet_vtk_"))
-    return _CACHE_DIR
-
-
 def mesh_and_vtk(spec: ObjectSpec) -> tuple[TetMesh, Path]:
     """The object's shared tetrahedral mesh and a ``.vtk`` file of it, written once."""
     mesh = object_mesh(spec)
     key = _mesh_key(mesh)
     path = _VTK_FILES.get(key)
     if path is None or not path.is_file():
-        path = write_vtk(mesh, _cache_dir() / f"{spec.name}_{key}.vtk")
+        path = write_vtk(mesh, scratch_dir("tactile_pybullet_vtk_") / f"{spec.name}_{key}.vtk")
         _VTK_FILES[key] = path
     return mesh, path
 

@@ -166,7 +166,9 @@ PRESETS: dict[str, SweepPreset] = {
             "save_replay": False,
         },
         seeds=(0,),
-        eval_episodes=2,
+        # One trial per cell: a plumbing check needs every cell filled, not a rate (two trials
+        # on PyBullet took half of the job's evaluation time).
+        eval_episodes=1,
         cross_engine_episodes=1,
         # Its jobs take 1-4 min on a busy 2-core CPU: a job still running at 20 is stuck.
         job_timeout_s=1200.0,

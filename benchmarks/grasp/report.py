@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .presets import BASELINES, METHODS
-from .stats import Estimate, estimate, order_summary, order_verdict
+from .stats import VERDICTS, Comparison, Estimate, compare, estimate, order_summary, order_verdict
 
 ORDER = [*METHODS, *BASELINES]
 STYLES: list[dict[str, Any]] = [
@@ -155,6 +155,66 @@ def interval_section(results: dict[str, Any], backend: str) -> tuple[list[str], 
     numbers["pairs"] = [c.to_dict() for c in pairs]
     numbers["summary"] = summary
     numbers["verdicts"] = verdicts
+    touch_lines, numbers["touch"] = touch_section(per_scenario, main, backend, scenarios)
+    lines += touch_lines
+    return lines, numbers
+
+
+FUSION = ("DRQ-CMA", "DRQ-EF", "DRQ-LF")
+"""The methods that fuse touch with vision; each is compared with the references below."""
+TOUCH_REFERENCES = ("DRQ-SO", "blind")
+"""Vision alone (segmentation only) and no sensing at all (the fitted fixed-travel policy)."""
+_SHORT = {VERDICTS[0]: "beats it", VERDICTS[1]: "worse", VERDICTS[2]: "undecided"}
+
+
+def _difference_cell(c: Comparison) -> str:
+    return (
+        f"{100 * c.difference:+.0f} [{100 * c.low:+.0f}, {100 * c.high:+.0f}] {_SHORT[c.verdict]}"
+    )
+
+
+def touch_section(
+    per_scenario: dict[str, dict[tuple[str, str, str], list[list[int]]]],
+    train_set: str,
+    backend: str,
+    scenarios: list[str],
+) -> tuple[list[str], dict[str, list[dict[str, Any]]]]:
+    """Does fusing touch help? Each fusion method against segmentation only and against the
+    blind baseline, per scenario: the difference in success (points) with its 95% interval and
+    one verdict on "the fusion method succeeds more often" (decided when the interval excludes
+    0, as the paper's-order verdicts)."""
+    numbers: dict[str, list[dict[str, Any]]] = {s: [] for s in scenarios}
+    rows = []
+    for method in FUSION:
+        for reference in TOUCH_REFERENCES:
+            cells = []
+            for scenario in scenarios:
+                groups = per_scenario[scenario]
+                first, second = (
+                    groups.get((method, train_set, backend)),
+                    groups.get((reference, train_set, backend)),
+                )
+                if not first or not second:
+                    cells.append("n/a")
+                    continue
+                comparison = compare(method, first, reference, second)
+                numbers[scenario].append(comparison.to_dict())
+                cells.append(_difference_cell(comparison))
+            if any(c != "n/a" for c in cells):
+                rows.append(f"| {method} | {reference} | " + " | ".join(cells) + " |")
+    if not rows:
+        return [], numbers
+    lines = [
+        f"**Does fusing touch help (on {backend})?** Each fusion method's success minus that of "
+        "segmentation only (`DRQ-SO`, vision without touch) and of the `blind` baseline (no "
+        'sensing), in points, with the difference\'s 95% interval; "beats it" when the '
+        'interval lies above 0, "worse" when below.',
+        "",
+        "| method | against | " + " | ".join(scenarios) + " |",
+        "|" + "---|" * (len(scenarios) + 2),
+        *rows,
+        "",
+    ]
     return lines, numbers
 
 

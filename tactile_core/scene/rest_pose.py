@@ -21,7 +21,6 @@ import functools
 import hashlib
 import math
 import re
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from tactile_core.base.atomic import atomic_write
 from tactile_core.base.geometry import transform_points
+from tactile_core.base.scratch import scratch_dir
 from tactile_core.meshing.surface import note_derived_surface, object_surface
 from tactile_core.specs import ObjectSpec
 
@@ -134,16 +134,6 @@ def rest_transform(obj: ObjectSpec) -> NDArray[np.float64]:
     return out
 
 
-_REST_DIR: Path | None = None
-
-
-def _rest_dir() -> Path:
-    global _REST_DIR
-    if _REST_DIR is None or not _REST_DIR.is_dir():
-        _REST_DIR = Path(tempfile.mkdtemp(prefix="tactile_rest_pose_"))
-    return _REST_DIR
-
-
 @functools.lru_cache(maxsize=256)
 def rest_object(obj: ObjectSpec) -> ObjectSpec:
     """The spec of ``obj`` in its rest pose: ``obj`` itself when that is the pose it is
@@ -162,7 +152,7 @@ def rest_object(obj: ObjectSpec) -> ObjectSpec:
         + transform.tobytes()
     ).hexdigest()[:16]
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", obj.name)
-    path = _rest_dir() / f"{stem}_{key}.ply"
+    path = scratch_dir("tactile_rest_pose_") / f"{stem}_{key}.ply"
     if not path.is_file():
         with atomic_write(path, unique=True) as fh:  # concurrent workers may race here
             turned.export(file_obj=fh, file_type="ply")
