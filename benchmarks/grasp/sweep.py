@@ -29,7 +29,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from multiprocessing import get_context
 from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as wait_any
@@ -412,8 +412,9 @@ class Sweep:
         return {
             "preset": asdict(self.preset),
             # Every TrainConfig field of the training runs, resolved from the training preset
-            # and the overrides (each run's own config sets its encoder, seed and backend).
-            "train_config": self._train_config().to_dict(),
+            # and the overrides, on the training backend (each run's own config sets its
+            # encoder, seed and, for a mix, its backends: see runs[]).
+            "train_config": replace(self._train_config(), backend=self.train_backend).to_dict(),
             "train_backend": self.train_backend,
             "train_sets": [train_set_label(names) for names in self.train_sets],
             "eval_backends": self.eval_backends,
