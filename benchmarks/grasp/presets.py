@@ -50,6 +50,10 @@ docs/training.md, "Piloting the ``cpu`` preset's training settings").
   runs on 2 workers, longest first: a CMA run is about 19 min), process start-up, checkpoints
   and a busier machine. If a machine is slower, ``env_steps_per_update=2`` (2,000 updates a
   run) saves about 4,200 core-s; it was not piloted.
+
+Measured (2026-12-24, the committed ``benchmarks/results/cpu``): 2:13:19 wall, 15,426 CPU-s;
+training 97 min wall (CMA runs 1,317-1,345 s, LF 1,031-1,161 s, EF 593-699 s, SO 679-732 s),
+evaluation 36 min wall (PyBullet's cross-engine trials the longest).
 """
 
 from __future__ import annotations
