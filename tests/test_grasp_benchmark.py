@@ -197,6 +197,24 @@ def test_sweep_records_a_failure_goes_on_and_resumes(tmp_path, monkeypatch) -> N
     assert len(paths) == 6 and all(p.stat().st_size > 0 for p in paths)
 
 
+def _evaluation(job_id: str, policy: str, seed: int | None, rate: float, episodes: int) -> dict:
+    """One finished evaluation job of ``basic`` on PyBullet, as results.json records it."""
+    return {
+        "id": job_id,
+        "policy": policy,
+        "seed": seed,
+        "backend": "pybullet",
+        "scenario": "basic",
+        "status": "ok",
+        "summary": {
+            "success_rate": rate,
+            "dropped_rate": 1 - rate,
+            "broken_rate": 0.0,
+            "episodes": episodes,
+        },
+    }
+
+
 def _fake_results() -> dict:
     evals = []
     rates = {
@@ -207,22 +225,7 @@ def _fake_results() -> dict:
     }
     for method, per_seed in rates.items():
         for seed, rate in enumerate(per_seed):
-            evals.append(
-                {
-                    "id": f"{method}{seed}",
-                    "policy": method,
-                    "seed": seed,
-                    "backend": "pybullet",
-                    "scenario": "basic",
-                    "status": "ok",
-                    "summary": {
-                        "success_rate": rate,
-                        "dropped_rate": 1 - rate,
-                        "broken_rate": 0.0,
-                        "episodes": 20,
-                    },
-                }
-            )
+            evals.append(_evaluation(f"{method}{seed}", method, seed, rate, 20))
     curve = {"step": [100.0, 200.0], "value": [0.0, 0.01]}
     runs = [{"id": m, "method": m, "status": "ok", "curve": curve, "seconds": 1.0} for m in rates]
     return {
@@ -321,22 +324,7 @@ def test_report_says_whether_each_fusion_method_beats_vision_alone_and_blind(tmp
     results = _fake_results()
     for rate, name in ((0.1, "blind-low"), (0.4, "blind-mid")):
         results_copy = json.loads(json.dumps(results))
-        results_copy["evaluations"].append(
-            {
-                "id": name,
-                "policy": "blind",
-                "seed": None,
-                "backend": "pybullet",
-                "scenario": "basic",
-                "status": "ok",
-                "summary": {
-                    "success_rate": rate,
-                    "dropped_rate": 1 - rate,
-                    "broken_rate": 0.0,
-                    "episodes": 40,
-                },
-            }
-        )
+        results_copy["evaluations"].append(_evaluation(name, "blind", None, rate, 40))
         folder = tmp_path / name
         folder.mkdir()
         (folder / "results.json").write_text(json.dumps(results_copy))
