@@ -36,7 +36,7 @@ def test_the_session_meshes_into_its_own_temporary_cache(session_mesh_cache: Pat
 
 def test_ci_runs_the_readme_test_command_after_lint_and_types() -> None:
     readme = (REPO / "README.md").read_text()
-    command = "bash .ci/setup && .venv/bin/python -m pytest -q"
+    command = "bash .ci/setup && .venv/bin/python -m pytest -q -n 2"  # as README.md writes it
     assert command in readme
     lines = [ln.strip() for ln in (REPO / ".ci" / "run").read_text().splitlines()]
     (tests,) = [i for i, ln in enumerate(lines) if ln.startswith(command)]
