@@ -7,6 +7,9 @@ on ``basic``, ``random_move`` and ``more_objects`` on every backend, and writes 
 results.md, batch_reward.png, success_rate.png and videos/*.gif into ``--out``. Running the same
 command again resumes an interrupted sweep and retries the jobs that failed.
 
+``--reuse DIR`` first takes the jobs another results folder has finished with exactly this
+sweep's specs (copied in; see :mod:`benchmarks.grasp.reuse`).
+
 Every job runs in a worker process with a wall-time limit (--job-timeout-s); one sweep at a time
 writes into a results folder (a second one is refused). Exit codes: 0 every job finished; 3 the
 sweep ran to its end but some jobs failed (listed in results.md and results.json; run the same
@@ -95,6 +98,14 @@ def main(argv: list[str] | None = None) -> int:
         "--no-retry-failed", action="store_true", help="on resume, keep failed jobs as failed"
     )
     parser.add_argument(
+        "--reuse",
+        metavar="DIR",
+        default=None,
+        help="first take the finished jobs of another results folder whose specs equal this "
+        "sweep's (copied, paths rewritten; e.g. the transfer preset's SAPIEN runs from a cpu "
+        "sweep)",
+    )
+    parser.add_argument(
         "--report-only",
         action="store_true",
         help="only regenerate tables and plots from results.json",
@@ -119,6 +130,7 @@ def _run(args: argparse.Namespace, cli: ModuleType) -> int:
     import tactile_core as tc
 
     from .report import write_report
+    from .reuse import reuse_finished_jobs
     from .sweep import Sweep, holding_folder
 
     out = args.out or f"results/{args.preset}"
@@ -159,6 +171,9 @@ def _run(args: argparse.Namespace, cli: ModuleType) -> int:
         retry_failed=not args.no_retry_failed,
     )
     with sweep.locked():  # refused here, in one line, if another sweep writes into `out`
+        if args.reuse is not None:
+            taken = reuse_finished_jobs(sweep, args.reuse)
+            print(f"--reuse: took {len(taken)} finished job(s) from {args.reuse}")
         sweep.run()
         paths = write_report(out)
     print("\nResults:")

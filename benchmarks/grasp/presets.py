@@ -77,6 +77,24 @@ DEFAULT_JOB_TIMEOUT_S = 3 * 3600.0
 ``cpu`` preset (a DRQ-CMA training run, about an hour on a busy 2-core CPU)."""
 
 
+CPU_TRAIN_OVERRIDES: dict[str, Any] = {
+    "total_steps": 4_500,
+    "random_steps": 500,
+    "batch_size": 32,
+    "eval_every": 0,
+    "log_every": 100,
+    "checkpoint_every": 500,
+    # Pinned: the costs above were measured in fp32 ("auto" would train in bf16 where
+    # the CPU has it natively, and a sweep's numbers would depend on the machine).
+    "precision": "fp32",
+    # Trained on the pose offsets it is evaluated on (the pilots below: the nominal
+    # pose alone taught one squeeze that broke the box at unseen offsets).
+    "env_kwargs": {"variation": "trial"},
+}
+"""The ``cpu`` preset's TrainConfig overrides (on ``cpu-explore``), shared by ``transfer`` so
+that its SAPIEN row is the same training as the ``cpu`` sweep's."""
+
+
 @dataclass(frozen=True)
 class SweepPreset:
     name: str
@@ -188,53 +206,28 @@ PRESETS: dict[str, SweepPreset] = {
         # with the budget): the 3,000 steps after it refine the squeeze at the final cap.
         train_preset="cpu-explore",
         backend="sapien",
-        train_overrides={
-            "total_steps": 4_500,
-            "random_steps": 500,
-            "batch_size": 32,
-            "eval_every": 0,
-            "log_every": 100,
-            "checkpoint_every": 500,
-            # Pinned: the costs above were measured in fp32 ("auto" would train in bf16 where
-            # the CPU has it natively, and a sweep's numbers would depend on the machine).
-            "precision": "fp32",
-            # Trained on the pose offsets it is evaluated on (the pilots below: the nominal
-            # pose alone taught one squeeze that broke the box at unseen offsets).
-            "env_kwargs": {"variation": "trial"},
-        },
+        train_overrides=CPU_TRAIN_OVERRIDES,
         seeds=(0, 1, 2),
         scenarios=("basic", "random_move", "more_objects", "varied"),
         eval_episodes=20,
         cross_engine_episodes=5,
         eval_variation="trial",
     ),
-    # Trained on X, evaluated on Y. Core-seconds, U = 2,000 updates and 2,500 env steps a run:
-    # SAPIEN runs 3 x (2,000 x (0.305 + 0.113) + 2 x 2,500 x 0.022) = 2,838; PyBullet runs
-    # 3 x (836 + 2 x 2,500 x 0.122) = 4,338; mixed runs (half the steps each) 3 x (836 + 2 x
-    # 2,500 x 0.072) = 3,588; evaluation of 19 policies on basic, 20 trials on each engine,
-    # 19 x 20 x 64 x (0.022 + 0.122) = 3,502; total 14,266 = 119 min on 2 cores. The MuJoCo
-    # training runs and every evaluation on MuJoCo come on top, not sized here (its env step
-    # is ~1.35x SAPIEN's, docs/mujoco.md). Training with domain randomisation: add
-    # "env_kwargs": {"variation": "domain_randomization"}.
+    # Trained on X, evaluated on Y, for each of the three engines: the "cpu" preset's training
+    # (EF, the cheapest fusion method to train and the best on the cpu sweep) on SAPIEN, PyBullet
+    # and MuJoCo, each evaluated with 20 trials of basic on every engine. Sized in the module
+    # docstring (~63 of 150 min with the SAPIEN runs, ~47 without them).
     "transfer": SweepPreset(
         name="transfer",
-        train_preset="cpu-small",
+        train_preset="cpu-explore",
         backend="sapien",
-        train_overrides={
-            "total_steps": 2_500,
-            "random_steps": 500,
-            "batch_size": 32,
-            "eval_every": 0,
-            "log_every": 100,
-            "checkpoint_every": 500,
-            "precision": "fp32",  # pinned as in "cpu": sized from the fp32 costs
-        },
-        methods=("DRQ-CMA", "DRQ-EF"),
+        train_overrides=CPU_TRAIN_OVERRIDES,
+        methods=("DRQ-EF",),
         seeds=(0, 1, 2),
         scenarios=("basic",),
         eval_episodes=20,
         eval_variation="trial",
-        train_sets=("pybullet", "mujoco", "sapien,pybullet"),
+        train_sets=("pybullet", "mujoco"),
     ),
     "paper": SweepPreset(
         name="paper",
