@@ -7,8 +7,10 @@
   ``random_move``, ``more_objects`` and ``varied``, both with per-trial variation, beside the
   ``scripted`` and ``blind`` baselines; sized (from measured costs, below) to finish in at most
   150 minutes on a 2-core CPU.
-- ``transfer``: EF and CMA trained on SAPIEN, on PyBullet and on both (episodes alternating),
-  each evaluated on both engines beside the scripted baseline: the transfer table.
+- ``transfer``: EF trained with the ``cpu`` preset's settings on each of SAPIEN, PyBullet and
+  MuJoCo, three seeds, each policy evaluated with 20 ``basic`` trials on every engine beside
+  the ``scripted`` and ``blind`` baselines: the three-engine transfer table. Its SAPIEN runs
+  are the ``cpu`` sweep's (same config): ``--reuse`` takes them from a ``cpu`` results folder.
 - ``paper``: the paper's settings (128x128, batch 216, 20k random steps): meant for a GPU.
 
 Costs behind the ``cpu`` and ``transfer`` sizes, measured on this 2-core machine (CPU seconds
@@ -54,6 +56,15 @@ docs/training.md, "Piloting the ``cpu`` preset's training settings").
 Measured (2026-12-24, the committed ``benchmarks/results/cpu``): 2:13:19 wall, 15,426 CPU-s;
 training 97 min wall (CMA runs 1,317-1,345 s, LF 1,031-1,161 s, EF 593-699 s, SO 679-732 s),
 evaluation 36 min wall (PyBullet's cross-engine trials the longest).
+
+``transfer`` (core-seconds; U = 4,000 updates of EF, 0.121 s each, and 4,500 env steps a run):
+training 3 x (584 + 4,500 x (0.065 - 0.022)) = 2,333 on PyBullet (0.065 s: its env step while
+training, from a 120-step pilot run) and 3 x (584 + 4,500 x (0.030 - 0.022)) = 1,860 on
+MuJoCo, the SAPIEN runs 1,752 unless reused; evaluation of 11 policies (3 trained sets x 3
+seeds, two baselines) x 20 ``basic`` trials: about 11 x 20 x (1.45 + 7.8 + 2.0) = 2,475 on
+SAPIEN, PyBullet and MuJoCo; total about 6,700 core-s (56 min on 2 cores), 8,400 with the
+SAPIEN runs. Only EF, to fit a 2-core CPU: adding DRQ-CMA roughly triples the training. The
+``sapien,pybullet`` mix (episodes alternating) is one ``train_sets`` entry away.
 """
 
 from __future__ import annotations
