@@ -173,7 +173,7 @@ def ours(
 def sb3(extractor: str | None, size: int, batch: int, n: int) -> Callable[[int], None]:
     """A function running ``k`` SB3 SAC gradient steps (``extractor`` None = SB3 default)."""
     from stable_baselines3 import SAC
-    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.logger import Logger
 
     env = sb3_env(size)
     cfg = get_preset("paper")
@@ -202,7 +202,8 @@ def sb3(extractor: str | None, size: int, batch: int, n: int) -> Callable[[int],
         device=resolve_device("auto"),
         seed=0,
     )
-    model.set_logger(configure(None, []))
+    # A Logger with no outputs: configure(None, []) would still make an SB3-<date> temp folder.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     for obs, action, reward, nxt, term, trunc in episodes(n, size):
         obs, nxt = env.observation(obs), env.observation(nxt)
         model.replay_buffer.add(
