@@ -235,10 +235,12 @@ PRESETS: dict[str, SweepPreset] = {
         train_overrides=CPU_TRAIN_OVERRIDES,
         methods=("DRQ-EF",),
         seeds=(0, 1, 2),
-        scenarios=("basic",),
+        # basic, where a blind policy succeeds, and varied, where sensing is needed.
+        scenarios=("basic", "varied"),
         eval_episodes=20,
         eval_variation="trial",
         train_sets=("pybullet", "mujoco"),
+        train_set_scenarios=("basic", "varied"),
     ),
     "paper": SweepPreset(
         name="paper",
