@@ -502,3 +502,39 @@ def test_identical_training_curves_are_named_on_the_plot() -> None:
     curves = {"DRQ-CMA": a, "DRQ-EF": b, "DRQ-LF": a, "DRQ-SO": a}
     assert coinciding_curves(curves) == [["DRQ-CMA", "DRQ-LF", "DRQ-SO"]]
     assert coinciding_curves({"DRQ-CMA": a, "DRQ-EF": b}) == []
+
+
+def test_transfer_table_has_one_table_per_transfer_scenario(tmp_path, monkeypatch) -> None:
+    """Known answers per scenario: trained policies succeed on `basic` everywhere and on
+    `varied` only on the engine they were trained on; each scenario gets its own table."""
+
+    def fake_train(spec):
+        return {"checkpoint": spec["run_dir"] + "/ckpt.pt", "curve": {"step": [], "value": []}}
+
+    def fake_eval(spec):
+        home = spec["backend"] in spec["train_backend"].split("+")
+        ok = spec["policy"] in BASELINES or spec["scenario"] == "basic" or home
+        records = [{"outcome": "success" if ok else "broken"}] * spec["episodes"]
+        summary = {"success_rate": float(ok), "dropped_rate": 0.0, "broken_rate": 1.0 - ok}
+        return {"records": records, "summary": {**summary, "episodes": spec["episodes"]}}
+
+    monkeypatch.setattr(sweep, "train_job", fake_train)
+    monkeypatch.setattr(sweep, "eval_job", fake_eval)
+    preset = replace(
+        tiny_preset(),
+        seeds=(0, 1, 2),
+        video=False,
+        eval_episodes=4,
+        scenarios=("basic", "varied"),
+        train_sets=("pybullet",),
+        train_set_scenarios=("basic", "varied"),
+    )
+    Sweep(preset, tmp_path, "sapien", ["sapien", "pybullet"], isolate=False).run()
+    write_report(tmp_path)
+    text = (tmp_path / "transfer.md").read_text()
+    basic, varied = text.split("## `basic`")[1].split("## `varied`")
+    assert "| DRQ-EF | pybullet | 100% [74, 100] | 100% [74, 100] |" in basic
+    assert "| DRQ-EF | pybullet | 0% [0, 26] | 100% [74, 100] |" in varied
+    assert "| DRQ-EF | sapien | 100% [74, 100] | 0% [0, 26] |" in varied
+    rows = json.loads((tmp_path / "transfer.json").read_text())
+    assert sorted({r["scenario"] for r in rows}) == ["basic", "varied"]

@@ -220,44 +220,50 @@ def touch_section(
 
 def transfer_table(results: dict[str, Any]) -> list[dict[str, Any]]:
     """Rows of the transfer table: every (policy, training set) evaluated on every backend,
-    success with its interval on the transfer scenario, the scripted baseline beside them."""
+    success with its interval on each transfer scenario, the baselines beside them."""
     preset = results["preset"]
-    scenario = (preset.get("train_set_scenarios") or preset["scenarios"])[0]
-    groups = _groups(results["evaluations"], results["train_backend"], [scenario])
+    scenarios = list(preset.get("train_set_scenarios") or preset["scenarios"])
     sets = results.get("train_sets") or [results["train_backend"]]
     rows = []
-    for policy in ORDER:
-        for train_set in sets:
-            cells = {
-                backend: estimate(groups[(policy, train_set, backend)]).to_dict()
-                for backend in results["eval_backends"]
-                if (policy, train_set, backend) in groups
-            }
-            if cells:
-                trained_on = "-" if policy in BASELINES else train_set
-                rows.append(
-                    {"policy": policy, "trained_on": trained_on, "scenario": scenario, **cells}
-                )
+    for scenario in scenarios:
+        groups = _groups(results["evaluations"], results["train_backend"], [scenario])
+        for policy in ORDER:
+            for train_set in sets:
+                cells = {
+                    backend: estimate(groups[(policy, train_set, backend)]).to_dict()
+                    for backend in results["eval_backends"]
+                    if (policy, train_set, backend) in groups
+                }
+                if cells:
+                    trained_on = "-" if policy in BASELINES else train_set
+                    rows.append(
+                        {"policy": policy, "trained_on": trained_on, "scenario": scenario, **cells}
+                    )
     return rows
 
 
 def transfer_markdown(results: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     backends = results["eval_backends"]
-    scenario = rows[0]["scenario"] if rows else "basic"
+    scenarios = list(dict.fromkeys(row["scenario"] for row in rows)) or ["basic"]
     lines = [
         f"# Cross-engine transfer: preset `{results['preset']['name']}`",
         "",
-        f"Success on `{scenario}` with 95% intervals (bootstrap over seeds, then trials; never "
-        "narrower than the exact binomial interval). Rows: the "
-        "policy and the engine(s) it was trained on (`a+b`: episodes alternating between "
-        "engines); columns: the engine it was evaluated on.",
-        "",
-        "| method | trained on | " + " | ".join(f"on {b}" for b in backends) + " |",
-        "|" + "---|" * (len(backends) + 2),
+        "Success with 95% intervals (bootstrap over seeds, then trials; never narrower than the "
+        "exact binomial interval), one table per scenario. Rows: the policy and the engine(s) "
+        "it was trained on (`a+b`: episodes alternating between engines); columns: the engine "
+        "it was evaluated on.",
     ]
-    for row in rows:
-        cells = [Estimate(**row[b]).cell() if b in row else "n/a" for b in backends]
-        lines.append(f"| {row['policy']} | {row['trained_on']} | " + " | ".join(cells) + " |")
+    for scenario in scenarios:
+        lines += [
+            "",
+            f"## `{scenario}`",
+            "",
+            "| method | trained on | " + " | ".join(f"on {b}" for b in backends) + " |",
+            "|" + "---|" * (len(backends) + 2),
+        ]
+        for row in (r for r in rows if r["scenario"] == scenario):
+            cells = [Estimate(**row[b]).cell() if b in row else "n/a" for b in backends]
+            lines.append(f"| {row['policy']} | {row['trained_on']} | " + " | ".join(cells) + " |")
     return "\n".join([*lines, ""])
 
 
