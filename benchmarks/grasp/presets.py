@@ -65,6 +65,13 @@ seeds, two baselines) x 20 ``basic`` trials: about 11 x 20 x (1.45 + 7.8 + 2.0) 
 SAPIEN, PyBullet and MuJoCo; total about 6,700 core-s (56 min on 2 cores), 8,400 with the
 SAPIEN runs. Only EF, to fit a 2-core CPU: adding DRQ-CMA roughly triples the training. The
 ``sapien,pybullet`` mix (episodes alternating) is one ``train_sets`` entry away.
+
+Measured (2026-12-24, the committed ``benchmarks/results/transfer``, SAPIEN runs and their
+SAPIEN evaluations reused from ``benchmarks/results/cpu``'s sweep): training 3,652 CPU-s on
+PyBullet (runs of 1,169-1,290 s: its env step while a learned policy acts is dearer than the
+pilot's) and 1,882 on MuJoCo (608-639 s); ``basic`` evaluated in 2,951 s summed over its jobs;
+78 min wall for those. ``varied`` (added afterwards, the same command again): 28 evaluation
+jobs, 2,860 s summed, 25 min wall; 103 min wall in all.
 """
 
 from __future__ import annotations
