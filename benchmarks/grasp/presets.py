@@ -8,9 +8,10 @@
   ``scripted`` and ``blind`` baselines; sized (from measured costs, below) to finish in at most
   150 minutes on a 2-core CPU.
 - ``transfer``: EF trained with the ``cpu`` preset's settings on each of SAPIEN, PyBullet and
-  MuJoCo, three seeds, each policy evaluated with 20 ``basic`` trials on every engine beside
-  the ``scripted`` and ``blind`` baselines: the three-engine transfer table. Its SAPIEN runs
-  are the ``cpu`` sweep's (same config): ``--reuse`` takes them from a ``cpu`` results folder.
+  MuJoCo, three seeds, each policy evaluated with 20 trials of ``basic`` and ``varied`` on
+  every engine beside the ``scripted`` and ``blind`` baselines: the three-engine transfer
+  table. Its SAPIEN runs are the ``cpu`` sweep's (same config): ``--reuse`` takes them from a
+  ``cpu`` results folder.
 - ``paper``: the paper's settings (128x128, batch 216, 20k random steps): meant for a GPU.
 
 Costs behind the ``cpu`` and ``transfer`` sizes, measured on this 2-core machine (CPU seconds
@@ -61,10 +62,11 @@ evaluation 36 min wall (PyBullet's cross-engine trials the longest).
 training 3 x (584 + 4,500 x (0.065 - 0.022)) = 2,333 on PyBullet (0.065 s: its env step while
 training, from a 120-step pilot run) and 3 x (584 + 4,500 x (0.030 - 0.022)) = 1,860 on
 MuJoCo, the SAPIEN runs 1,752 unless reused; evaluation of 11 policies (3 trained sets x 3
-seeds, two baselines) x 20 ``basic`` trials: about 11 x 20 x (1.45 + 7.8 + 2.0) = 2,475 on
-SAPIEN, PyBullet and MuJoCo; total about 6,700 core-s (56 min on 2 cores), 8,400 with the
-SAPIEN runs. Only EF, to fit a 2-core CPU: adding DRQ-CMA roughly triples the training. The
-``sapien,pybullet`` mix (episodes alternating) is one ``train_sets`` entry away.
+seeds, two baselines) x 20 trials on SAPIEN, PyBullet and MuJoCo, about 11 x 20 x (1.45 + 7.8
++ 2.0) = 2,475 per scenario, twice that for ``basic`` and ``varied``; total about 9,100 core-s
+(76 min on 2 cores), 10,900 with the SAPIEN runs. Only EF, to fit a 2-core CPU: adding DRQ-CMA
+roughly triples the training. The ``sapien,pybullet`` mix (episodes alternating) is one
+``train_sets`` entry away.
 
 Measured (2026-12-24, the committed ``benchmarks/results/transfer``, SAPIEN runs and their
 SAPIEN evaluations reused from ``benchmarks/results/cpu``'s sweep): training 3,652 CPU-s on
@@ -233,8 +235,8 @@ PRESETS: dict[str, SweepPreset] = {
     ),
     # Trained on X, evaluated on Y, for each of the three engines: the "cpu" preset's training
     # (EF, the cheapest fusion method to train and the best on the cpu sweep) on SAPIEN, PyBullet
-    # and MuJoCo, each evaluated with 20 trials of basic on every engine. Sized in the module
-    # docstring (~63 of 150 min with the SAPIEN runs, ~47 without them).
+    # and MuJoCo, each evaluated with 20 trials of basic and varied on every engine. Sized and
+    # measured in the module docstring (103 min with the SAPIEN runs reused).
     "transfer": SweepPreset(
         name="transfer",
         train_preset="cpu-explore",
