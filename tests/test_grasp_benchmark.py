@@ -9,6 +9,7 @@ import json
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -349,9 +350,12 @@ def test_report_says_whether_each_fusion_method_beats_vision_alone_and_blind(tmp
     assert "| DRQ-EF | DRQ-SO |" in text and "| DRQ-EF | blind |" not in text
 
 
-def test_transfer_path_trains_every_set_and_evaluates_it_everywhere(tmp_path, monkeypatch) -> None:
-    """A fake sweep (jobs replaced, planning and report real): every training set, the mix
-    included, is evaluated on every engine with the trial variation, beside the baseline."""
+def _fake_transfer_sweep(
+    tmp_path, monkeypatch, succeeds, failure: str, **changes: Any
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Run a fake sweep (jobs replaced, planning and report real) of three seeds x 4 trials
+    whose evaluation succeeds where ``succeeds(spec)`` says, else fails with ``failure``;
+    returns results.json and the training specs."""
     seen: list[dict] = []
 
     def fake_train(spec):
@@ -359,25 +363,34 @@ def test_transfer_path_trains_every_set_and_evaluates_it_everywhere(tmp_path, mo
         return {"checkpoint": spec["run_dir"] + "/ckpt.pt", "curve": {"step": [], "value": []}}
 
     def fake_eval(spec):
-        # The known answer: a policy succeeds exactly on the engines it was trained on.
-        ok = spec["policy"] == "scripted" or spec["backend"] in spec["train_backend"].split("+")
-        outcome = "success" if ok else "dropped"
-        records = [{"outcome": outcome}] * spec["episodes"]
-        summary = {"success_rate": float(ok), "dropped_rate": 1.0 - ok, "broken_rate": 0.0}
-        return {"records": records, "summary": {**summary, "episodes": spec["episodes"]}}
+        ok = succeeds(spec)
+        records = [{"outcome": "success" if ok else failure}] * spec["episodes"]
+        rates = {f"{o}_rate": float(not ok and o == failure) for o in ("dropped", "broken")}
+        summary = {"success_rate": float(ok), **rates, "episodes": spec["episodes"]}
+        return {"records": records, "summary": summary}
 
     monkeypatch.setattr(sweep, "train_job", fake_train)
     monkeypatch.setattr(sweep, "eval_job", fake_eval)
-    preset = replace(
-        tiny_preset(),
-        seeds=(0, 1, 2),
-        video=False,
-        eval_episodes=4,
+    preset = replace(tiny_preset(), seeds=(0, 1, 2), video=False, eval_episodes=4, **changes)
+    run = Sweep(preset, tmp_path, "sapien", ["sapien", "pybullet"], isolate=False).run()
+    return json.loads(run.read_text()), seen
+
+
+def _trained_here(spec: dict[str, Any]) -> bool:
+    return spec["backend"] in spec["train_backend"].split("+")
+
+
+def test_transfer_path_trains_every_set_and_evaluates_it_everywhere(tmp_path, monkeypatch) -> None:
+    """Every training set, the mix included, is evaluated on every engine with the trial
+    variation, beside the baseline. The known answer: a policy succeeds exactly on the
+    engines it was trained on."""
+    results, seen = _fake_transfer_sweep(
+        tmp_path,
+        monkeypatch,
+        lambda spec: spec["policy"] == "scripted" or _trained_here(spec),
+        "dropped",
         eval_variation="trial",
         train_sets=("pybullet", "sapien,pybullet"),
-    )
-    results = json.loads(
-        Sweep(preset, tmp_path, "sapien", ["sapien", "pybullet"], isolate=False).run().read_text()
     )
     assert results["train_sets"] == ["sapien", "pybullet", "sapien+pybullet"]
     assert [s["backends"] for s in seen if "backends" in s] == [["sapien", "pybullet"]] * 3
@@ -507,29 +520,17 @@ def test_identical_training_curves_are_named_on_the_plot() -> None:
 def test_transfer_table_has_one_table_per_transfer_scenario(tmp_path, monkeypatch) -> None:
     """Known answers per scenario: trained policies succeed on `basic` everywhere and on
     `varied` only on the engine they were trained on; each scenario gets its own table."""
-
-    def fake_train(spec):
-        return {"checkpoint": spec["run_dir"] + "/ckpt.pt", "curve": {"step": [], "value": []}}
-
-    def fake_eval(spec):
-        home = spec["backend"] in spec["train_backend"].split("+")
-        ok = spec["policy"] in BASELINES or spec["scenario"] == "basic" or home
-        records = [{"outcome": "success" if ok else "broken"}] * spec["episodes"]
-        summary = {"success_rate": float(ok), "dropped_rate": 0.0, "broken_rate": 1.0 - ok}
-        return {"records": records, "summary": {**summary, "episodes": spec["episodes"]}}
-
-    monkeypatch.setattr(sweep, "train_job", fake_train)
-    monkeypatch.setattr(sweep, "eval_job", fake_eval)
-    preset = replace(
-        tiny_preset(),
-        seeds=(0, 1, 2),
-        video=False,
-        eval_episodes=4,
+    _fake_transfer_sweep(
+        tmp_path,
+        monkeypatch,
+        lambda spec: (
+            spec["policy"] in BASELINES or spec["scenario"] == "basic" or _trained_here(spec)
+        ),
+        "broken",
         scenarios=("basic", "varied"),
         train_sets=("pybullet",),
         train_set_scenarios=("basic", "varied"),
     )
-    Sweep(preset, tmp_path, "sapien", ["sapien", "pybullet"], isolate=False).run()
     write_report(tmp_path)
     text = (tmp_path / "transfer.md").read_text()
     basic, varied = text.split("## `basic`")[1].split("## `varied`")
