@@ -104,11 +104,11 @@ CPU_TRAIN_OVERRIDES: dict[str, Any] = {
     "eval_every": 0,
     "log_every": 100,
     "checkpoint_every": 500,
-    # Pinned: the costs above were measured in fp32 ("auto" would train in bf16 where
-    # the CPU has it natively, and a sweep's numbers would depend on the machine).
+    # Pinned: the costs in the module docstring were measured in fp32 ("auto" would train in
+    # bf16 where the CPU has it natively, and a sweep's numbers would depend on the machine).
     "precision": "fp32",
-    # Trained on the pose offsets it is evaluated on (the pilots below: the nominal
-    # pose alone taught one squeeze that broke the box at unseen offsets).
+    # Trained on the pose offsets it is evaluated on (the pilots in the module docstring: the
+    # nominal pose alone taught one squeeze that broke the box at unseen offsets).
     "env_kwargs": {"variation": "trial"},
 }
 """The ``cpu`` preset's TrainConfig overrides (on ``cpu-explore``), shared by ``transfer`` so

@@ -22,33 +22,28 @@ PATH_FIELDS = ("run_dir", "checkpoint", "video_path", "video")
 """Job and result fields that hold paths inside a results folder."""
 
 
-def _relative(value: Any, folder: Path) -> Any:
-    """``value`` as ``("<folder>", relative path)`` when it names a path inside ``folder``."""
+def _inside(value: Any, folder: Path) -> str | None:
+    """The path ``value`` relative to ``folder`` when it names a path inside it, else None."""
     if not isinstance(value, str):
-        return value
+        return None
     try:
-        return ("<folder>", str(Path(value).resolve().relative_to(folder.resolve())))
+        return str(Path(value).resolve().relative_to(folder.resolve()))
     except ValueError:
-        return value
+        return None
 
 
 def _moved(value: Any, source: Path, target: Path) -> Any:
     """A path inside ``source`` as the same path inside ``target``; anything else unchanged."""
-    relative = _relative(value, source)
-    if isinstance(relative, tuple):
-        return str(target / relative[1])
-    return value
+    relative = _inside(value, source)
+    return value if relative is None else str(target / relative)
 
 
 def _same_spec(job: dict[str, Any], done: dict[str, Any], source: Path, target: Path) -> bool:
-    # Through JSON both ways: the job file holds lists where the plan holds tuples.
-    planned = json.loads(json.dumps(job))
-    for key, value in planned.items():
+    # Through JSON: the job file holds lists where the plan holds tuples.
+    for key, value in json.loads(json.dumps(job)).items():
         recorded = done.get(key)
-        if key in PATH_FIELDS:
-            value, recorded = _relative(value, target), _relative(recorded, source)
-            value = list(value) if isinstance(value, tuple) else value
-            recorded = list(recorded) if isinstance(recorded, tuple) else recorded
+        if key in PATH_FIELDS:  # compared inside their own folders
+            value, recorded = _inside(value, target) or value, _inside(recorded, source) or recorded
         if value != recorded:
             return False
     return True
@@ -57,7 +52,7 @@ def _same_spec(job: dict[str, Any], done: dict[str, Any], source: Path, target: 
 def _take(sweep: Sweep, job: dict[str, Any], source: Path) -> bool:
     """Copy one finished job of ``source`` into ``sweep`` if its spec matches; True if taken."""
     path = source / "jobs" / f"{job['id']}.json"
-    if sweep._done(job["id"]) is not None or not path.is_file():
+    if sweep.done(job["id"]) is not None or not path.is_file():
         return False
     done = json.loads(path.read_text())
     if done.get("status") != "ok" or not _same_spec(job, done, source, sweep.out):
@@ -73,7 +68,7 @@ def _take(sweep: Sweep, job: dict[str, Any], source: Path) -> bool:
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(video, target)
     result = {k: _moved(v, source, sweep.out) for k, v in done.items() if k not in job}
-    sweep._record(job, {**result, "reused_from": str(source)})
+    sweep.record(job, {**result, "reused_from": str(source)})
     return True
 
 
@@ -87,12 +82,8 @@ def reuse_finished_jobs(sweep: Sweep, source: str | Path) -> list[str]:
     if source.resolve() == sweep.out.resolve():
         raise ValueError(f"--reuse: {source} is this sweep's own results folder")
     taken = [job["id"] for job in sweep.train_jobs() if _take(sweep, job, source)]
-    trained = {
-        job["id"]: result
-        for job in sweep.train_jobs()
-        if (result := sweep._done(job["id"])) is not None and result.get("status") == "ok"
-    }
-    taken += [job["id"] for job in sweep.eval_jobs(trained) if _take(sweep, job, source)]
+    evals = sweep.eval_jobs(sweep.finished_training())
+    taken += [job["id"] for job in evals if _take(sweep, job, source)]
     if taken:
         sweep.write_results()
     return taken

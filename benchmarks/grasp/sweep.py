@@ -379,7 +379,7 @@ class Sweep:
         return jobs
 
     # -- bookkeeping ---------------------------------------------------------------------
-    def _done(self, job_id: str) -> dict[str, Any] | None:
+    def done(self, job_id: str) -> dict[str, Any] | None:
         path = self.jobs_dir / f"{job_id}.json"
         if not path.is_file():
             return None
@@ -388,7 +388,15 @@ class Sweep:
             return None
         return result
 
-    def _record(self, job: dict[str, Any], result: dict[str, Any]) -> None:
+    def finished_training(self) -> dict[str, dict[str, Any]]:
+        """Training job id -> its recorded result, for the runs that finished ``ok``."""
+        return {
+            job["id"]: result
+            for job in self.train_jobs()
+            if (result := self.done(job["id"])) is not None and result.get("status") == "ok"
+        }
+
+    def record(self, job: dict[str, Any], result: dict[str, Any]) -> None:
         write_json_atomic(self.jobs_dir / f"{job['id']}.json", {**job, **result})
 
     def _recorded(self, job_id: str) -> dict[str, Any]:
@@ -469,18 +477,13 @@ class Sweep:
 
     def _run(self) -> Path:
         self._check_same_gel_model()
-        self._execute([j for j in self.train_jobs() if self._done(j["id"]) is None], "train")
-        trained = {
-            j["id"]: r
-            for j in self.train_jobs()
-            if (r := self._done(j["id"])) is not None and r.get("status") == "ok"
-        }
+        self._execute([j for j in self.train_jobs() if self.done(j["id"]) is None], "train")
         evals = []
-        for job in self.eval_jobs(trained):
-            if self._done(job["id"]) is not None:
+        for job in self.eval_jobs(self.finished_training()):
+            if self.done(job["id"]) is not None:
                 continue
             if job["policy"] not in BASELINES and job["checkpoint"] is None:
-                self._record(
+                self.record(
                     job,
                     {"status": "failed", "error": f"training run {job['train_id']} did not finish"},
                 )
@@ -495,7 +498,7 @@ class Sweep:
         bar = tqdm(total=len(jobs), desc=f"{kind} jobs", unit="job", position=0)
 
         def finished(job: dict[str, Any], result: dict[str, Any]) -> None:
-            self._record(job, result)
+            self.record(job, result)
             self.write_results()
             if result["status"] != "ok":
                 bar.write(f"{job['id']} failed: {result['error']}")
