@@ -237,6 +237,26 @@ def _sync() -> None:
         torch.cuda.synchronize()
 
 
+def cost_vs_reference(
+    cpu_rates: dict[str, list[float]], reference: str
+) -> dict[str, dict[str, float]]:
+    """Each method's update cost over ``reference``'s, per round (the reference's rate over the
+    method's, both timed in that round), as the median and range over the rounds.
+
+    The ratio within a round is steadier than the ratio of the medians: load from other
+    processes and the allocator's state move both methods of one round alike."""
+    ref = cpu_rates[reference]
+    out = {}
+    for method, rates in cpu_rates.items():
+        per_round = [r_ref / r for r_ref, r in zip(ref, rates, strict=True)]
+        out[method] = {
+            "median": statistics.median(per_round),
+            "min": min(per_round),
+            "max": max(per_round),
+        }
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--image-size", type=int, default=128, help="image side in pixels")
@@ -316,6 +336,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     cpu_median = {m: statistics.median(v) for m, v in cpu_rates.items()}
     ref = "sb3-default" if "sb3-default" in median else next(iter(median))
     same_net = "sb3-ef" if "sb3-ef" in median else ref
+    # Between our encoders: each update's CPU cost over EF's, round by round.
+    ef_cost = cost_vs_reference(cpu_rates, "ours-ef") if "ours-ef" in cpu_rates else {}
     rows = [
         {
             "method": m,
@@ -325,6 +347,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "vs_sb3_same_encoder": median[m] / median[same_net],
             "cpu_vs_sb3_default": cpu_median[m] / cpu_median[ref],
             "cpu_vs_sb3_same_encoder": cpu_median[m] / cpu_median[same_net],
+            "cpu_cost_vs_ours_ef": ef_cost.get(m),
         }
         for m in median
     ]
@@ -356,13 +379,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "`precision='bf16'` (encoder under bfloat16 autocast), other rows float32",
         "",
         "| method | updates/s (wall) | updates/CPU-s | vs SB3 default (wall / CPU) "
-        "| vs SB3 with our EF encoder (wall / CPU) |",
-        "|---|---:|---:|---:|---:|",
+        "| vs SB3 with our EF encoder (wall / CPU) | CPU cost / ours-ef (median [range] of "
+        "rounds) |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     md += [
         f"| {r['method']} | {r['updates_per_s']:.3f} | {r['updates_per_cpu_s']:.3f} | "
         f"{r['vs_sb3_default']:.2f}x / {r['cpu_vs_sb3_default']:.2f}x | "
-        f"{r['vs_sb3_same_encoder']:.2f}x / {r['cpu_vs_sb3_same_encoder']:.2f}x |"
+        f"{r['vs_sb3_same_encoder']:.2f}x / {r['cpu_vs_sb3_same_encoder']:.2f}x | "
+        f"{_cost_cell(r['cpu_cost_vs_ours_ef'])} |"
         for r in rows
     ]
     md += [
@@ -390,6 +415,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     (out / f"bench_agent_{size}.json").write_text(json.dumps(result, indent=2))
     (out / f"bench_agent_{size}.md").write_text(table)
     return result
+
+
+def _cost_cell(cost: dict[str, float] | None) -> str:
+    if cost is None:
+        return "-"
+    return f"{cost['median']:.2f}x [{cost['min']:.2f}-{cost['max']:.2f}]"
 
 
 if __name__ == "__main__":

@@ -134,6 +134,13 @@ class Run:
         self.backend_seconds += self.timed.seconds
         self.backend_steps += self.timed.steps
 
+    def clear(self) -> None:
+        """Forget every figure so far (after the warm-up episodes)."""
+        self.env_seconds, self.env_steps = 0.0, 0
+        self.backend_seconds, self.backend_steps = 0.0, 0
+        for timer in self.sensor_timers.values():
+            timer.seconds = 0.0
+
     def summary(self) -> dict[str, Any]:
         per_step = self.env_seconds / max(1, self.env_steps)
         per_backend = self.backend_seconds / max(1, self.backend_steps)
@@ -155,9 +162,24 @@ class Run:
         }
 
 
-def alternate(runs: dict[str, Run], episodes: int, max_steps: int | None) -> dict[str, Any]:
+#: Seeds of the untimed warm-up episodes, apart from the timed ones (0, 1, ...).
+WARMUP_SEED = 1_000_000
+
+
+def alternate(
+    runs: dict[str, Run], episodes: int, max_steps: int | None, warmup_episodes: int = 1
+) -> dict[str, Any]:
     """Run the envs of ``runs`` alternately, episode by episode on the same seeds (so a busy
-    machine slows them alike); each one's summary under its name, envs closed."""
+    machine slows them alike); each one's summary under its name, envs closed.
+
+    Each env first runs ``warmup_episodes`` untimed: the first steps of a process load the
+    compiled kernels from their cache and fill lazy caches, which would otherwise count
+    against whichever set runs first."""
+    for ep in range(warmup_episodes):
+        for run in runs.values():
+            run.episode(WARMUP_SEED + ep, max_steps)
+    for run in runs.values():
+        run.clear()
     for ep in range(episodes):
         for run in runs.values():
             run.episode(ep, max_steps)
@@ -175,6 +197,7 @@ def measure(
     renderer: str,
     sensors: Sequence[str],
     max_steps: int | None = None,
+    warmup_episodes: int = 1,
 ) -> dict[str, Any]:
     """Default set and ``sensors`` alternately over the same seeds; both summaries."""
     runs = {
@@ -182,7 +205,7 @@ def measure(
         "selected": Run(backend, sensors, image_size, renderer),
     }
     out = {"backend": backend, "renderer": renderer, "image_size": image_size}
-    out |= alternate(runs, episodes, max_steps)
+    out |= alternate(runs, episodes, max_steps, warmup_episodes)
     out["selected_sensors"] = list(sensors)
     out["cost_ratio_selected_to_default"] = (
         out["selected"]["env_ms_per_step"] / out["default"]["env_ms_per_step"]
@@ -205,6 +228,7 @@ def measure_variants(
     sensors: Sequence[str],
     max_steps: int | None = None,
     compare: str = "surfaces",
+    warmup_episodes: int = 1,
 ) -> dict[str, Any]:
     """``sensors`` in the two settings of ``VARIANTS[compare]``, alternately over the same
     seeds; both summaries and the first / second ratios."""
@@ -214,7 +238,7 @@ def measure_variants(
         second: Run(backend, sensors, image_size, renderer, **second_kwargs),
     }
     out: dict[str, Any] = {"backend": backend, "renderer": renderer, "image_size": image_size}
-    out |= alternate(runs, episodes, max_steps)
+    out |= alternate(runs, episodes, max_steps, warmup_episodes)
     out["sensors"] = list(sensors)
     out["variants"] = [first, second]
     a, b = out[first], out[second]
@@ -297,6 +321,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--max-steps", type=int, default=None, help="cap steps per episode")
     parser.add_argument(
+        "--warmup-episodes", type=int, default=1,
+        help="untimed episodes per env before the timed ones (>= 0)",
+    )  # fmt: skip
+    parser.add_argument(
         "--compare",
         choices=sorted(VARIANTS),
         default=None,
@@ -308,6 +336,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.warmup_episodes < 0:
+        parser.error(f"--warmup-episodes must be >= 0, got {args.warmup_episodes}")
     if args.sensors == "all":
         sensors = sensor_names_with_distinct_keys()
     elif args.sensors == "default":
@@ -324,9 +354,18 @@ def main(argv: list[str] | None = None) -> int:
                 sensors,
                 args.max_steps,
                 args.compare,
+                args.warmup_episodes,
             )
             if args.compare
-            else measure(b, args.episodes, args.image_size, args.renderer, sensors, args.max_steps)
+            else measure(
+                b,
+                args.episodes,
+                args.image_size,
+                args.renderer,
+                sensors,
+                args.max_steps,
+                args.warmup_episodes,
+            )
             for b in args.backends
         ]
     except ValueError as err:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from benchmarks import bench_env
 
 
@@ -41,3 +43,15 @@ def test_bench_env_compares_the_gel_models(tmp_path, capsys) -> None:
     run = bench_env.Run("sapien", bench_env.DEFAULT_SENSORS, 32, "numpy", gel_model="proximity")
     assert run.env.sensors.sensors[1].spec.gel_model == "proximity"
     run.env.close()
+
+
+def test_bench_env_times_no_warm_up_step_and_refuses_a_negative_warm_up(tmp_path, capsys) -> None:
+    # Two warm-up episodes of one step each run first; only the timed episode's step counts.
+    assert run_one_step(tmp_path, "--sensors", "gel_depth,proprio", "--warmup-episodes", "2") == 0
+    rows = json.loads((tmp_path / "bench_env.json").read_text())
+    assert rows[0]["selected"]["env_steps"] == 1 and rows[0]["default"]["env_steps"] == 1
+    assert rows[0]["selected"]["sensor_ms_per_env_step"]["proprio"] > 0
+    with pytest.raises(SystemExit) as refused:
+        run_one_step(tmp_path, "--warmup-episodes", "-1")
+    assert refused.value.code == 2
+    assert "--warmup-episodes must be >= 0, got -1" in capsys.readouterr().err

@@ -172,6 +172,19 @@ def test_bench_agent_reads_encoder_settings_and_refuses_bad_ones() -> None:
         encoder_spec("csca:num_blocks")
 
 
+def test_bench_agent_cost_over_ef_is_taken_round_by_round() -> None:
+    # Known answers: EF's rate over the method's in each round, median and range; a round
+    # where both slow down alike leaves the ratio unchanged.
+    from benchmarks.bench_agent import cost_vs_reference
+
+    rates = {"ours-ef": [10.0, 5.0, 8.0], "ours-csca": [4.0, 2.5, 2.0]}
+    cost = cost_vs_reference(rates, "ours-ef")
+    assert cost["ours-csca"] == {"median": 2.5, "min": 2.0, "max": 4.0}
+    assert cost["ours-ef"] == {"median": 1.0, "min": 1.0, "max": 1.0}
+    with pytest.raises(ValueError):  # rounds missing for one method
+        cost_vs_reference({"ours-ef": [1.0, 2.0], "ours-lf": [1.0]}, "ours-ef")
+
+
 def test_csca_encoder_equals_the_composed_modules_with_fixed_weights() -> None:
     """The whole encoder (pooled tokens, folded value projections, both directions batched,
     the fused mixing) gives the embedding and gradients of the same weights run through the

@@ -70,6 +70,35 @@ def test_the_indentation_carries_the_force_exactly() -> None:
     assert not indentation_m(np.full((4, 4), np.inf), 5.0, k, PIXEL_AREA).any()
 
 
+def test_a_pad_without_force_reads_zero_and_is_not_rendered(monkeypatch) -> None:
+    # Both pads over the same flat face; only the left one carries force. The right pad's
+    # half is zero (no force, no image) and its depth is never rendered; the left half is the
+    # image of the left pad rendered with both.
+    from tactile_core.sensors import gel_depth
+
+    rendered: list[tuple[int, ...]] = []
+    real = gel_depth.pad_depths_m
+
+    def spy(scene, state, pads, sensor):  # type: ignore[no-untyped-def]
+        rendered.append(tuple(pads))
+        return real(scene, state, pads, sensor)
+
+    mesh = flat_face()
+    (sensor,) = build_sensors([GelDepthSpec(gel_model="indentation")], SensorContext(64))
+    sensor.bind(pad_scene(mesh))
+    both = pad_state(mesh, right=np.eye(4), pad_forces_n=(3.0, 3.0))
+    pressed_both = sensor.observe(both)[0]
+    monkeypatch.setattr(gel_depth, "pad_depths_m", spy)
+    left_only = sensor.observe(pad_state(mesh, right=np.eye(4), pad_forces_n=(3.0, 0.0)))[0]
+    assert rendered == [(0,)]
+    assert (left_only[:, :32] == pressed_both[:, :32]).all() and pressed_both[:, :32].min() > 0
+    assert not left_only[:, 32:].any()
+    rendered.clear()
+    for forces in ((0.0, 0.0), (-1.0, math.nan)):
+        assert not sensor.observe(pad_state(mesh, right=np.eye(4), pad_forces_n=forces)).any()
+    assert rendered == [(), ()]
+
+
 def test_a_flat_face_reads_uniform_and_in_proportion_to_the_force() -> None:
     means = []
     for force in (0.5, 1.0, 2.0, 5.0, 8.0):

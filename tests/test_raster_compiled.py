@@ -236,6 +236,16 @@ def test_label_image_matches_numpy_zbuffer(seed: int, monkeypatch: pytest.Monkey
     assert keys[0].tobytes() == want_keys.tobytes()
 
 
+def test_shared_codes_match_numpy() -> None:
+    rng = np.random.default_rng(12)
+    corners = np.ascontiguousarray(rng.integers(0, 300, (3, 900)))
+    codes = rng.integers(0, 256, 300).astype(np.uint8)
+    got = kernels.shared_codes(corners, codes)
+    want = codes[corners[0]] & codes[corners[1]] & codes[corners[2]]
+    assert got.dtype == np.uint8 and got.tobytes() == want.tobytes()
+    assert 0 < np.count_nonzero(want) < len(want)  # both outcomes occur
+
+
 def test_near_faces_and_ortho_corners_match_numpy() -> None:
     rng = np.random.default_rng(11)
     n_v, n_f = 400, 700

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
@@ -29,8 +30,8 @@ class TetMesh:
     def tet_volumes(self, vertices: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """Signed volumes (m^3) of every tetrahedron, at rest or for given node positions."""
         v = self.vertices if vertices is None else vertices
-        a, b, c, d = (v[self.tets[:, i]] for i in range(4))
-        return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
+        tets = np.ascontiguousarray(self.tets, dtype=np.int64)
+        return _tet_volumes(np.ascontiguousarray(v, dtype=np.float64), tets)
 
     def volume(self, vertices: NDArray[np.float64] | None = None) -> float:
         return float(self.tet_volumes(vertices).sum())
@@ -100,3 +101,22 @@ def save_tet_mesh(path: str | Path, mesh: TetMesh) -> Path:
     with open(path, "wb") as f:
         np.savez(f, vertices=mesh.vertices, tets=mesh.tets)
     return path
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _tet_volumes(v, tets):  # type: ignore[no-untyped-def]
+    """``(b - a) x (c - a) . (d - a) / 6`` per tetrahedron, term for term as ``np.cross`` and
+    ``np.einsum("ij,ij->i", ...)`` computed it here (numpy 2, x86-64), the dot product summed
+    as ``(x0 g0 + x2 g2) + x1 g1``. Compiled because the env judges every step's volume and
+    numpy's per-call cost was most of it at a few hundred tetrahedra."""
+    out = np.empty(tets.shape[0])
+    for t in range(tets.shape[0]):
+        a, b, c, d = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
+        e0, e1, e2 = v[b, 0] - v[a, 0], v[b, 1] - v[a, 1], v[b, 2] - v[a, 2]
+        f0, f1, f2 = v[c, 0] - v[a, 0], v[c, 1] - v[a, 1], v[c, 2] - v[a, 2]
+        g0, g1, g2 = v[d, 0] - v[a, 0], v[d, 1] - v[a, 1], v[d, 2] - v[a, 2]
+        x0 = e1 * f2 - e2 * f1
+        x1 = e2 * f0 - e0 * f2
+        x2 = e0 * f1 - e1 * f0
+        out[t] = (x0 * g0 + x2 * g2 + x1 * g1) / 6.0
+    return out

@@ -269,15 +269,20 @@ class GelDepthSensor(SensorBase):
 
     def float_image(self, state: BackendState) -> NDArray[np.float32]:
         """(rows, cols) float32 in [0, 1]: the pads side by side."""
-        depths = pad_depths_m(self._bound(), state, self.spec.pads, self.pad_sensor)
+        pads = self.spec.pads
         # Noise (if any) is drawn left pad first, as TactileSensor.render_pair does.
         if self.spec.gel_model == "proximity":
+            depths = pad_depths_m(self._bound(), state, pads, self.pad_sensor)
             return np.hstack([self.pad_sensor.normalise(d) for d in depths])
+        # No force, no image: a pad that carries none reads zero whatever is over it, so it is
+        # not rendered (most steps of an episode that never touches the object).
+        forces = {i: float(state.pad_forces_n[i]) for i in pads}
+        pressed = tuple(i for i in pads if forces[i] > 0.0)
+        depths = pad_depths_m(self._bound(), state, pressed, self.pad_sensor)
+        rendered = dict(zip(pressed, depths, strict=True))
+        nothing = np.full((self.pad_sensor.view.rows, self.pad_sensor.view.cols), np.inf)
         return np.hstack(
-            [
-                self.indentation_image(d, float(state.pad_forces_n[i]))
-                for i, d in zip(self.spec.pads, depths, strict=True)
-            ]
+            [self.indentation_image(rendered.get(i, nothing), forces[i]) for i in pads]
         )
 
     def indentation_image(self, depth_m: NDArray[np.float64], force_n: float) -> NDArray:

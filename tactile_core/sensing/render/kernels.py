@@ -261,6 +261,17 @@ def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf):
 
 
 @_jit
+def shared_codes(corners, codes):
+    """The pre-cull bits that all three corners of each face (3, F) share (uint8): one pass
+    instead of numpy's three gathers and two ands over every face."""
+    n = corners.shape[1]
+    out = np.empty(n, np.uint8)
+    for f in range(n):
+        out[f] = codes[corners[0, f]] & codes[corners[1, f]] & codes[corners[2, f]]
+    return out
+
+
+@_jit
 def near_faces(corners, shared, mask, n_vertices):
     """The faces (3, F) none of whose pre-cull bits ``mask`` all three corners share, their
     corners renumbered over the vertices they use, and those vertices (ascending)."""

@@ -276,7 +276,7 @@ def ortho_depth_frames(
         view.z_far_m + _PRECULL_MARGIN_M,
     )
     corners = _corner_rows(faces)
-    shared = code[corners[0]] & code[corners[1]] & code[corners[2]]
+    shared = kernels.shared_codes(corners, code)
     pxs, pys, zs, images = [], [], [], []
     for i in range(n):
         rows, near = kernels.near_faces(corners, shared, 3 << (2 * i), len(vertices))
