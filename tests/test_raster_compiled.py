@@ -236,14 +236,57 @@ def test_label_image_matches_numpy_zbuffer(seed: int, monkeypatch: pytest.Monkey
     assert keys[0].tobytes() == want_keys.tobytes()
 
 
-def test_shared_codes_match_numpy() -> None:
-    rng = np.random.default_rng(12)
-    corners = np.ascontiguousarray(rng.integers(0, 300, (3, 900)))
-    codes = rng.integers(0, 256, 300).astype(np.uint8)
-    got = kernels.shared_codes(corners, codes)
-    want = codes[corners[0]] & codes[corners[1]] & codes[corners[2]]
-    assert got.dtype == np.uint8 and got.tobytes() == want.tobytes()
-    assert 0 < np.count_nonzero(want) < len(want)  # both outcomes occur
+def _reference_projection(view, vertices, faces, face_ids):  # type: ignore[no-untyped-def]
+    """_projected_corners's numpy formulation when nothing crosses the near plane."""
+    m = view.world_to_camera
+    rotated = vertices @ m[:3, :3].T
+    cam_x, cam_y, cam_z = (rotated[:, k] + m[k, 3] for k in range(3))
+    zc = cam_z[faces.T]
+    zmax = np.maximum(np.maximum(zc[0], zc[1]), zc[2])
+    zmin = np.minimum(np.minimum(zc[0], zc[1]), zc[2])
+    keep = np.flatnonzero((zmax >= view.near_m) & (zmin <= view.far_m))
+    assert not (zmin[keep] < view.near_m).any()  # the case this reference covers
+    faces, ids = faces[keep], face_ids[keep]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_zv = 1.0 / cam_z
+        pxv = view.fx * cam_x * inv_zv + (view.cx - 0.5)
+        pyv = view.fy * cam_y * inv_zv + (view.cy - 0.5)
+    corners = np.ascontiguousarray(faces.T)
+    return (*(np.take(v, corners) for v in (pxv, pyv, inv_zv)), ids)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_perspective_projection_matches_numpy_bit_for_bit(seed: int) -> None:
+    rng = np.random.default_rng(300 + seed)
+    pose = np.eye(4)
+    pose[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    pose[:3, 3] = rng.normal(scale=0.1, size=3)
+    view = raster.PinholeView(
+        width=64, height=64, fx=55.0, fy=55.0, cx=32.0, cy=32.0, near_m=0.05, far_m=2.0,
+        world_to_camera=pose,
+    )  # fmt: skip
+    # Triangles in front of the near plane, a share of them beyond the far plane or across it.
+    n = 400
+    cam = rng.uniform([-0.8, -0.8, 0.3], [0.8, 0.8, 2.4], (n, 3))
+    cam = (cam[:, None, :] + rng.normal(scale=0.1, size=(n, 3, 3))).reshape(-1, 3)
+    cam[:, 2] = np.maximum(cam[:, 2], 0.06)
+    inv = np.linalg.inv(pose)
+    vertices = cam @ inv[:3, :3].T + inv[:3, 3]
+    faces = np.arange(3 * n).reshape(n, 3)
+    ids = rng.integers(1, 3, n)
+    got = raster._projected_corners(view, vertices, faces, ids, False)
+    want = _reference_projection(view, vertices, faces, ids)
+    assert got is not None and 0 < len(want[3]) < n
+    for g, w in zip(got, want, strict=True):
+        assert g.shape == w.shape and g.tobytes() == w.tobytes()
+    # A face across the near plane: the compiled pass hands the soup to the numpy clipping.
+    cam[:3, 2] = (0.01, 0.5, 0.5)
+    vertices = cam @ inv[:3, :3].T + inv[:3, 3]
+    rotated = vertices @ pose[:3, :3].T
+    xyz = [np.ascontiguousarray(rotated[:, k] + pose[k, 3]) for k in range(3)]
+    corners = np.ascontiguousarray(faces.T)
+    *_, clip = kernels.perspective_corners(*xyz, corners, ids, 0.05, 2.0, 55.0, 55.0, 32.0, 32.0)
+    assert clip
 
 
 def test_near_faces_and_ortho_corners_match_numpy() -> None:
@@ -251,12 +294,19 @@ def test_near_faces_and_ortho_corners_match_numpy() -> None:
     n_v, n_f = 400, 700
     faces = rng.integers(0, n_v, (n_f, 3))
     corners = np.ascontiguousarray(faces.T)
-    shared = rng.integers(0, 16, n_f).astype(np.uint8)
-    rows, near = kernels.near_faces(corners, shared, 3 << 2, n_v)
-    want = faces[(shared & np.uint8(3 << 2)) == 0]
-    want_rows = np.unique(want)
-    np.testing.assert_array_equal(rows, want_rows)
-    np.testing.assert_array_equal(rows[near.T], want)  # the same faces, renumbered
+    codes = rng.integers(0, 64, n_v).astype(np.uint8)  # three views' bits
+    shared = codes[corners[0]] & codes[corners[1]] & codes[corners[2]]
+    all_rows, all_near, row_starts, face_starts = kernels.near_faces(corners, codes, 3, n_v)
+    for i in range(3):
+        rows = all_rows[row_starts[i] : row_starts[i + 1]]
+        near = all_near[:, face_starts[i] : face_starts[i + 1]]
+        want = faces[(shared & np.uint8(3 << (2 * i))) == 0]  # in the faces' order
+        assert 0 < len(want) < n_f
+        np.testing.assert_array_equal(rows, np.unique(want))
+        np.testing.assert_array_equal(rows[near.T], want)  # the same faces, renumbered
+    i = 1
+    rows = all_rows[row_starts[i] : row_starts[i + 1]]
+    near = all_near[:, face_starts[i] : face_starts[i + 1]]
     view = raster.OrthoView(32, 16, 0.02, 0.04, -0.01, 0.003)
     xyz = rng.uniform([-0.015, -0.025, -0.015], [0.015, 0.025, 0.006], (len(rows), 3))
     # A third of the vertices on the last column's centres, a third on the first row's: the
@@ -286,3 +336,8 @@ def test_sensing_surface_vertices_match_scipys_sparse_product() -> None:
         want = np.asarray(surface._matrix @ nodes[:n])
         got = surface.vertices(nodes)
         assert got.shape == want.shape and got.tobytes() == want.tobytes()
+        # Other widths than points take the kernel's general loop: the same sums.
+        m = surface._matrix
+        wide = rng.normal(size=(n, 5))
+        got = kernels.csr_matvecs(m.indptr, m.indices, m.data, wide)
+        assert got.tobytes() == np.asarray(m @ wide).tobytes()

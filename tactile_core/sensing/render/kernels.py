@@ -261,46 +261,55 @@ def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf):
 
 
 @_jit
-def shared_codes(corners, codes):
-    """The pre-cull bits that all three corners of each face (3, F) share (uint8): one pass
-    instead of numpy's three gathers and two ands over every face."""
+def near_faces(corners, codes, n_views, n_vertices):
+    """Per view, the faces (3, F) whose three corners share none of its two pre-cull bits
+    (``codes``: two bits per view and vertex, uint8), their corners renumbered over the
+    vertices they use, and those vertices (ascending): every view's in one pass over the
+    faces. Returns ``(rows, near, row_starts, face_starts)``: view i's vertices are
+    ``rows[row_starts[i]:row_starts[i + 1]]`` and its faces the columns
+    ``face_starts[i]:face_starts[i + 1]`` of ``near``."""
     n = corners.shape[1]
-    out = np.empty(n, np.uint8)
+    used = np.zeros((n_views, n_vertices), np.bool_)
+    counts = np.zeros(n_views, np.int64)
     for f in range(n):
-        out[f] = codes[corners[0, f]] & codes[corners[1, f]] & codes[corners[2, f]]
-    return out
-
-
-@_jit
-def near_faces(corners, shared, mask, n_vertices):
-    """The faces (3, F) none of whose pre-cull bits ``mask`` all three corners share, their
-    corners renumbered over the vertices they use, and those vertices (ascending)."""
-    n = corners.shape[1]
-    used = np.zeros(n_vertices, np.bool_)
-    count = 0
+        a, b, c = corners[0, f], corners[1, f], corners[2, f]
+        shared = codes[a] & codes[b] & codes[c]
+        for i in range(n_views):
+            if shared & (3 << (2 * i)) == 0:
+                counts[i] += 1
+                used[i, a] = True
+                used[i, b] = True
+                used[i, c] = True
+    remap = np.empty((n_views, n_vertices), np.int64)
+    row_starts = np.zeros(n_views + 1, np.int64)
+    for i in range(n_views):
+        k = 0
+        for v in range(n_vertices):
+            if used[i, v]:
+                remap[i, v] = k
+                k += 1
+        row_starts[i + 1] = row_starts[i] + k
+    rows = np.empty(row_starts[n_views], np.int64)
+    for i in range(n_views):
+        k = row_starts[i]
+        for v in range(n_vertices):
+            if used[i, v]:
+                rows[k] = v
+                k += 1
+    face_starts = np.zeros(n_views + 1, np.int64)
+    for i in range(n_views):
+        face_starts[i + 1] = face_starts[i] + counts[i]
+    near = np.empty((3, face_starts[n_views]), np.int64)
+    filled = face_starts[:n_views].copy()
     for f in range(n):
-        if shared[f] & mask == 0:
-            count += 1
-            for c in range(3):
-                used[corners[c, f]] = True
-    remap = np.empty(n_vertices, np.int64)
-    n_rows = 0
-    for v in range(n_vertices):
-        if used[v]:
-            remap[v] = n_rows
-            n_rows += 1
-    rows = np.empty(n_rows, np.int64)
-    for v in range(n_vertices):
-        if used[v]:
-            rows[remap[v]] = v
-    out = np.empty((3, count), np.int64)
-    k = 0
-    for f in range(n):
-        if shared[f] & mask == 0:
-            for c in range(3):
-                out[c, k] = remap[corners[c, f]]
-            k += 1
-    return rows, out
+        shared = codes[corners[0, f]] & codes[corners[1, f]] & codes[corners[2, f]]
+        for i in range(n_views):
+            if shared & (3 << (2 * i)) == 0:
+                k = filled[i]
+                for c in range(3):
+                    near[c, k] = remap[i, corners[c, f]]
+                filled[i] = k + 1
+    return rows, near, row_starts, face_starts
 
 
 @_jit
@@ -354,12 +363,63 @@ def ortho_corners(x, y, z, faces, rows, cols, width_m, length_m, z_near, z_far):
 
 
 @_jit
+def perspective_corners(cam_x, cam_y, cam_z, corners, face_ids, near, far, fx, fy, cx, cy):
+    """The faces (3, F) that reach the depth range [near, far] of a pinhole camera, projected:
+    ``(px, py, 1/z, ids, clip)``, corner arrays (3, T) in pixel units (centres at integers).
+
+    ``raster._projected_corners``'s depth cull and per-vertex projection, term for term
+    (``fx * x * (1 / z) + (cx - 0.5)``); ``clip`` is True when a kept face reaches in front
+    of the near plane, and then nothing else is returned (that case is clipped in numpy)."""
+    n = corners.shape[1]
+    keep = np.empty(n, np.bool_)
+    count = 0
+    for f in range(n):
+        z0, z1, z2 = cam_z[corners[0, f]], cam_z[corners[1, f]], cam_z[corners[2, f]]
+        zmax = _max(_max(z0, z1), z2)
+        zmin = _min(_min(z0, z1), z2)
+        keep[f] = zmax >= near and zmin <= far
+        if keep[f]:
+            count += 1
+            if zmin < near:
+                empty = np.empty((3, 0))
+                return empty, empty, empty, np.empty(0, np.int64), True
+    px = np.empty((3, count))
+    py = np.empty((3, count))
+    inv_z = np.empty((3, count))
+    ids = np.empty(count, np.int64)
+    sx, sy = cx - 0.5, cy - 0.5
+    k = 0
+    for f in range(n):
+        if keep[f]:
+            for c in range(3):
+                v = corners[c, f]
+                w = 1.0 / cam_z[v]
+                inv_z[c, k] = w
+                px[c, k] = fx * cam_x[v] * w + sx
+                py[c, k] = fy * cam_y[v] * w + sy
+            ids[k] = face_ids[f]
+            k += 1
+    return px, py, inv_z, ids, False
+
+
+@_jit
 def csr_matvecs(indptr, indices, data, x):
-    """``A @ x`` of a CSR matrix (indptr, indices, data) and a dense (N, 3) ``x``, summed
-    entry by entry in the matrix's order, as scipy's ``csr_matvecs`` does."""
+    """``A @ x`` of a CSR matrix (indptr, indices, data) and a dense (N, k) ``x``, summed
+    entry by entry in the matrix's order, as scipy's ``csr_matvecs`` does (from zero)."""
     n_rows = len(indptr) - 1
     n_vecs = x.shape[1]
     y = np.zeros((n_rows, n_vecs))
+    if n_vecs == 3:  # points: the three sums in registers, about 3x faster
+        for i in range(n_rows):
+            s0, s1, s2 = 0.0, 0.0, 0.0
+            for jj in range(indptr[i], indptr[i + 1]):
+                j = indices[jj]
+                a = data[jj]
+                s0 += a * x[j, 0]
+                s1 += a * x[j, 1]
+                s2 += a * x[j, 2]
+            y[i, 0], y[i, 1], y[i, 2] = s0, s1, s2
+        return y
     for i in range(n_rows):
         for jj in range(indptr[i], indptr[i + 1]):
             j = indices[jj]

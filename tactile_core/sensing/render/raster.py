@@ -275,13 +275,15 @@ def ortho_depth_frames(
         view.z_near_m - _PRECULL_MARGIN_M,
         view.z_far_m + _PRECULL_MARGIN_M,
     )
-    corners = _corner_rows(faces)
-    shared = kernels.shared_codes(corners, code)
+    all_rows, all_near, row_starts, face_starts = kernels.near_faces(
+        _corner_rows(faces), code, n, len(vertices)
+    )
     pxs, pys, zs, images = [], [], [], []
     for i in range(n):
-        rows, near = kernels.near_faces(corners, shared, 3 << (2 * i), len(vertices))
+        near = all_near[:, face_starts[i] : face_starts[i + 1]]
         if not near.shape[1]:
             continue
+        rows = all_rows[row_starts[i] : row_starts[i + 1]]
         m = mats[i]
         # The same numbers as moving every vertex (vertices @ R.T + t), on the rows needed;
         # the translation added column by column (the same sums).
@@ -413,6 +415,14 @@ def _projected_corners(
     m = view.world_to_camera
     rotated = vertices @ m[:3, :3].T
     cam_x, cam_y, cam_z = (rotated[:, k] + m[k, 3] for k in range(3))
+    if not cull_back_faces:
+        # The usual case in one compiled pass: nothing crosses the near plane.
+        px, py, inv_z, ids, clip = kernels.perspective_corners(
+            cam_x, cam_y, cam_z, _corner_rows(faces), np.ascontiguousarray(face_ids, np.int64),
+            view.near_m, view.far_m, view.fx, view.fy, view.cx, view.cy,
+        )  # fmt: skip
+        if not clip:
+            return (px, py, inv_z, ids) if len(ids) else None
     zc = cam_z[faces.T]  # (3, F)
     zmax = np.maximum(np.maximum(zc[0], zc[1]), zc[2])
     zmin = np.minimum(np.minimum(zc[0], zc[1]), zc[2])
