@@ -70,6 +70,52 @@ def test_the_indentation_carries_the_force_exactly() -> None:
     assert not indentation_m(np.full((4, 4), np.inf), 5.0, k, PIXEL_AREA).any()
 
 
+def numpy_indentation_m(
+    depth_m: np.ndarray, force_n: float, stiffness_pa_per_m: float, pixel_area_m2: float
+) -> np.ndarray:
+    """The vectorised formulation the compiled one replaced (its specification)."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    out = np.zeros_like(depth)
+    finite = np.isfinite(depth)
+    if not (force_n > 0.0) or not finite.any():
+        return out
+    heights = depth[finite] - depth[finite].min()
+    target = float(force_n) / (stiffness_pa_per_m * pixel_area_m2)
+    ordered = np.sort(heights)
+    below = np.cumsum(ordered)
+    carried = np.arange(1, len(ordered) + 1) * ordered - below
+    m = max(1, int(np.searchsorted(carried, target, side="left")))
+    c = (target + below[m - 1]) / m
+    out[finite] = np.maximum(0.0, c - heights)
+    return out
+
+
+def test_the_compiled_indentation_is_the_numpy_formulation_bit_for_bit() -> None:
+    rng = np.random.default_rng(8)
+    k = 125_000.0 / 0.003
+    depths = []
+    for rows, cols in ((64, 32), (128, 64), (3, 5), (1, 1)):
+        depth = rng.uniform(0.001, 0.003, (rows, cols))
+        depth[rng.random((rows, cols)) < 0.4] = np.inf
+        depths.append(depth)
+    ties = np.round(rng.uniform(0.001, 0.002, (64, 32)), 4)  # many equal heights
+    ties[:, :10] = -np.inf  # non-finite on the other side too
+    depths += [ties, np.full((8, 8), 0.002), np.full((8, 8), np.inf), ties.T]  # .T: not C-order
+    for depth in depths:
+        # From a touch to more than every pixel can carry below the farthest height.
+        for force in (1e-9, 0.01, 0.3, 2.0, 9.0, 60.0, 1e6, 0.0, -1.0, math.nan):
+            got = indentation_m(depth, force, k, PIXEL_AREA)
+            want = numpy_indentation_m(depth, force, k, PIXEL_AREA)
+            assert got.shape == want.shape and got.tobytes() == want.tobytes(), (depth.shape, force)
+    # Forces whose target sums equal the carried sums exactly: the search's tie rule.
+    depth = np.array([[0.004, 0.001], [0.002, 0.004]])
+    heights = np.sort(depth.ravel() - 0.001)
+    carried = np.arange(1, 5) * heights - np.cumsum(heights)
+    for force in carried[1:]:
+        got = indentation_m(depth, force, 1.0, 1.0)
+        assert got.tobytes() == numpy_indentation_m(depth, force, 1.0, 1.0).tobytes(), force
+
+
 def test_a_pad_without_force_reads_zero_and_is_not_rendered(monkeypatch) -> None:
     # Both pads over the same flat face; only the left one carries force. The right pad's
     # half is zero (no force, no image) and its depth is never rendered; the left half is the

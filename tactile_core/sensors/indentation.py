@@ -24,6 +24,7 @@ by the object's own flattening in the engine; no force, no image.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -39,19 +40,49 @@ def indentation_m(
     force exactly: ``stiffness * pixel_area * u.sum() == force_n``. Zero everywhere for
     ``force_n <= 0`` (or NaN) or when no surface is over the pad.
     """
-    depth = np.asarray(depth_m, dtype=np.float64)
-    out = np.zeros_like(depth)
-    finite = np.isfinite(depth)
-    if not (force_n > 0.0) or not finite.any():
-        return out
-    heights = depth[finite] - depth[finite].min()
+    depth = np.ascontiguousarray(depth_m, dtype=np.float64)
+    flat = depth.reshape(-1)
+    finite = flat[np.isfinite(flat)]
+    if not (force_n > 0.0) or not len(finite):
+        return np.zeros_like(depth)
+    low = finite.min()
+    ordered = np.sort(finite - low)  # the heights, sorted (numpy's sort is the fast one)
     target = float(force_n) / (stiffness_pa_per_m * pixel_area_m2)  # sum of u (m)
-    ordered = np.sort(heights)
-    below = np.cumsum(ordered)
-    count = np.arange(1, len(ordered) + 1)
-    # With c at the m-th smallest height, the m pixels below it carry m * h_m - sum(h_1..m).
-    carried = count * ordered - below
-    m = max(1, int(np.searchsorted(carried, target, side="left")))
+    return _press(flat, ordered, low, target).reshape(depth.shape)
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _press(depth, ordered, low, target):  # type: ignore[no-untyped-def]
+    """The indentation of every pixel of ``depth`` (flat), given the sorted heights above
+    ``low`` of its finite pixels and the sum of ``u`` (m) they must carry.
+
+    With ``c`` at the m-th smallest height, the m pixels below it carry
+    ``m * h_m - sum(h_1..m)``; ``m`` is the first at which that reaches the target (numpy's
+    ``searchsorted``, side "left", at least 1) and ``c = (target + sum(h_1..m)) / m``. The
+    same float64 operations as the numpy formulation this replaced, in the same order
+    (``tests/test_gel_indentation.py`` keeps it and compares bit for bit); compiled because
+    numpy's per-call cost dominated at a pad's 2,000 pixels."""
+    count = ordered.shape[0]
+    below = np.empty(count)  # running sums of the heights
+    carried = np.empty(count)
+    total = 0.0
+    for j in range(count):
+        total += ordered[j]
+        below[j] = total
+        carried[j] = float(j + 1) * ordered[j] - total
+    # numpy's binary search (its order sorts NaN last).
+    lo, hi = 0, count
+    while lo < hi:
+        mid = lo + ((hi - lo) >> 1)
+        if carried[mid] < target or (target != target and carried[mid] == carried[mid]):
+            lo = mid + 1
+        else:
+            hi = mid
+    m = max(1, lo)
     c = (target + below[m - 1]) / m
-    out[finite] = np.maximum(0.0, c - heights)
+    out = np.zeros(depth.shape[0])
+    for i in range(depth.shape[0]):
+        if np.isfinite(depth[i]):
+            v = c - (depth[i] - low)
+            out[i] = v if (v > 0.0 or v != v) else 0.0  # np.maximum(0.0, v), NaN kept
     return out
