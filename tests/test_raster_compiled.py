@@ -289,24 +289,27 @@ def test_perspective_projection_matches_numpy_bit_for_bit(seed: int) -> None:
     assert clip
 
 
+def test_shared_codes_match_numpy() -> None:
+    rng = np.random.default_rng(12)
+    corners = np.ascontiguousarray(rng.integers(0, 300, (3, 900)))
+    codes = rng.integers(0, 256, 300).astype(np.uint8)
+    got = kernels.shared_codes(corners, codes)
+    want = codes[corners[0]] & codes[corners[1]] & codes[corners[2]]
+    assert got.dtype == np.uint8 and got.tobytes() == want.tobytes()
+    assert 0 < np.count_nonzero(want) < len(want)  # both outcomes occur
+
+
 def test_near_faces_and_ortho_corners_match_numpy() -> None:
     rng = np.random.default_rng(11)
     n_v, n_f = 400, 700
     faces = rng.integers(0, n_v, (n_f, 3))
     corners = np.ascontiguousarray(faces.T)
-    codes = rng.integers(0, 64, n_v).astype(np.uint8)  # three views' bits
-    shared = codes[corners[0]] & codes[corners[1]] & codes[corners[2]]
-    all_rows, all_near, row_starts, face_starts = kernels.near_faces(corners, codes, 3, n_v)
-    for i in range(3):
-        rows = all_rows[row_starts[i] : row_starts[i + 1]]
-        near = all_near[:, face_starts[i] : face_starts[i + 1]]
-        want = faces[(shared & np.uint8(3 << (2 * i))) == 0]  # in the faces' order
-        assert 0 < len(want) < n_f
-        np.testing.assert_array_equal(rows, np.unique(want))
-        np.testing.assert_array_equal(rows[near.T], want)  # the same faces, renumbered
-    i = 1
-    rows = all_rows[row_starts[i] : row_starts[i + 1]]
-    near = all_near[:, face_starts[i] : face_starts[i + 1]]
+    shared = rng.integers(0, 16, n_f).astype(np.uint8)
+    rows, near = kernels.near_faces(corners, shared, 3 << 2, n_v)
+    want = faces[(shared & np.uint8(3 << 2)) == 0]
+    want_rows = np.unique(want)
+    np.testing.assert_array_equal(rows, want_rows)
+    np.testing.assert_array_equal(rows[near.T], want)  # the same faces, renumbered
     view = raster.OrthoView(32, 16, 0.02, 0.04, -0.01, 0.003)
     xyz = rng.uniform([-0.015, -0.025, -0.015], [0.015, 0.025, 0.006], (len(rows), 3))
     # A third of the vertices on the last column's centres, a third on the first row's: the

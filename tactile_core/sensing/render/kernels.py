@@ -261,55 +261,46 @@ def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf):
 
 
 @_jit
-def near_faces(corners, codes, n_views, n_vertices):
-    """Per view, the faces (3, F) whose three corners share none of its two pre-cull bits
-    (``codes``: two bits per view and vertex, uint8), their corners renumbered over the
-    vertices they use, and those vertices (ascending): every view's in one pass over the
-    faces. Returns ``(rows, near, row_starts, face_starts)``: view i's vertices are
-    ``rows[row_starts[i]:row_starts[i + 1]]`` and its faces the columns
-    ``face_starts[i]:face_starts[i + 1]`` of ``near``."""
+def shared_codes(corners, codes):
+    """The pre-cull bits that all three corners of each face (3, F) share (uint8): one pass
+    instead of numpy's three gathers and two ands over every face."""
     n = corners.shape[1]
-    used = np.zeros((n_views, n_vertices), np.bool_)
-    counts = np.zeros(n_views, np.int64)
+    out = np.empty(n, np.uint8)
     for f in range(n):
-        a, b, c = corners[0, f], corners[1, f], corners[2, f]
-        shared = codes[a] & codes[b] & codes[c]
-        for i in range(n_views):
-            if shared & (3 << (2 * i)) == 0:
-                counts[i] += 1
-                used[i, a] = True
-                used[i, b] = True
-                used[i, c] = True
-    remap = np.empty((n_views, n_vertices), np.int64)
-    row_starts = np.zeros(n_views + 1, np.int64)
-    for i in range(n_views):
-        k = 0
-        for v in range(n_vertices):
-            if used[i, v]:
-                remap[i, v] = k
-                k += 1
-        row_starts[i + 1] = row_starts[i] + k
-    rows = np.empty(row_starts[n_views], np.int64)
-    for i in range(n_views):
-        k = row_starts[i]
-        for v in range(n_vertices):
-            if used[i, v]:
-                rows[k] = v
-                k += 1
-    face_starts = np.zeros(n_views + 1, np.int64)
-    for i in range(n_views):
-        face_starts[i + 1] = face_starts[i] + counts[i]
-    near = np.empty((3, face_starts[n_views]), np.int64)
-    filled = face_starts[:n_views].copy()
+        out[f] = codes[corners[0, f]] & codes[corners[1, f]] & codes[corners[2, f]]
+    return out
+
+
+@_jit
+def near_faces(corners, shared, mask, n_vertices):
+    """The faces (3, F) none of whose pre-cull bits ``mask`` all three corners share, their
+    corners renumbered over the vertices they use, and those vertices (ascending)."""
+    n = corners.shape[1]
+    used = np.zeros(n_vertices, np.bool_)
+    count = 0
     for f in range(n):
-        shared = codes[corners[0, f]] & codes[corners[1, f]] & codes[corners[2, f]]
-        for i in range(n_views):
-            if shared & (3 << (2 * i)) == 0:
-                k = filled[i]
-                for c in range(3):
-                    near[c, k] = remap[i, corners[c, f]]
-                filled[i] = k + 1
-    return rows, near, row_starts, face_starts
+        if shared[f] & mask == 0:
+            count += 1
+            for c in range(3):
+                used[corners[c, f]] = True
+    remap = np.empty(n_vertices, np.int64)
+    n_rows = 0
+    for v in range(n_vertices):
+        if used[v]:
+            remap[v] = n_rows
+            n_rows += 1
+    rows = np.empty(n_rows, np.int64)
+    for v in range(n_vertices):
+        if used[v]:
+            rows[remap[v]] = v
+    out = np.empty((3, count), np.int64)
+    k = 0
+    for f in range(n):
+        if shared[f] & mask == 0:
+            for c in range(3):
+                out[c, k] = remap[corners[c, f]]
+            k += 1
+    return rows, out
 
 
 @_jit

@@ -275,15 +275,13 @@ def ortho_depth_frames(
         view.z_near_m - _PRECULL_MARGIN_M,
         view.z_far_m + _PRECULL_MARGIN_M,
     )
-    all_rows, all_near, row_starts, face_starts = kernels.near_faces(
-        _corner_rows(faces), code, n, len(vertices)
-    )
+    corners = _corner_rows(faces)
+    shared = kernels.shared_codes(corners, code)
     pxs, pys, zs, images = [], [], [], []
     for i in range(n):
-        near = all_near[:, face_starts[i] : face_starts[i + 1]]
+        rows, near = kernels.near_faces(corners, shared, 3 << (2 * i), len(vertices))
         if not near.shape[1]:
             continue
-        rows = all_rows[row_starts[i] : row_starts[i + 1]]
         m = mats[i]
         # The same numbers as moving every vertex (vertices @ R.T + t), on the rows needed;
         # the translation added column by column (the same sums).
