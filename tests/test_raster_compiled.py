@@ -344,3 +344,10 @@ def test_sensing_surface_vertices_match_scipys_sparse_product() -> None:
         wide = rng.normal(size=(n, 5))
         got = kernels.csr_matvecs(m.indptr, m.indices, m.data, wide)
         assert got.tobytes() == np.asarray(m @ wide).tobytes()
+        # Some rows only (the pads' near vertices), in any order: the same sums per row.
+        points = rng.normal(size=(n, 3))
+        rows = rng.permutation(len(m.indptr) - 1)[:50]
+        full = kernels.csr_matvecs(m.indptr, m.indices, m.data, points)
+        assert kernels.csr_rows(m.indptr, m.indices, m.data, points, rows).tobytes() == (
+            full[rows].tobytes()
+        )

@@ -540,6 +540,41 @@ def test_depth_of_several_frames_in_one_pass_is_each_frames_depth_bit_for_bit() 
     assert empty.shape == (16, 8) and np.isinf(empty).all()
 
 
+@pytest.mark.parametrize("name", ["cylinder", "box"])
+def test_depth_of_a_surface_from_its_nodes_is_that_of_its_vertices_bit_for_bit(name: str) -> None:
+    # The pads' path: the pre-cull from the nodes' z, then only the vertices near the pad.
+    from tactile_core.sensing.render.raster import (
+        OrthoView,
+        ortho_depth_frames,
+        ortho_depth_frames_embedded,
+    )
+
+    spec = tc.get_object(name)
+    surface = sensing_surface(spec)
+    rng = np.random.default_rng(7)
+    nodes = object_mesh(spec).vertices + rng.normal(
+        scale=2e-4, size=object_mesh(spec).vertices.shape
+    )
+    vertices = surface.vertices(nodes)
+    view = OrthoView(rows=64, cols=32, width_m=0.02, length_m=0.04, z_near_m=-0.01, z_far_m=0.003)
+    frames = []
+    # A pad pressed onto the surface, its depth range's middle, near end and far end exactly
+    # at a vertex of the surface.
+    for z in (-0.003, view.z_near_m, view.z_far_m):
+        rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        rot *= np.sign(np.linalg.det(rot))
+        point = vertices[rng.integers(len(vertices))]
+        to_pad = np.eye(4)  # the vertex lands at (1, -2, z) mm in the pad's frame
+        to_pad[:3, :3] = rot
+        to_pad[:3, 3] = np.array([0.001, -0.002, z]) - rot @ point
+        frames.append(to_pad)
+    want = ortho_depth_frames(view, vertices, surface.faces, frames)
+    got = ortho_depth_frames_embedded(view, surface.matrix, nodes, surface.faces, frames)
+    assert np.isfinite(want[0]).sum() > 50  # the pressed pad does see the surface
+    for g, w in zip(got, want, strict=True):
+        assert g.tobytes() == w.tobytes()
+
+
 @pytest.mark.parametrize("backend", ["sapien", "pybullet"])
 def test_pad_images_of_scripted_episodes_are_those_of_the_unculled_renderer(
     backend: str, monkeypatch
@@ -548,11 +583,12 @@ def test_pad_images_of_scripted_episodes_are_those_of_the_unculled_renderer(
     # the rendering of every face: the tactile image must not move by even one uint8 step.
     pytest.importorskip(backend if backend != "sapien" else "sapien")
     raster = tc.sensing.render.raster
-    rendered = raster.ortho_depth_frames
+    rendered = raster.ortho_depth_frames_embedded
     touched = []
 
-    def checked(view, vertices, faces, to_view):
-        images = rendered(view, vertices, faces, to_view)
+    def checked(view, matrix, nodes, faces, to_view):
+        images = rendered(view, matrix, nodes, faces, to_view)
+        vertices = np.asarray(matrix @ nodes[: matrix.shape[1]])  # every vertex, by scipy
         assert len(images) == len(to_view) == 2  # both pads, in one pass
         for got, m in zip(images, to_view, strict=True):
             local = vertices @ m[:3, :3].T + m[:3, 3]
@@ -560,7 +596,7 @@ def test_pad_images_of_scripted_episodes_are_those_of_the_unculled_renderer(
             touched.append(int(np.isfinite(got).sum()))
         return images
 
-    monkeypatch.setattr(raster, "ortho_depth_frames", checked)
+    monkeypatch.setattr(raster, "ortho_depth_frames_embedded", checked)
     env = TactileGraspEnv(backend=backend, image_size=64, seed=0)
     try:
         obs, _ = env.reset(seed=1)

@@ -104,7 +104,7 @@ def save_tet_mesh(path: str | Path, mesh: TetMesh) -> Path:
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def _tet_volumes(v, tets):  # type: ignore[no-untyped-def]
+def _tet_volumes(v, tets):
     """``(b - a) x (c - a) . (d - a) / 6`` per tetrahedron, term for term as ``np.cross`` and
     ``np.einsum("ij,ij->i", ...)`` computed it here (numpy 2, x86-64), the dot product summed
     as ``(x0 g0 + x2 g2) + x1 g1``. Compiled because the env judges every step's volume and

@@ -92,6 +92,12 @@ class SensingSurface:
         object.__setattr__(self, "_matrix", matrix)
 
     @property
+    def matrix(self) -> Any:
+        """The (V, N) scipy CSR matrix of the weights: ``vertices = matrix @ nodes`` (None
+        with :attr:`follows_nodes`). Shared; do not change it."""
+        return self._matrix
+
+    @property
     def follows_nodes(self) -> bool:
         """True for the tetrahedral mesh's own boundary: vertex i is node i."""
         return self.resolution_m is None

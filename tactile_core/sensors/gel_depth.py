@@ -191,8 +191,12 @@ def pad_depths_m(
         # images as one pad at a time, each moved into its pad's frame).
         if i not in rendered:
             frames = [invert(state.pad_poses[j]) for j in pads]
-            vertices = scene.object_surface_vertices(state)
-            depths = sensor.depth_m_frames(vertices, scene.object_faces, frames)
+            surface = scene.sensing_surface
+            if surface is not None and sensor.renders_from_nodes:  # faces: object_faces
+                depths = sensor.depth_m_frames_of_surface(surface, state.object_vertices, frames)
+            else:
+                vertices = scene.object_surface_vertices(state)
+                depths = sensor.depth_m_frames(vertices, scene.object_faces, frames)
             rendered.update(zip(pads, depths, strict=True))
         return rendered[i]
 

@@ -52,7 +52,7 @@ def indentation_m(
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def _press(depth, ordered, low, target):  # type: ignore[no-untyped-def]
+def _press(depth, ordered, low, target):
     """The indentation of every pixel of ``depth`` (flat), given the sorted heights above
     ``low`` of its finite pixels and the sum of ``u`` (m) they must carry.
 

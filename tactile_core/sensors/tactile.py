@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tactile_core.base.validation import require_positive
 from tactile_core.sensing.render import AUTO, OrthoView, make_tactile_renderer
+from tactile_core.sensing.surface import SensingSurface
 from tactile_core.specs import TactileSensorSpec
 
 
@@ -208,6 +209,27 @@ class TactileSensor:
         if batched is not None:
             return list(batched(vertices, faces, frames))
         return [self._renderer.depth(vertices @ m[:3, :3].T + m[:3, 3], faces) for m in frames]
+
+    def depth_m_frames_of_surface(
+        self,
+        surface: SensingSurface,
+        nodes: NDArray[np.float64],
+        to_pad: Sequence[NDArray[np.float64]],
+    ) -> list[NDArray[np.float64]]:
+        """:meth:`depth_m_frames` of a sensing surface moved with the tetrahedral nodes
+        ``nodes`` (N, 3; ``surface.vertices(nodes)``, its faces), the same images; the numpy
+        renderer computes only the vertices near the pads."""
+        if not self.renders_from_nodes or surface.follows_nodes:
+            return self.depth_m_frames(surface.vertices(nodes), surface.faces, to_pad)
+        frames = [np.asarray(m, dtype=np.float64) for m in to_pad]
+        render = self._renderer.depth_frames_embedded  # type: ignore[attr-defined]  # numpy's
+        return list(render(surface.matrix, nodes, surface.faces, frames))
+
+    @property
+    def renders_from_nodes(self) -> bool:
+        """Whether :meth:`depth_m_frames_of_surface` renders from the nodes (the numpy
+        renderer) rather than from every vertex."""
+        return hasattr(self._renderer, "depth_frames_embedded")
 
     def normalise(
         self, depth_m: NDArray[np.float64], rng: np.random.Generator | None = None

@@ -229,6 +229,54 @@ def precull_codes(vertices, mats, near, far):
 
 
 @_jit
+def embedded_precull_codes(indptr, indices, data, nodes, mats, near, far):
+    """:func:`precull_codes` of the vertices ``A @ nodes`` of a CSR matrix A (rows of
+    weights summing to 1), each vertex's z taken as the weighted sum of its nodes' z."""
+    n_views = mats.shape[0]
+    n_nodes = nodes.shape[0]
+    node_z = np.empty((n_views, n_nodes))
+    for i in range(n_views):
+        for v in range(n_nodes):
+            node_z[i, v] = (
+                nodes[v, 0] * mats[i, 2, 0]
+                + nodes[v, 1] * mats[i, 2, 1]
+                + nodes[v, 2] * mats[i, 2, 2]
+                + mats[i, 2, 3]
+            )
+    n_rows = len(indptr) - 1
+    codes = np.zeros(n_rows, np.uint8)
+    for r in range(n_rows):
+        c = 0
+        for i in range(n_views):
+            z = 0.0
+            for jj in range(indptr[r], indptr[r + 1]):
+                z += data[jj] * node_z[i, indices[jj]]
+            if z < near:
+                c |= 1 << (2 * i)
+            if z > far:
+                c |= 2 << (2 * i)
+        codes[r] = c
+    return codes
+
+
+@_jit
+def csr_rows(indptr, indices, data, x, rows):
+    """Rows ``rows`` of ``A @ x`` for a dense (N, 3) ``x``: :func:`csr_matvecs`'s sums."""
+    y = np.empty((len(rows), 3))
+    for k in range(len(rows)):
+        i = rows[k]
+        s0, s1, s2 = 0.0, 0.0, 0.0
+        for jj in range(indptr[i], indptr[i + 1]):
+            j = indices[jj]
+            a = data[jj]
+            s0 += a * x[j, 0]
+            s1 += a * x[j, 1]
+            s2 += a * x[j, 2]
+        y[k, 0], y[k, 1], y[k, 2] = s0, s1, s2
+    return y
+
+
+@_jit
 def scan_label_min(px, py, inv_z, rows, cols, labels, near, far, levels, kbuf):
     """Keep in ``kbuf`` the smallest (depth step, label) key per pixel of perspective
     triangles (attribute 1/z): the z-buffer of ``raster.perspective_labels``, sample by

@@ -16,7 +16,9 @@ each renderer interpolates the quantity that is exactly linear.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -260,32 +262,71 @@ def ortho_depth_frames(
     the work is less: the faces wholly beyond the depth range of a view (most of an object)
     are dropped from one z per vertex and view first, so only the vertices of the rest are
     moved into that view, and every view's remaining triangles are scanned in one call."""
-    n = len(to_view)
-    if n == 0:
+    if not to_view:
         return []
-    size = view.rows * view.cols
     if len(faces) == 0 or len(vertices) == 0:
-        return [np.full((view.rows, view.cols), np.inf) for _ in range(n)]
+        return [np.full((view.rows, view.cols), np.inf) for _ in to_view]
     mats = np.stack([np.asarray(m, dtype=np.float64) for m in to_view])
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     # z of every vertex in every view, used only to cull, with a margin: two bits per view
     # (nearer, further), as in _cull_ortho.
-    code = kernels.precull_codes(
-        np.ascontiguousarray(vertices, dtype=np.float64),
-        mats,
-        view.z_near_m - _PRECULL_MARGIN_M,
-        view.z_far_m + _PRECULL_MARGIN_M,
-    )
+    near_m, far_m = view.z_near_m - _PRECULL_MARGIN_M, view.z_far_m + _PRECULL_MARGIN_M
+    codes = kernels.precull_codes(vertices, mats, near_m, far_m)
+    return _scan_views(view, codes, lambda rows: np.take(vertices, rows, axis=0), faces, mats)
+
+
+def ortho_depth_frames_embedded(
+    view: OrthoView,
+    matrix: Any,
+    nodes: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    to_view: list[NDArray[np.float64]],
+) -> list[NDArray[np.float64]]:
+    """:func:`ortho_depth_frames` of the surface whose vertices are ``matrix @ nodes`` (a
+    scipy CSR matrix (V, N) of weights, each row summing to 1, such as a sensing surface's
+    map from tetrahedral nodes), bit for bit, without computing every vertex.
+
+    The pre-cull's z of a vertex is the weighted sum of its nodes' z (the same number, to a
+    few ulps, as the z of the computed vertex: well inside the pre-cull's margin, and the
+    pre-cull only ever drops faces that the exact test drops too); then only the vertices of
+    the faces left are computed, each with the same sums as the whole product."""
+    if not to_view:
+        return []
+    if len(faces) == 0 or matrix.shape[0] == 0:
+        return [np.full((view.rows, view.cols), np.inf) for _ in to_view]
+    mats = np.stack([np.asarray(m, dtype=np.float64) for m in to_view])
+    nodes = np.ascontiguousarray(nodes[: matrix.shape[1]], dtype=np.float64)
+    indptr, indices, data = matrix.indptr, matrix.indices, matrix.data
+    near_m, far_m = view.z_near_m - _PRECULL_MARGIN_M, view.z_far_m + _PRECULL_MARGIN_M
+    codes = kernels.embedded_precull_codes(indptr, indices, data, nodes, mats, near_m, far_m)
+
+    def rows_of(rows: NDArray[np.int64]) -> NDArray[np.float64]:
+        return kernels.csr_rows(indptr, indices, data, nodes, rows)
+
+    return _scan_views(view, codes, rows_of, faces, mats)
+
+
+def _scan_views(
+    view: OrthoView,
+    codes: NDArray[np.uint8],
+    rows_of: Callable[[NDArray[np.int64]], NDArray[np.float64]],
+    faces: NDArray[np.int64],
+    mats: NDArray[np.float64],
+) -> list[NDArray[np.float64]]:
+    """The depth images of :func:`ortho_depth_frames`, from the vertices' pre-cull bits and
+    ``rows_of(rows)``, the (len(rows), 3) positions of the listed vertices."""
+    n, size = len(mats), view.rows * view.cols
     corners = _corner_rows(faces)
-    shared = kernels.shared_codes(corners, code)
+    shared = kernels.shared_codes(corners, codes)
     pxs, pys, zs, images = [], [], [], []
     for i in range(n):
-        rows, near = kernels.near_faces(corners, shared, 3 << (2 * i), len(vertices))
+        rows, near = kernels.near_faces(corners, shared, 3 << (2 * i), len(codes))
         if not near.shape[1]:
             continue
         m = mats[i]
         # The same numbers as moving every vertex (vertices @ R.T + t), on the rows needed;
         # the translation added column by column (the same sums).
-        rotated = np.take(vertices, rows, axis=0) @ m[:3, :3].T
+        rotated = rows_of(rows) @ m[:3, :3].T
         x, y, z = (rotated[:, k] + m[k, 3] for k in range(3))
         # OrthoView.to_pixels and _cull_ortho, term for term, gathered into the scan's layout.
         px, py, pz = kernels.ortho_corners(
@@ -547,6 +588,17 @@ class NumpyTactileRenderer:
     ) -> list[NDArray[np.float64]]:
         """One depth image per frame of ``to_view``; see :func:`ortho_depth_frames`."""
         return ortho_depth_frames(self.view, vertices, faces, to_view)
+
+    def depth_frames_embedded(
+        self,
+        matrix: Any,
+        nodes: NDArray[np.float64],
+        faces: NDArray[np.int64],
+        to_view: list[NDArray[np.float64]],
+    ) -> list[NDArray[np.float64]]:
+        """:meth:`depth_frames` of the vertices ``matrix @ nodes``; see
+        :func:`ortho_depth_frames_embedded`."""
+        return ortho_depth_frames_embedded(self.view, matrix, nodes, faces, to_view)
 
     def close(self) -> None:
         """Nothing to release."""
