@@ -573,6 +573,9 @@ def test_depth_of_a_surface_from_its_nodes_is_that_of_its_vertices_bit_for_bit(n
     assert np.isfinite(want[0]).sum() > 50  # the pressed pad does see the surface
     for g, w in zip(got, want, strict=True):
         assert g.tobytes() == w.tobytes()
+    # Too few nodes for the surface's map is refused (never read past the array's end).
+    with pytest.raises(ValueError, match=r"nodes has shape \(\d+, 3\); this surface needs"):
+        ortho_depth_frames_embedded(view, surface.matrix, nodes[:-1], surface.faces, frames)
 
 
 @pytest.mark.parametrize("backend", ["sapien", "pybullet"])

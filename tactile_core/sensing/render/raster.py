@@ -294,6 +294,11 @@ def ortho_depth_frames_embedded(
         return []
     if len(faces) == 0 or matrix.shape[0] == 0:
         return [np.full((view.rows, view.cols), np.inf) for _ in to_view]
+    if np.shape(nodes)[1:] != (3,) or len(nodes) < matrix.shape[1]:
+        raise ValueError(
+            f"nodes has shape {np.shape(nodes)}; this surface needs ({matrix.shape[1]}, 3) "
+            "or more rows (the object's tetrahedral nodes)"
+        )
     mats = np.stack([np.asarray(m, dtype=np.float64) for m in to_view])
     nodes = np.ascontiguousarray(nodes[: matrix.shape[1]], dtype=np.float64)
     indptr, indices, data = matrix.indptr, matrix.indices, matrix.data
