@@ -21,6 +21,9 @@ EDGE_EPS_PX = 1e-6
 MIN_AREA2_PX = 1e-12
 
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+# Small helpers inlined by numba itself: a helper returning a tuple, left to LLVM, made the
+# sparse product 3x slower.
+_inline = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
 
 @_jit
@@ -206,6 +209,28 @@ def scan_depth_min(
     scan_min(px, py, attr, rows, cols, _image_ids(image), float(near), zbuf)
 
 
+@_inline
+def _z_in_view(points, v, mats, i):
+    """z of point ``v`` in view ``i``: the third row of the view's (4, 4) transform."""
+    return (
+        points[v, 0] * mats[i, 2, 0]
+        + points[v, 1] * mats[i, 2, 1]
+        + points[v, 2] * mats[i, 2, 2]
+        + mats[i, 2, 3]
+    )
+
+
+@_inline
+def _depth_bits(z, near, far, i):
+    """View ``i``'s two pre-cull bits of a depth: nearer than ``near``, further than ``far``."""
+    c = 0
+    if z < near:
+        c |= 1 << (2 * i)
+    if z > far:
+        c |= 2 << (2 * i)
+    return c
+
+
 @_jit
 def precull_codes(vertices, mats, near, far):
     """Two bits per view (z beyond ``near``, beyond ``far``) of every vertex (uint8)."""
@@ -214,16 +239,7 @@ def precull_codes(vertices, mats, near, far):
     for v in range(n):
         c = 0
         for i in range(mats.shape[0]):
-            z = (
-                vertices[v, 0] * mats[i, 2, 0]
-                + vertices[v, 1] * mats[i, 2, 1]
-                + vertices[v, 2] * mats[i, 2, 2]
-                + mats[i, 2, 3]
-            )
-            if z < near:
-                c |= 1 << (2 * i)
-            if z > far:
-                c |= 2 << (2 * i)
+            c |= _depth_bits(_z_in_view(vertices, v, mats, i), near, far, i)
         codes[v] = c
     return codes
 
@@ -237,12 +253,7 @@ def embedded_precull_codes(indptr, indices, data, nodes, mats, near, far):
     node_z = np.empty((n_views, n_nodes))
     for i in range(n_views):
         for v in range(n_nodes):
-            node_z[i, v] = (
-                nodes[v, 0] * mats[i, 2, 0]
-                + nodes[v, 1] * mats[i, 2, 1]
-                + nodes[v, 2] * mats[i, 2, 2]
-                + mats[i, 2, 3]
-            )
+            node_z[i, v] = _z_in_view(nodes, v, mats, i)
     n_rows = len(indptr) - 1
     codes = np.zeros(n_rows, np.uint8)
     for r in range(n_rows):
@@ -251,10 +262,7 @@ def embedded_precull_codes(indptr, indices, data, nodes, mats, near, far):
             z = 0.0
             for jj in range(indptr[r], indptr[r + 1]):
                 z += data[jj] * node_z[i, indices[jj]]
-            if z < near:
-                c |= 1 << (2 * i)
-            if z > far:
-                c |= 2 << (2 * i)
+            c |= _depth_bits(z, near, far, i)
         codes[r] = c
     return codes
 
@@ -264,16 +272,21 @@ def csr_rows(indptr, indices, data, x, rows):
     """Rows ``rows`` of ``A @ x`` for a dense (N, 3) ``x``: :func:`csr_matvecs`'s sums."""
     y = np.empty((len(rows), 3))
     for k in range(len(rows)):
-        i = rows[k]
-        s0, s1, s2 = 0.0, 0.0, 0.0
-        for jj in range(indptr[i], indptr[i + 1]):
-            j = indices[jj]
-            a = data[jj]
-            s0 += a * x[j, 0]
-            s1 += a * x[j, 1]
-            s2 += a * x[j, 2]
-        y[k, 0], y[k, 1], y[k, 2] = s0, s1, s2
+        y[k, 0], y[k, 1], y[k, 2] = _row_point(indptr, indices, data, x, rows[k])
     return y
+
+
+@_inline
+def _row_point(indptr, indices, data, x, i):
+    """Row ``i`` of ``A @ x`` for (N, 3) ``x``, entry by entry from zero, the sums in registers."""
+    s0, s1, s2 = 0.0, 0.0, 0.0
+    for jj in range(indptr[i], indptr[i + 1]):
+        j = indices[jj]
+        a = data[jj]
+        s0 += a * x[j, 0]
+        s1 += a * x[j, 1]
+        s2 += a * x[j, 2]
+    return s0, s1, s2
 
 
 @_jit
@@ -450,14 +463,7 @@ def csr_matvecs(indptr, indices, data, x):
     y = np.zeros((n_rows, n_vecs))
     if n_vecs == 3:  # points: the three sums in registers, about 3x faster
         for i in range(n_rows):
-            s0, s1, s2 = 0.0, 0.0, 0.0
-            for jj in range(indptr[i], indptr[i + 1]):
-                j = indices[jj]
-                a = data[jj]
-                s0 += a * x[j, 0]
-                s1 += a * x[j, 1]
-                s2 += a * x[j, 2]
-            y[i, 0], y[i, 1], y[i, 2] = s0, s1, s2
+            y[i, 0], y[i, 1], y[i, 2] = _row_point(indptr, indices, data, x, i)
         return y
     for i in range(n_rows):
         for jj in range(indptr[i], indptr[i + 1]):
