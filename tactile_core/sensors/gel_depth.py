@@ -284,10 +284,11 @@ class GelDepthSensor(SensorBase):
         pressed = tuple(i for i in pads if forces[i] > 0.0)
         depths = pad_depths_m(self._bound(), state, pressed, self.pad_sensor)
         rendered = dict(zip(pressed, depths, strict=True))
-        nothing = np.full((self.pad_sensor.view.rows, self.pad_sensor.view.cols), np.inf)
-        return np.hstack(
-            [self.indentation_image(rendered.get(i, nothing), forces[i]) for i in pads]
-        )
+        if len(pressed) < len(pads):  # an unpressed pad's image, from "nothing over it"
+            view = self.pad_sensor.view
+            nothing = np.full((view.rows, view.cols), np.inf)
+            rendered |= {i: nothing for i in pads if i not in rendered}
+        return np.hstack([self.indentation_image(rendered[i], forces[i]) for i in pads])
 
     def indentation_image(self, depth_m: NDArray[np.float64], force_n: float) -> NDArray:
         """One pad's ``"indentation"`` image (float32 in [0, 1], noise added) from its raw
